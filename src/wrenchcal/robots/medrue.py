@@ -1,0 +1,644 @@
+"""The MedRUE hybrid serial-parallel ultrasound robot (paper §2, Eqs. 1–22).
+
+Structure (paper §2.1, DESIGN.md "MedRUE model"):
+
+* a linear guide ``q1`` moves two parallel five-bar mechanisms along ``x0``;
+  plane ``i`` lies at ``x = q1 + δq1 + (−1)^i d4i``;
+* five-bar ``i`` has anchors ``A_i``, ``C_i`` (y, z in F_base), proximal links
+  ``L_i1`` (at ``A_i``, joint ``q2``/``q4``) and ``L_i3`` (at ``C_i``, joint
+  ``q3``/``q5``) and distal links ``L_i2`` (``B_iE_i``), ``L_i4`` (``D_iE_i``);
+* the local frame F_i has its origin midway between the anchors, ``A_i`` at
+  ``(+a_i, 0)`` and ``C_i`` at ``(−a_i, 0)`` (Eqs. 4–5); ``E_i`` follows from
+  Eqs. 6–8 on the branch ``Rz(+π/2) r̂_DB``; Eq. 10 maps it to F_base with
+  ``θ_i = atan2(C_iy − A_iy, C_iz − A_iz)`` (Eq. 11 corrected, DESIGN.md #2);
+* the universal-joint centres are ``G_1 = E_1 + d31 x̂0`` and
+  ``G_2 = E_2 − d32 x̂0`` (DESIGN.md #5); the wrist x axis is
+  ``u = (G_2 − G_1)/‖G_2 − G_1‖`` (Eq. 12), ``γ = q_DE1 + q6 + δq6`` with
+  ``q_DE1 = atan2(e_z, e_y)`` of ``D_1→E_1`` in F_base, ``α`` from Eq. 13 and
+  ``β = atan2(Ψ, u_x)`` (Eq. 14, DESIGN.md #6); ``T_wrist = G_1 + R_wrist
+  [d41 + d5, 0, 0]ᵀ`` (Eq. 15);
+* tool centre in the world frame: ``A_base^world A_wrist^0 A_sensor^wrist
+  A_tool^sensor`` (Eq. 1);
+* gravity wrench in F_sensor (Eqs. 17–22, DESIGN.md #7):
+  ``f_w = (R_base^world R_wrist^base)ᵀ [0, 0, −m g]ᵀ``, ``f_s = R_Sᵀ f_w``,
+  ``τ_s = R_Sᵀ ((p_G − p_S) × f_w)``.
+
+The Jacobians are exact: the five-bars and the wrist run on forward-mode duals
+(:mod:`wrenchcal.autodiff`), the constant frames are differentiated in closed form.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from typing import Callable
+from importlib import resources
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wrenchcal import autodiff as ad
+from wrenchcal.autodiff import Dual
+from wrenchcal.params import Parameter, ParameterSpec
+from wrenchcal.robots.base import Array, ForwardResult, JacobianResult, JointSpec, Robot
+from wrenchcal.rotations import euler_xyz, euler_xyz_angles, euler_xyz_with_derivatives, skew
+
+#: Gravitational acceleration, m/s² (DESIGN.md #1).
+GRAVITY = 9.81
+
+_MM = 1e-3
+_DEG = math.pi / 180.0
+
+
+def _medrue_parameters() -> list[Parameter]:
+    """The 49 parameters of paper §3 with Table 1's nominal values (DESIGN.md #1)."""
+    table: list[tuple[str, str, str, float]] = []
+    for i in (1, 2):
+        group = f"five-bar {i}"
+        table += [
+            (f"A{i}y", group, "length", -233.0),
+            (f"A{i}z", group, "length", 178.0),
+            (f"C{i}y", group, "length", -83.0),
+            (f"C{i}z", group, "length", 438.0),
+            (f"L{i}1", group, "length", 400.0),
+            (f"L{i}2", group, "length", 520.0),
+            (f"L{i}3", group, "length", 400.0),
+            (f"L{i}4", group, "length", 520.0),
+        ]
+    table.append(("dq1", "joint offsets", "length", 0.0))
+    table += [(f"dq{j}", "joint offsets", "angle", 0.0) for j in range(2, 7)]
+    table += [
+        ("d31", "tool part", "length", 0.0),
+        ("d32", "tool part", "length", 0.0),
+        ("d41", "tool part", "length", 41.5),
+        ("d42", "tool part", "length", 41.5),
+        ("d5", "tool part", "length", 0.0),
+    ]
+    table += [
+        ("x0", "base", "length", 109.0),
+        ("y0", "base", "length", 139.0),
+        ("z0", "base", "length", -31.0),
+        ("alpha0", "base", "angle", 0.0),
+        ("beta0", "base", "angle", 0.0),
+        ("gamma0", "base", "angle", 0.0),
+        ("xT", "tool frame", "length", 0.0),
+        ("yT", "tool frame", "length", 0.0),
+        ("zT", "tool frame", "length", 134.6),
+        ("alphaT", "tool frame", "angle", 67.512),
+        ("betaT", "tool frame", "angle", 0.0),
+        ("gammaT", "tool frame", "angle", 0.0),
+        ("xS", "sensor frame", "length", 41.5),
+        ("yS", "sensor frame", "length", 0.0),
+        ("zS", "sensor frame", "length", 41.7),
+        ("alphaS", "sensor frame", "angle", -67.512),
+        ("betaS", "sensor frame", "angle", 0.0),
+        ("gammaS", "sensor frame", "angle", 0.0),
+        ("xG", "gravity", "length", 0.0),
+        ("yG", "gravity", "length", 0.0),
+        ("zG", "gravity", "length", 152.4),
+        ("m", "gravity", "mass", 0.365),
+    ]
+    to_si = {"length": _MM, "angle": _DEG, "mass": 1.0}
+    return [Parameter(name, group, kind, value * to_si[kind]) for name, group, kind, value in table]  # type: ignore[arg-type]
+
+
+MEDRUE_PARAMETERS = ParameterSpec(_medrue_parameters())
+MEDRUE_JOINTS = JointSpec(
+    names=("q1", "q2", "q3", "q4", "q5", "q6"),
+    kinds=("length", "angle", "angle", "angle", "angle", "angle"),
+)
+
+_P = len(MEDRUE_PARAMETERS)
+_IDX = MEDRUE_PARAMETERS.index
+#: Parameters of each five-bar, in the order the five-bar function takes them.
+_FIVE_BAR_NAMES = {
+    i: [f"A{i}y", f"A{i}z", f"C{i}y", f"C{i}z", f"L{i}1", f"L{i}2", f"L{i}3", f"L{i}4", f"dq{2 * i}", f"dq{2 * i + 1}"]
+    for i in (1, 2)
+}
+_FIVE_BAR_COLS = {i: MEDRUE_PARAMETERS.indices(names) for i, names in _FIVE_BAR_NAMES.items()}
+#: Parameters entering the wrist directly (besides the five-bar outputs).
+_WRIST_NAMES = ["dq1", "dq6", "d31", "d32", "d41", "d42", "d5"]
+_WRIST_COLS = MEDRUE_PARAMETERS.indices(_WRIST_NAMES)
+
+
+@dataclass(frozen=True)
+class MedRUELimits:
+    """Workspace limits of the MedRUE (a wrenchcal decision: the paper gives none).
+
+    Loaded from ``medrue.toml`` in this package; all values SI.
+
+    Attributes
+    ----------
+    joint_min, joint_max : ndarray, shape (6,)
+        Joint limits, m for ``q1``, rad for ``q2 … q6``.
+    transmission_min, transmission_max : float
+        Bounds on the angle at ``E_i`` between ``E_iB_i`` and ``E_iD_i``, rad.
+    knee_min, knee_max : float
+        Bounds on the angles at ``B_i`` (between ``B_iA_i`` and ``B_iE_i``) and at
+        ``D_i`` (between ``D_iC_i`` and ``D_iE_i``), rad.
+    tilt_max : float
+        Largest angle between the bar ``G_1G_2`` and ``x0`` (universal-joint tilt), rad.
+    """
+
+    joint_min: Array
+    joint_max: Array
+    transmission_min: float
+    transmission_max: float
+    knee_min: float
+    knee_max: float
+    tilt_max: float
+
+
+def load_medrue_config() -> dict:
+    """The parsed ``medrue.toml`` (limits and workspace sampling), file units."""
+    text = resources.files("wrenchcal.robots").joinpath("medrue.toml").read_text(encoding="utf-8")
+    return tomllib.loads(text)
+
+
+def _limits_from_config(config: dict) -> MedRUELimits:
+    joints = config["joints"]
+    lo, hi = [], []
+    for column, kind in zip(MEDRUE_JOINTS.columns, MEDRUE_JOINTS.kinds):
+        low, high = joints[column]
+        factor = _MM if kind == "length" else _DEG
+        lo.append(low * factor)
+        hi.append(high * factor)
+    mech = config["mechanism"]
+    return MedRUELimits(
+        joint_min=np.array(lo),
+        joint_max=np.array(hi),
+        transmission_min=mech["transmission_angle_deg"][0] * _DEG,
+        transmission_max=mech["transmission_angle_deg"][1] * _DEG,
+        knee_min=mech["knee_angle_deg"][0] * _DEG,
+        knee_max=mech["knee_angle_deg"][1] * _DEG,
+        tilt_max=mech["universal_joint_tilt_max_deg"] * _DEG,
+    )
+
+
+@dataclass(frozen=True)
+class _FiveBar:
+    """Outputs of one five-bar for N configurations (values or duals)."""
+
+    e_y: ad.Scalar  # E_i in F_base, m
+    e_z: ad.Scalar
+    q_de: ad.Scalar  # angle of D_i→E_i about x0 from y0, rad
+    closes: NDArray[np.bool_]
+    transmission: Array  # angle at E_i, rad
+    knee_b: Array  # angle at B_i, rad
+    knee_d: Array  # angle at D_i, rad
+
+
+def _five_bar(geometry: list[ad.Scalar], q_a: Array, q_b: Array) -> _FiveBar:
+    """Eqs. 2–11 for one five-bar.
+
+    Parameters
+    ----------
+    geometry : list of 10 scalars or duals
+        ``A_y, A_z, C_y, C_z, L1, L2, L3, L4, δq_a, δq_b`` (m, rad).
+    q_a, q_b : ndarray, shape (N,)
+        Active joints at ``A`` and ``C``, rad.
+    """
+    a_y, a_z, c_y, c_z, l1, l2, l3, l4, dq_a, dq_b = geometry
+    dy, dz = c_y - a_y, c_z - a_z
+    span = ad.sqrt(dy * dy + dz * dz)  # |A C| = 2 a_i, Eq. 4
+    half = span * 0.5
+    sin_t, cos_t = dy / span, dz / span  # θ_i of the corrected Eq. 11
+    angle_a, angle_b = q_a + dq_a, q_b + dq_b
+    b_x = half + l1 * ad.cos(angle_a)  # Eq. 2, A at (+a, 0)
+    b_y = l1 * ad.sin(angle_a)
+    d_x = -half + l3 * ad.cos(angle_b)  # Eq. 3, C at (−a, 0)
+    d_y = l3 * ad.sin(angle_b)
+    v_x, v_y = b_x - d_x, b_y - d_y  # r_DB
+    v2 = v_x * v_x + v_y * v_y
+    ratio = ((l4 * l4 - l2 * l2) / v2 + 1.0) * 0.5  # Eq. 7
+    s_x, s_y = v_x * ratio, v_y * ratio
+    h2 = l4 * l4 - (s_x * s_x + s_y * s_y)
+    closes = np.asarray(ad.value(h2) > 0.0) & np.asarray(ad.value(v2) > 0.0)
+    height = ad.sqrt(h2) / ad.sqrt(v2)  # Eq. 8 with r̂_DB = r_DB/|r_DB|
+    de_x = s_x - v_y * height  # Rz(π/2) (v_x, v_y) = (−v_y, v_x)
+    de_y = s_y + v_x * height
+    e_x, e_y = d_x + de_x, d_y + de_y  # Eq. 6, local frame
+    # Eq. 10: local (x, y) -> base (y, z)
+    base_y = -sin_t * e_x + cos_t * e_y + (a_y + c_y) * 0.5
+    base_z = -cos_t * e_x - sin_t * e_y + (a_z + c_z) * 0.5
+    dir_y = -sin_t * de_x + cos_t * de_y
+    dir_z = -cos_t * de_x - sin_t * de_y
+    q_de = ad.atan2(dir_z, dir_y)
+    ev = [ad.value(x) for x in (b_x, b_y, d_x, d_y, e_x, e_y, half)]
+    return _FiveBar(base_y, base_z, q_de, closes, *_five_bar_angles(*ev))
+
+
+def _angle_between(ux: Array, uy: Array, vx: Array, vy: Array) -> Array:
+    with np.errstate(invalid="ignore"):
+        return np.abs(np.arctan2(ux * vy - uy * vx, ux * vx + uy * vy))
+
+
+def _five_bar_angles(
+    b_x: Array, b_y: Array, d_x: Array, d_y: Array, e_x: Array, e_y: Array, half: Array
+) -> tuple[Array, Array, Array]:
+    """Transmission angle at E and knee angles at B and D, rad (NaN where not closed)."""
+    transmission = _angle_between(b_x - e_x, b_y - e_y, d_x - e_x, d_y - e_y)
+    knee_b = _angle_between(half - b_x, -b_y, e_x - b_x, e_y - b_y)
+    knee_d = _angle_between(-half - d_x, -d_y, e_x - d_x, e_y - d_y)
+    return transmission, knee_b, knee_d
+
+
+@dataclass(frozen=True)
+class _Wrist:
+    """Wrist pose in F_base (values or duals)."""
+
+    rotation: list[list[ad.Scalar]]  # R_wrist^0, 3×3 nested lists of (N,) items
+    translation: list[ad.Scalar]  # T_wrist^0, 3 items, m
+    tilt: Array  # angle between G1G2 and x0, rad
+
+
+def _wrist(
+    fb1: _FiveBar, fb2: _FiveBar, direct: list[ad.Scalar], q1: Array, q6: Array
+) -> _Wrist:
+    """Eqs. 12–16 from the two five-bars.
+
+    Parameters
+    ----------
+    direct : list of 7 scalars or duals
+        ``δq1, δq6, d31, d32, d41, d42, d5`` (m, rad).
+    q1, q6 : ndarray, shape (N,)
+        Linear guide (m) and probe rotation (rad).
+    """
+    dq1, dq6, d31, d32, d41, d42, d5 = direct
+    g1_x = q1 + dq1 - d41 + d31  # plane 1 at x = q1 + δq1 − d41, G1 = E1 + d31 x̂0
+    w_x = d41 + d42 - d31 - d32  # (G2 − G1)_x
+    w_y, w_z = fb2.e_y - fb1.e_y, fb2.e_z - fb1.e_z
+    norm = ad.sqrt(w_x * w_x + w_y * w_y + w_z * w_z)
+    u_x, u_y, u_z = w_x / norm, w_y / norm, w_z / norm  # Eq. 12
+    gamma = fb1.q_de + q6 + dq6
+    cg, sg = ad.cos(gamma), ad.sin(gamma)
+    alpha = ad.arcsin(u_y * cg + u_z * sg)  # Eq. 13
+    beta = ad.atan2(u_y * sg - u_z * cg, u_x)  # Eq. 14 (DESIGN.md #6)
+    ca, sa, cb, sb = ad.cos(alpha), ad.sin(alpha), ad.cos(beta), ad.sin(beta)
+    # R = Rx(γ) Ry(β) Rz(α); first row from Ry(β) Rz(α), rows 2–3 rotated by Rx(γ)
+    m1 = [sa, ca, 0.0 * ca]
+    m2 = [-sb * ca, sb * sa, cb]
+    rotation = [
+        [cb * ca, -cb * sa, sb],
+        [cg * m1[k] - sg * m2[k] for k in range(3)],
+        [sg * m1[k] + cg * m2[k] for k in range(3)],
+    ]
+    arm = d41 + d5
+    translation = [g1_x + rotation[0][0] * arm, fb1.e_y + rotation[1][0] * arm, fb1.e_z + rotation[2][0] * arm]  # Eq. 15
+    with np.errstate(invalid="ignore"):
+        tilt = np.arccos(np.clip(np.asarray(ad.value(u_x)), -1.0, 1.0))
+    return _Wrist(rotation, translation, tilt)
+
+
+def _frames(p: Array) -> dict[str, Array]:
+    """Constant frames of Eq. 1 and the gravity data of Eqs. 17–22, SI."""
+    g = {name: p[_IDX[name]] for name in MEDRUE_PARAMETERS.names}
+    return {
+        "R0": euler_xyz(g["alpha0"], g["beta0"], g["gamma0"]),
+        "T0": np.array([g["x0"], g["y0"], g["z0"]]),
+        "RS": euler_xyz(g["alphaS"], g["betaS"], g["gammaS"]),
+        "TS": np.array([g["xS"], g["yS"], g["zS"]]),
+        "RT": euler_xyz(g["alphaT"], g["betaT"], g["gammaT"]),
+        "TT": np.array([g["xT"], g["yT"], g["zT"]]),
+        "pG": np.array([g["xG"], g["yG"], g["zG"]]),
+        "gravity_world": np.array([0.0, 0.0, -g["m"] * GRAVITY]),
+    }
+
+
+class MedRUE(Robot):
+    """The MedRUE robot model (paper §2) with its workspace limits.
+
+    Parameters
+    ----------
+    limits : MedRUELimits, optional
+        Workspace limits; default those of the packaged ``medrue.toml``.
+    """
+
+    name = "medrue"
+    params = MEDRUE_PARAMETERS
+    joints = MEDRUE_JOINTS
+
+    def __init__(self, limits: MedRUELimits | None = None) -> None:
+        self.config = load_medrue_config()
+        self.limits = limits if limits is not None else _limits_from_config(self.config)
+
+    def inverse(self, position: Array, rotation: Array, p: Array | None = None) -> "InverseResult":
+        """Closed-form inverse kinematics; see :func:`medrue_inverse`."""
+        return medrue_inverse(self, position, rotation, p)
+
+    # -- forward model ---------------------------------------------------------
+    def forward(self, q: Array, p: Array | None = None) -> ForwardResult:
+        """Tool position (world) and gravity wrench (sensor) for joints ``q``.
+
+        Parameters
+        ----------
+        q : ndarray, shape (N, 6)
+            Joints ``q1`` (m), ``q2 … q6`` (rad).
+        p : ndarray, shape (49,), optional
+            Parameters, SI; nominal if omitted.
+
+        Returns
+        -------
+        ForwardResult
+            Position (N, 3) m, wrench (N, 6) N and N·m, ``assembled`` and ``valid``
+            masks. Where a five-bar cannot close the position and wrench are NaN
+            and ``assembled`` is False.
+        """
+        q = self.check_joints(q)
+        p = self.check_params(p)
+        fb1, fb2, wrist = self._chain(q, [p[c] for c in _FIVE_BAR_COLS[1]], [p[c] for c in _FIVE_BAR_COLS[2]], [p[c] for c in _WRIST_COLS])
+        rotation = _stack33(wrist.rotation)
+        translation = np.stack(wrist.translation, axis=-1)
+        frames = _frames(p)
+        position = self._position(rotation, translation, frames)
+        wrench = self._wrench(rotation, frames)
+        assembled = fb1.closes & fb2.closes
+        return ForwardResult(position, wrench, assembled, assembled & self._within_limits(q, fb1, fb2, wrist))
+
+    def _chain(self, q: Array, geom1: list, geom2: list, direct: list) -> tuple[_FiveBar, _FiveBar, _Wrist]:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            fb1 = _five_bar(geom1, q[:, 1], q[:, 2])
+            fb2 = _five_bar(geom2, q[:, 3], q[:, 4])
+            wrist = _wrist(fb1, fb2, direct, q[:, 0], q[:, 5])
+        return fb1, fb2, wrist
+
+    @staticmethod
+    def _position(rotation: Array, translation: Array, frames: dict[str, Array]) -> Array:
+        tool_in_wrist = frames["TS"] + frames["RS"] @ frames["TT"]
+        wrist_point = translation + rotation @ tool_in_wrist
+        return wrist_point @ frames["R0"].T + frames["T0"]
+
+    @staticmethod
+    def _wrench(rotation: Array, frames: dict[str, Array]) -> Array:
+        gravity_base = frames["R0"].T @ frames["gravity_world"]
+        f_wrist = np.einsum("nij,i->nj", rotation, gravity_base)
+        arm = frames["pG"] - frames["TS"]
+        force = f_wrist @ frames["RS"]
+        torque = np.cross(arm, f_wrist) @ frames["RS"]
+        return np.concatenate([force, torque], axis=1)
+
+    def _within_limits(self, q: Array, fb1: _FiveBar, fb2: _FiveBar, wrist: _Wrist) -> NDArray[np.bool_]:
+        lim = self.limits
+        ok = np.all((q >= lim.joint_min) & (q <= lim.joint_max), axis=1)
+        with np.errstate(invalid="ignore"):
+            for fb in (fb1, fb2):
+                ok &= (fb.transmission >= lim.transmission_min) & (fb.transmission <= lim.transmission_max)
+                ok &= (fb.knee_b >= lim.knee_min) & (fb.knee_b <= lim.knee_max)
+                ok &= (fb.knee_d >= lim.knee_min) & (fb.knee_d <= lim.knee_max)
+            ok &= wrist.tilt <= lim.tilt_max
+        return ok
+
+    # -- Jacobians ---------------------------------------------------------------
+    def jacobians(self, q: Array, p: Array | None = None) -> JacobianResult:
+        """The forward model with exact ∂position/∂p (N, 3, 49) and ∂wrench/∂p (N, 6, 49).
+
+        The five-bars and the wrist are differentiated by forward-mode duals, the
+        constant frames of Eq. 1 and Eqs. 17–22 in closed form. Internally the
+        derivatives are assembled parameter-major, ``(49, k, N)``.
+        """
+        q = self.check_joints(q)
+        p = self.check_params(p)
+        n = q.shape[0]
+        geom1 = [Dual.seed(p[c], k, 10) for k, c in enumerate(_FIVE_BAR_COLS[1])]
+        geom2 = [Dual.seed(p[c], k, 10) for k, c in enumerate(_FIVE_BAR_COLS[2])]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            fb1 = _five_bar(geom1, q[:, 1], q[:, 2])
+            fb2 = _five_bar(geom2, q[:, 3], q[:, 4])
+        # The wrist sees the five-bars only through E1, E2 and q_DE1: reseed on
+        # those five values and the seven direct parameters, then chain.
+        width = 12
+        inner1 = _FiveBar(Dual.seed(fb1.e_y.v, 0, width), Dual.seed(fb1.e_z.v, 1, width), Dual.seed(fb1.q_de.v, 4, width), fb1.closes, fb1.transmission, fb1.knee_b, fb1.knee_d)
+        inner2 = _FiveBar(Dual.seed(fb2.e_y.v, 2, width), Dual.seed(fb2.e_z.v, 3, width), fb2.q_de, fb2.closes, fb2.transmission, fb2.knee_b, fb2.knee_d)
+        direct = [Dual.seed(p[c], 5 + k, width) for k, c in enumerate(_WRIST_COLS)]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            wrist = _wrist(inner1, inner2, direct, q[:, 0], q[:, 5])
+        chain = [
+            (np.array([0, 1, 4]), np.stack([fb1.e_y.d, fb1.e_z.d, fb1.q_de.d]), _FIVE_BAR_COLS[1]),  # (3, 10, N)
+            (np.array([2, 3]), np.stack([fb2.e_y.d, fb2.e_z.d]), _FIVE_BAR_COLS[2]),  # (2, 10, N)
+        ]
+
+        def to_params(d_inner: Array) -> Array:
+            """Chain ∂/∂(wrist inputs) (k, 12, N) to ∂/∂p, parameter-major (49, k, N)."""
+            out = np.zeros((_P, d_inner.shape[0], n))
+            for inner_rows, d_fb, cols in chain:
+                for j, col in enumerate(cols):
+                    out[col] = sum(d_inner[:, e] * d_fb[k, j] for k, e in enumerate(inner_rows))
+            out[_WRIST_COLS] = np.moveaxis(d_inner[:, 5:], 1, 0)
+            return out
+
+        def derivatives(items: list[ad.Scalar]) -> Array:
+            return np.stack([np.broadcast_to(x.d, (width, n)) for x in items])
+
+        rotation = _stack33(wrist.rotation)
+        translation = np.stack([ad.value(x) for x in wrist.translation], axis=-1)
+        d_rotation = derivatives([x for row in wrist.rotation for x in row]).reshape(3, 3, width, n)
+        d_translation = derivatives(wrist.translation)
+
+        frames = _frames(p)
+        position = self._position(rotation, translation, frames)
+        wrench = self._wrench(rotation, frames)
+        d_position = self._position_jacobian(p, rotation, translation, d_rotation, d_translation, frames, to_params)
+        d_wrench = self._wrench_jacobian(p, rotation, d_rotation, frames, to_params)
+        assembled = fb1.closes & fb2.closes
+        valid = assembled & self._within_limits(q, fb1, fb2, wrist)
+        return JacobianResult(
+            ForwardResult(position, wrench, assembled, valid),
+            np.ascontiguousarray(d_position.transpose(2, 1, 0)),
+            np.ascontiguousarray(d_wrench.transpose(2, 1, 0)),
+        )
+
+    @staticmethod
+    def _position_jacobian(
+        p: Array,
+        rotation: Array,
+        translation: Array,
+        d_rotation: Array,
+        d_translation: Array,
+        frames: dict[str, Array],
+        to_params: Callable[[Array], Array],
+    ) -> Array:
+        """∂position/∂p (49, 3, N) from the wrist-pose derivatives (3, 3, k, N), (3, k, N)."""
+        r0, rs, tt = frames["R0"], frames["RS"], frames["TT"]
+        tool_in_wrist = frames["TS"] + rs @ tt
+        # through the wrist pose: R0 (dT_w + dR_w t)
+        d_wrist = d_translation + sum(d_rotation[:, j] * tool_in_wrist[j] for j in range(3))
+        out = to_params(np.tensordot(r0, d_wrist, axes=1))
+        wrist_point = translation + rotation @ tool_in_wrist  # (N, 3)
+        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alpha0", "beta0", "gamma0")))
+        for name, dr in zip(("alpha0", "beta0", "gamma0"), (da, db, dg)):
+            out[_IDX[name]] = dr @ wrist_point.T
+        for k, name in enumerate(("x0", "y0", "z0")):
+            out[_IDX[name], k] = 1.0
+        r0_rw = r0 @ rotation  # (N, 3, 3)
+        for k, name in enumerate(("xS", "yS", "zS")):
+            out[_IDX[name]] = r0_rw[:, :, k].T
+        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alphaS", "betaS", "gammaS")))
+        for name, dr in zip(("alphaS", "betaS", "gammaS"), (da, db, dg)):
+            out[_IDX[name]] = (r0_rw @ (dr @ tt)).T
+        r0_rw_rs = r0_rw @ rs
+        for k, name in enumerate(("xT", "yT", "zT")):
+            out[_IDX[name]] = r0_rw_rs[:, :, k].T
+        return out
+
+    @staticmethod
+    def _wrench_jacobian(
+        p: Array, rotation: Array, d_rotation: Array, frames: dict[str, Array], to_params: Callable[[Array], Array]
+    ) -> Array:
+        """∂wrench/∂p (49, 6, N) from the wrist-rotation derivatives (3, 3, k, N)."""
+        r0, rs = frames["R0"], frames["RS"]
+        gravity_base = r0.T @ frames["gravity_world"]
+        f_wrist = np.einsum("nij,i->nj", rotation, gravity_base)  # (N, 3)
+        arm = frames["pG"] - frames["TS"]
+        wrench_map = np.vstack([rs.T, rs.T @ skew(arm)])  # f_s = R_Sᵀ f_w, τ_s = R_Sᵀ [p_G − p_S]× f_w
+        # through the wrist rotation: f_w = R_wᵀ h, df_w = dR_wᵀ h
+        d_f_inner = sum(d_rotation[i] * gravity_base[i] for i in range(3))  # (3, k, N)
+        out = to_params(np.tensordot(wrench_map, d_f_inner, axes=1))
+        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alpha0", "beta0", "gamma0")))
+        for name, dr in zip(("alpha0", "beta0", "gamma0"), (da, db, dg)):
+            df = np.einsum("nij,i->jn", rotation, dr.T @ frames["gravity_world"])
+            out[_IDX[name]] = wrench_map @ df
+        df = np.einsum("nij,i->jn", rotation, r0.T @ np.array([0.0, 0.0, -GRAVITY]))
+        out[_IDX["m"]] = wrench_map @ df
+        # lever arm p_G − p_S: ∂(a × f)/∂a = −[f]×
+        lever = -(rs.T @ skew(f_wrist))  # (N, 3, 3)
+        for k, name in enumerate(("xG", "yG", "zG")):
+            out[_IDX[name], 3:] = lever[:, :, k].T
+        for k, name in enumerate(("xS", "yS", "zS")):
+            out[_IDX[name], 3:] = -lever[:, :, k].T
+        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alphaS", "betaS", "gammaS")))
+        torque_wrist = np.cross(arm, f_wrist)
+        for name, dr in zip(("alphaS", "betaS", "gammaS"), (da, db, dg)):
+            out[_IDX[name], :3] = dr.T @ f_wrist.T
+            out[_IDX[name], 3:] = dr.T @ torque_wrist.T
+        return out
+
+
+def _stack33(rows: list[list[ad.Scalar]]) -> Array:
+    """Nested 3×3 lists of (N,) values (or duals) into an (N, 3, 3) array of values."""
+    n = max(np.size(ad.value(x)) for row in rows for x in row)
+    return np.stack([np.stack([np.broadcast_to(ad.value(x), (n,)) for x in row], axis=-1) for row in rows], axis=-2)
+
+
+@dataclass(frozen=True)
+class InverseResult:
+    """Batched closed-form inverse kinematics.
+
+    Attributes
+    ----------
+    q : ndarray, shape (N, 6)
+        Joints ``q1`` (m), ``q2 … q6`` (rad); NaN rows where unreachable.
+    reachable : ndarray of bool, shape (N,)
+        True where both five-bars reach their ``E_i`` on the working mode and
+        the bar ``G_1G_2`` points along ``+x0``.
+    valid : ndarray of bool, shape (N,)
+        ``reachable`` and within the workspace limits.
+    """
+
+    q: Array
+    reachable: NDArray[np.bool_]
+    valid: NDArray[np.bool_]
+
+
+def _circle_intersection(
+    c1_x: float | Array, c1_y: float | Array, r1: float, c2_x: Array, c2_y: Array, r2: float, side: float
+) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Intersection of circles (c1, r1) and (c2, r2) on one side of c1→c2.
+
+    ``side = +1`` picks the point to the left of c1→c2, ``-1`` to the right.
+    Returns the point (x, y) and a mask of where the circles intersect.
+    """
+    dx, dy = c2_x - c1_x, c2_y - c1_y
+    dist2 = dx * dx + dy * dy
+    dist = np.sqrt(dist2)
+    along = (dist2 + r1 * r1 - r2 * r2) / (2.0 * dist)
+    h2 = r1 * r1 - along * along
+    ok = (h2 > 0.0) & (dist > 0.0)
+    with np.errstate(invalid="ignore"):
+        height = np.sqrt(h2)
+    ux, uy = dx / dist, dy / dist
+    return c1_x + along * ux - side * height * uy, c1_y + along * uy + side * height * ux, ok
+
+
+def medrue_inverse(robot: MedRUE, position: Array, rotation: Array, p: Array | None = None) -> InverseResult:
+    """Closed-form inverse kinematics of the MedRUE: tool pose -> joints.
+
+    pose -> wrist pose (Eq. 1 inverted) -> ``G_1``, ``G_2`` (Eqs. 12, 15) ->
+    ``E_1``, ``E_2`` -> two planar five-bar problems (circle intersections on the
+    "elbows out" working mode: ``B_i`` to the right of ``A_i→E_i``, ``D_i`` to the
+    left of ``C_i→E_i`` in F_i) -> ``q6`` from ``γ``.
+
+    Parameters
+    ----------
+    robot : MedRUE
+    position : ndarray, shape (N, 3)
+        Tool-centre position in the world frame, m.
+    rotation : ndarray, shape (N, 3, 3)
+        Tool orientation in the world frame, ``R_tool^world``.
+    p : ndarray, shape (49,), optional
+        Parameters, SI; nominal if omitted.
+
+    Returns
+    -------
+    InverseResult
+    """
+    position = np.asarray(position, dtype=float)
+    rotation = np.asarray(rotation, dtype=float)
+    if position.ndim == 1:
+        position, rotation = position[None], rotation[None]
+    if position.ndim != 2 or position.shape[1] != 3:
+        raise ValueError(f"position must have shape (N, 3), got {position.shape}")
+    if rotation.shape != (position.shape[0], 3, 3):
+        raise ValueError(f"rotation must have shape ({position.shape[0]}, 3, 3), got {rotation.shape}")
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(rotation))):
+        raise ValueError("position and rotation must be finite")
+    p = robot.check_params(p)
+    g = {name: p[_IDX[name]] for name in MEDRUE_PARAMETERS.names}
+    frames = _frames(p)
+    # wrist pose in F_base: A_wrist^0 = (A_base^world)⁻¹ A_tool^world (A_sensor^wrist A_tool^sensor)⁻¹
+    r0 = frames["R0"]
+    r_sensor_tool = frames["RS"] @ frames["RT"]
+    r_wrist = np.einsum("ji,njk,lk->nil", r0, rotation, r_sensor_tool)
+    tool_in_wrist = frames["TS"] + frames["RS"] @ frames["TT"]
+    t_wrist = (position - frames["T0"]) @ r0 - r_wrist @ tool_in_wrist
+    u = r_wrist[:, :, 0]
+    _, _, gamma = euler_xyz_angles(r_wrist)
+    bar_x = g["d41"] + g["d42"] - g["d31"] - g["d32"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g1 = t_wrist - (g["d41"] + g["d5"]) * u
+        g2 = g1 + (bar_x / u[:, 0])[:, None] * u
+    reachable = u[:, 0] > 0.0
+    q = np.full((position.shape[0], 6), np.nan)
+    q[:, 0] = g1[:, 0] - g["dq1"] + g["d41"] - g["d31"]
+    q_de1 = None
+    for i, target in ((1, g1), (2, g2)):
+        a_y, a_z, c_y, c_z = (g[f"A{i}y"], g[f"A{i}z"], g[f"C{i}y"], g[f"C{i}z"])
+        l1, l2, l3, l4 = (g[f"L{i}{k}"] for k in range(1, 5))
+        span = math.hypot(c_y - a_y, c_z - a_z)
+        sin_t, cos_t = (c_y - a_y) / span, (c_z - a_z) / span
+        rel_y, rel_z = target[:, 1] - (a_y + c_y) / 2, target[:, 2] - (a_z + c_z) / 2
+        e_x = -sin_t * rel_y - cos_t * rel_z  # inverse of Eq. 10
+        e_y = cos_t * rel_y - sin_t * rel_z
+        with np.errstate(invalid="ignore", divide="ignore"):
+            b_x, b_y, ok_b = _circle_intersection(span / 2, 0.0, l1, e_x, e_y, l2, side=-1.0)
+            d_x, d_y, ok_d = _circle_intersection(-span / 2, 0.0, l3, e_x, e_y, l4, side=+1.0)
+        # Eq. 8 assembles E on the left of D→B: the pair (B, D) must agree
+        assembles = (b_x - d_x) * (e_y - d_y) - (b_y - d_y) * (e_x - d_x) > 0.0
+        reachable &= ok_b & ok_d & assembles
+        q[:, 2 * i - 1] = np.arctan2(b_y, b_x - span / 2) - g[f"dq{2 * i}"]
+        q[:, 2 * i] = np.arctan2(d_y, d_x + span / 2) - g[f"dq{2 * i + 1}"]
+        if i == 1:
+            de_x, de_y = e_x - d_x, e_y - d_y
+            q_de1 = np.arctan2(-cos_t * de_x - sin_t * de_y, -sin_t * de_x + cos_t * de_y)
+    q[:, 5] = _wrap(gamma - q_de1 - g["dq6"])
+    q[:, 1:5] = _wrap(q[:, 1:5])
+    q[~reachable] = np.nan
+    valid = reachable.copy()
+    if np.any(reachable):
+        valid[reachable] = robot.forward(q[reachable], p).valid
+    return InverseResult(q, reachable, valid)
+
+
+def _wrap(angle: Array) -> Array:
+    """Angles wrapped to (−π, π]."""
+    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)

@@ -1,0 +1,207 @@
+"""Configuration pools: the whole workspace Ω and the target workspace Ω_t.
+
+Paper §4 step 2, §4.3 and Figure 6: Ω holds 40,000 configurations uniformly
+distributed in Cartesian position over the whole workspace on three layers, with
+several orientations per position; Ω_t holds 336 configurations uniformly
+distributed in the box where the patient's leg lies, none of them in Ω.
+
+Sampling (a wrenchcal decision, the paper gives none):
+
+* Ω: on each layer ``z``, positions are drawn uniformly in the rectangle
+  ``x × y``; for each position, ``orientations_per_position`` tool orientations
+  are drawn uniformly in the Euler-angle box ``α × β × γ`` and kept when the
+  inverse kinematics gives a valid configuration (rejection sampling, at most
+  ``max_tries_per_orientation`` tries each). A position where an orientation
+  cannot be found is dropped whole and counted, so every kept position carries
+  the same number of orientations and positions stay uniform over the part of
+  the layer the robot reaches.
+* Ω_t: a regular grid of positions in the target box, one orientation each,
+  drawn from the target's orientation box by rejection; a grid point that
+  cannot be reached is an error in the workspace data.
+
+All limits and counts are data (the robot's TOML file). The same generator seed
+gives the same pools.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wrenchcal.rotations import euler_xyz
+
+Array = NDArray[np.float64]
+Progress = Callable[[int, int], None]
+
+_MM = 1e-3
+_DEG = math.pi / 180.0
+
+
+class InverseKinematics(Protocol):
+    """What pool sampling needs of a robot: a batched, validity-checked IK."""
+
+    def inverse(self, position: Array, rotation: Array, p: Array | None = None): ...  # noqa: E704
+
+
+@dataclass(frozen=True)
+class ConfigurationPool:
+    """A set of configurations with the tool poses they were sampled at.
+
+    Attributes
+    ----------
+    name : str
+        ``"whole"`` (Ω) or ``"target"`` (Ω_t).
+    q : ndarray, shape (N, n_joints)
+        Joints, SI (m, rad), at nominal parameters.
+    position : ndarray, shape (N, 3)
+        Tool-centre position in the world frame at nominal parameters, m.
+    orientation : ndarray, shape (N, 3)
+        Tool orientation ``(α, β, γ)`` in the world frame, rad.
+    layer : ndarray of int, shape (N,)
+        Layer index (Ω) or grid z index (Ω_t).
+    dropped_positions : int
+        Positions drawn but dropped because no valid orientation was found.
+    """
+
+    name: str
+    q: Array
+    position: Array
+    orientation: Array
+    layer: NDArray[np.int_]
+    dropped_positions: int
+
+    def __len__(self) -> int:
+        return self.q.shape[0]
+
+
+def _range(section: dict, key: str, factor: float) -> tuple[float, float]:
+    low, high = section[key]
+    if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+        raise ValueError(f"workspace: {key} must be [min, max] with min <= max, got {section[key]}")
+    return low * factor, high * factor
+
+
+def _draw_orientations(section: dict, rng: np.random.Generator, count: int) -> Array:
+    ranges = [_range(section, key, _DEG) for key in ("alpha_deg", "beta_deg", "gamma_deg")]
+    return np.column_stack([rng.uniform(low, high, count) for low, high in ranges])
+
+
+def _orientations_for(
+    robot: InverseKinematics, section: dict, position: Array, per_position: int, rng: np.random.Generator
+) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """For each position (M, 3), ``per_position`` valid orientations by rejection.
+
+    Returns joints (M, per_position, n), orientations (M, per_position, 3) and a
+    mask (M,) of the positions that got all of them.
+    """
+    tries = int(section["max_tries_per_orientation"])
+    m = position.shape[0]
+    found_q: Array | None = None
+    found_angles = np.full((m, per_position, 3), np.nan)
+    filled = np.zeros((m, per_position), dtype=bool)
+    for _ in range(tries):
+        todo_pos, todo_slot = np.nonzero(~filled)
+        if todo_pos.size == 0:
+            break
+        angles = _draw_orientations(section, rng, todo_pos.size)
+        result = robot.inverse(position[todo_pos], euler_xyz(angles[:, 0], angles[:, 1], angles[:, 2]))
+        if found_q is None:
+            found_q = np.full((m, per_position, result.q.shape[1]), np.nan)
+        ok = result.valid
+        found_q[todo_pos[ok], todo_slot[ok]] = result.q[ok]
+        found_angles[todo_pos[ok], todo_slot[ok]] = angles[ok]
+        filled[todo_pos[ok], todo_slot[ok]] = True
+    assert found_q is not None  # tries >= 1 is checked by the callers
+    return found_q, found_angles, np.all(filled, axis=1)
+
+
+def whole_workspace_pool(
+    robot: InverseKinematics, config: dict, rng: np.random.Generator, progress: Progress | None = None
+) -> ConfigurationPool:
+    """Sample Ω from the ``[pools.whole]`` section of a robot's workspace data.
+
+    Parameters
+    ----------
+    robot : object with ``inverse(position, rotation)``
+    config : dict
+        The ``[pools.whole]`` table (file units).
+    rng : numpy.random.Generator
+    progress : callable(done, total), optional
+
+    Returns
+    -------
+    ConfigurationPool
+        Exactly ``configurations`` entries, layers in turn.
+    """
+    total = int(config["configurations"])
+    per_position = int(config["orientations_per_position"])
+    layers = [z * _MM for z in config["layers_z_mm"]]
+    if total < 1 or per_position < 1 or not layers or int(config["max_tries_per_orientation"]) < 1:
+        raise ValueError("workspace: configurations, orientations_per_position, layers_z_mm and max_tries_per_orientation must be positive")
+    x_range, y_range = _range(config, "x_mm", _MM), _range(config, "y_mm", _MM)
+    positions_needed = math.ceil(total / per_position)
+    per_layer = [positions_needed // len(layers) + (1 if k < positions_needed % len(layers) else 0) for k in range(len(layers))]
+    q_parts, pos_parts, ang_parts, layer_parts = [], [], [], []
+    dropped = 0
+    done = 0
+    for k, (z, wanted) in enumerate(zip(layers, per_layer)):
+        kept = 0
+        for _attempt in range(100):
+            if kept >= wanted:
+                break
+            batch = wanted - kept
+            pos = np.column_stack([rng.uniform(*x_range, batch), rng.uniform(*y_range, batch), np.full(batch, z)])
+            q, angles, ok = _orientations_for(robot, config, pos, per_position, rng)
+            dropped += int(np.count_nonzero(~ok))
+            q_parts.append(q[ok].reshape(-1, q.shape[2]))
+            ang_parts.append(angles[ok].reshape(-1, 3))
+            pos_parts.append(np.repeat(pos[ok], per_position, axis=0))
+            layer_parts.append(np.full(int(np.count_nonzero(ok)) * per_position, k))
+            kept += int(np.count_nonzero(ok))
+            done += int(np.count_nonzero(ok)) * per_position
+            if progress is not None:
+                progress(min(done, total), total)
+        if kept < wanted:
+            raise ValueError(f"workspace: layer z = {z / _MM:g} mm is almost unreachable; move it or widen the limits")
+    return ConfigurationPool(
+        name="whole",
+        q=np.concatenate(q_parts)[:total],
+        position=np.concatenate(pos_parts)[:total],
+        orientation=np.concatenate(ang_parts)[:total],
+        layer=np.concatenate(layer_parts)[:total],
+        dropped_positions=dropped,
+    )
+
+
+def target_workspace_pool(robot: InverseKinematics, config: dict, rng: np.random.Generator) -> ConfigurationPool:
+    """Sample Ω_t from the ``[pools.target]`` section: a grid, one orientation per point.
+
+    Raises
+    ------
+    ValueError
+        If a grid point has no valid orientation in the target's orientation box.
+    """
+    counts = [int(c) for c in config["grid"]]
+    if len(counts) != 3 or min(counts) < 1 or int(config["max_tries_per_orientation"]) < 1:
+        raise ValueError("workspace: target grid must be three positive counts and max_tries_per_orientation positive")
+    axes = [np.linspace(*_range(config, key, _MM), c) for key, c in zip(("x_mm", "y_mm", "z_mm"), counts)]
+    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
+    pos = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    q, angles, ok = _orientations_for(robot, config, pos, 1, rng)
+    if not np.all(ok):
+        bad = pos[~ok][0] / _MM
+        raise ValueError(f"workspace: target point ({bad[0]:g}, {bad[1]:g}, {bad[2]:g}) mm is unreachable in the target orientations")
+    layer = np.broadcast_to(np.arange(counts[2]), (counts[0], counts[1], counts[2])).ravel()
+    return ConfigurationPool("target", q[:, 0], pos, angles[:, 0], layer.copy(), 0)
+
+
+def disjoint(pool: ConfigurationPool, other: ConfigurationPool, atol: float = 1e-9) -> bool:
+    """True when no configuration of ``pool`` equals one of ``other`` (joints within ``atol``)."""
+    a = np.round(pool.q / atol).astype(np.int64)
+    b = np.round(other.q / atol).astype(np.int64)
+    seen = {row.tobytes() for row in a}
+    return not any(row.tobytes() in seen for row in b)
