@@ -29,6 +29,7 @@ The Jacobians are exact: the five-bars and the wrist run on forward-mode duals
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -187,6 +188,13 @@ class _FiveBar:
     transmission: Array  # angle at E_i, rad
     knee_b: Array  # angle at B_i, rad
     knee_d: Array  # angle at D_i, rad
+    local_points: dict[str, tuple[Array, Array]]  # A, B, C, D, E in F_i (x, y), m
+    plane: tuple[Array, Array, Array, Array]  # sin θ_i, cos θ_i, mid y, mid z (Eq. 10)
+
+
+def _plane_to_base(x: ad.Scalar, y: ad.Scalar, sin_t: ad.Scalar, cos_t: ad.Scalar) -> tuple[ad.Scalar, ad.Scalar]:
+    """Rotation part of Eq. 10: local (x, y) of F_i -> (y, z) of F_base."""
+    return -sin_t * x + cos_t * y, -cos_t * x - sin_t * y
 
 
 def _five_bar(geometry: list[ad.Scalar], q_a: Array, q_b: Array) -> _FiveBar:
@@ -219,14 +227,18 @@ def _five_bar(geometry: list[ad.Scalar], q_a: Array, q_b: Array) -> _FiveBar:
     de_x = s_x - v_y * height  # Rz(π/2) (v_x, v_y) = (−v_y, v_x)
     de_y = s_y + v_x * height
     e_x, e_y = d_x + de_x, d_y + de_y  # Eq. 6, local frame
-    # Eq. 10: local (x, y) -> base (y, z)
-    base_y = -sin_t * e_x + cos_t * e_y + (a_y + c_y) * 0.5
-    base_z = -cos_t * e_x - sin_t * e_y + (a_z + c_z) * 0.5
-    dir_y = -sin_t * de_x + cos_t * de_y
-    dir_z = -cos_t * de_x - sin_t * de_y
+    mid_y, mid_z = (a_y + c_y) * 0.5, (a_z + c_z) * 0.5
+    rot_y, rot_z = _plane_to_base(e_x, e_y, sin_t, cos_t)
+    dir_y, dir_z = _plane_to_base(de_x, de_y, sin_t, cos_t)
     q_de = ad.atan2(dir_z, dir_y)
-    ev = [ad.value(x) for x in (b_x, b_y, d_x, d_y, e_x, e_y, half)]
-    return _FiveBar(base_y, base_z, q_de, closes, *_five_bar_angles(*ev))
+    v = {name: ad.value(x) for name, x in (("bx", b_x), ("by", b_y), ("dx", d_x), ("dy", d_y), ("ex", e_x), ("ey", e_y), ("half", half))}
+    zero = 0.0 * v["half"]
+    local = {
+        "A": (v["half"], zero), "C": (-v["half"], zero),
+        "B": (v["bx"], v["by"]), "D": (v["dx"], v["dy"]), "E": (v["ex"], v["ey"]),
+    }
+    plane = tuple(ad.value(x) for x in (sin_t, cos_t, mid_y, mid_z))
+    return _FiveBar(rot_y + mid_y, rot_z + mid_z, q_de, closes, *_five_bar_angles(*v.values()), local, plane)  # type: ignore[arg-type]
 
 
 def _angle_between(ux: Array, uy: Array, vx: Array, vy: Array) -> Array:
@@ -323,6 +335,43 @@ class MedRUE(Robot):
         self.config = load_medrue_config()
         self.limits = limits if limits is not None else _limits_from_config(self.config)
 
+    def points(self, q: Array, p: Array | None = None) -> dict[str, Array]:
+        """The mechanism's points in F_base, for checks and plots.
+
+        Returns
+        -------
+        dict of str to ndarray, shape (N, 3)
+            ``A1 B1 C1 D1 E1 G1 A2 … G2`` (m) and ``wrist_x`` — the wrist x axis
+            ``R_wrist^0 e1`` (unit vectors).
+        """
+        q = self.check_joints(q)
+        p = self.check_params(p)
+        fb1, fb2, wrist = self._chain(q, [p[c] for c in _FIVE_BAR_COLS[1]], [p[c] for c in _FIVE_BAR_COLS[2]], [p[c] for c in _WRIST_COLS])
+        out: dict[str, Array] = {}
+        for i, fb in ((1, fb1), (2, fb2)):
+            plane_x = q[:, 0] + p[_IDX["dq1"]] + (-1) ** i * p[_IDX[f"d4{i}"]]
+            sin_t, cos_t, mid_y, mid_z = fb.plane
+            for name, (x, y) in fb.local_points.items():
+                base_y, base_z = _plane_to_base(x, y, sin_t, cos_t)
+                out[f"{name}{i}"] = np.column_stack(np.broadcast_arrays(plane_x, base_y + mid_y, base_z + mid_z))
+        out["G1"] = out["E1"] + np.array([p[_IDX["d31"]], 0.0, 0.0])
+        out["G2"] = out["E2"] - np.array([p[_IDX["d32"]], 0.0, 0.0])
+        out["wrist_x"] = _stack33(wrist.rotation)[:, :, 0]
+        return out
+
+    def wrist_rotation(self, q: Array, p: Array | None = None) -> Array:
+        """``R_base^world R_wrist^base`` (N, 3, 3): the wrist orientation in the world frame."""
+        q = self.check_joints(q)
+        p = self.check_params(p)
+        _, _, wrist = self._chain(q, [p[c] for c in _FIVE_BAR_COLS[1]], [p[c] for c in _FIVE_BAR_COLS[2]], [p[c] for c in _WRIST_COLS])
+        return _frames(p)["R0"] @ _stack33(wrist.rotation)
+
+    def tool_rotation(self, q: Array, p: Array | None = None) -> Array:
+        """Tool orientation in the world frame ``R_tool^world`` (N, 3, 3) (Eq. 1)."""
+        p = self.check_params(p)
+        frames = _frames(p)
+        return self.wrist_rotation(q, p) @ frames["RS"] @ frames["RT"]
+
     def inverse(self, position: Array, rotation: Array, p: Array | None = None) -> "InverseResult":
         """Closed-form inverse kinematics; see :func:`medrue_inverse`."""
         return medrue_inverse(self, position, rotation, p)
@@ -408,8 +457,8 @@ class MedRUE(Robot):
         # The wrist sees the five-bars only through E1, E2 and q_DE1: reseed on
         # those five values and the seven direct parameters, then chain.
         width = 12
-        inner1 = _FiveBar(Dual.seed(fb1.e_y.v, 0, width), Dual.seed(fb1.e_z.v, 1, width), Dual.seed(fb1.q_de.v, 4, width), fb1.closes, fb1.transmission, fb1.knee_b, fb1.knee_d)
-        inner2 = _FiveBar(Dual.seed(fb2.e_y.v, 2, width), Dual.seed(fb2.e_z.v, 3, width), fb2.q_de, fb2.closes, fb2.transmission, fb2.knee_b, fb2.knee_d)
+        inner1 = dataclasses.replace(fb1, e_y=Dual.seed(fb1.e_y.v, 0, width), e_z=Dual.seed(fb1.e_z.v, 1, width), q_de=Dual.seed(fb1.q_de.v, 4, width))
+        inner2 = dataclasses.replace(fb2, e_y=Dual.seed(fb2.e_y.v, 2, width), e_z=Dual.seed(fb2.e_z.v, 3, width))
         direct = [Dual.seed(p[c], 5 + k, width) for k, c in enumerate(_WRIST_COLS)]
         with np.errstate(invalid="ignore", divide="ignore"):
             wrist = _wrist(inner1, inner2, direct, q[:, 0], q[:, 5])
