@@ -76,7 +76,8 @@ Jacobian, ``x_scale='jac'`` (its equivalent of the Eq. 27 column scaling) and a
 configurable ``method`` ('trf' or 'lm'), ``loss`` and ``f_scale``. Where the
 model is invalid the residual vector is filled with the large finite value
 ``invalid_residual_factor · (1 + max_i |w_i r_i(p_start)|)`` (and the Jacobian
-with zeros), so the solver sees a cost far above the start and retreats.
+with zeros), so the solver sees a cost far above the start and retreats (with
+the bounded 'arctan' loss that penalty saturates and is weak).
 
 Covariance at the solution
 --------------------------
@@ -171,7 +172,7 @@ class TerminationSettings:
         Threshold on the relative change of the cost, ``|ΔC| / C``.
     """
 
-    max_iterations: int = 50
+    max_iterations: int = 100
     step_tolerance: float = 1e-10
     residual_tolerance: float = 1e-12
 
@@ -345,8 +346,8 @@ class IdentificationResult:
     cost : float
         Final weighted cost ``C = Σ (w r)²`` (NaN on an invalid start).
     cost_history : ndarray, shape (iterations + 1,)
-        Cost at the start and after every accepted update. scipy: start and
-        final cost only.
+        Cost at the start and after every accepted update; empty on an
+        invalid start. scipy: start and final cost only.
     step_rmse_history : ndarray, shape (iterations,)
         RMSE of the scaled step taken at every accepted update. scipy: empty
         (scipy does not expose its iterates).
@@ -507,7 +508,9 @@ def _check_free(free: ArrayLike, n_params: int) -> NDArray[np.intp]:
             )
         return np.flatnonzero(array)
     if not np.issubdtype(array.dtype, np.integer):
-        raise ValueError(f"free must hold int indices or be a boolean mask, got dtype {array.dtype}")
+        raise ValueError(
+            f"free must hold int indices or be a boolean mask, got dtype {array.dtype}"
+        )
     if array.ndim != 1:
         raise ValueError(f"free as indices must have shape (k,), got {array.shape}")
     out_of_range = array[(array < 0) | (array >= n_params)]
@@ -720,7 +723,7 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
     costs = [current.cost]
     steps: list[float] = []
     status = IdentifyStatus.MAX_ITERATIONS
-    message = f"reached max_iterations={term.max_iterations} without meeting a tolerance"
+    message = ""
     for iteration in range(1, term.max_iterations + 1):
         lin = _Linearisation.of(current, problem.free, settings.singular_rtol)
         if lin.singular_message:
@@ -789,6 +792,11 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
                 f"residual_tolerance {term.residual_tolerance:g} after {iteration} iterations"
             )
             break
+    if status == IdentifyStatus.MAX_ITERATIONS:
+        message = (
+            f"reached max_iterations={term.max_iterations} without meeting a tolerance "
+            f"(last scaled step RMSE {steps[-1]:.3g}, step_tolerance {term.step_tolerance:g})"
+        )
     return _finish(
         problem, p, current, costs, steps, status, message,
         iterations=len(steps),
