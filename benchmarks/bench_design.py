@@ -1,0 +1,243 @@
+"""Benchmark of DETMAX configuration selection (wrenchcal.design).
+
+Prints the machine's core count, the time of O1 DETMAX and of each of O2-O5,
+the final log det against two greedy-plus-exchange baselines, the time of one
+iteration of a naive SVD-per-candidate DETMAX measured on the same pool (with
+the speed ratio), and the time and peak memory of O1 DETMAX as the pool grows.
+
+    python benchmarks/bench_design.py [--n-pool 40000] [--n 100] [--m 29]
+                                      [--seed 0] [--scale-to 1000000] [--quick]
+
+The candidate blocks are synthetic (:func:`make_blocks`, the single place to
+swap in a real robot pool).  Wall-clock times depend on what else runs on the
+machine: the load average is printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import time
+import tracemalloc
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from wrenchcal.design import DetmaxSettings, SelectionResult, select_configurations
+from wrenchcal.observability import INDEX_NAMES, indices_of_jacobian
+
+WRENCH_ROWS = 6
+GRAVITY = 9.81  # m/s^2
+TOOL_MASS = 0.365  # kg (DESIGN.md decision 1)
+LEVER = np.array([0.01, 0.02, 0.08])  # m, p_G - p_S of the synthetic tool
+GENERATION_CHUNK = 100_000  # candidates generated at a time (bounds memory)
+
+
+@dataclass(frozen=True)
+class Timed:
+    """A result with its wall-clock time (s)."""
+
+    result: SelectionResult
+    seconds: float
+
+
+def make_blocks(n_pool: int, m: int, rng: np.random.Generator, n_angles: int = 5, n_features: int = 16) -> np.ndarray:
+    """Synthetic column-scaled wrench Jacobian blocks, shape ``(n_pool, 6, m)``.
+
+    Each candidate is ``n_angles`` random joint angles ``q``.  The tool weight in
+    the sensor frame is ``f = R(q)^T [0, 0, -m_tool g]`` (``R`` from the first three
+    angles), and parameter ``j`` acts like a small rotation ``omega_j(q)`` of the
+    gravity direction plus a lever change ``delta_j(q)``, both smooth random maps
+    of ``q`` (random Fourier features), so that
+
+        dF_j = f x omega_j(q),   dT_j = d x dF_j + delta_j(q) x f
+
+    with the fixed lever ``d = p_G - p_S``.  The torque rows are thus correlated
+    with the force rows, and neighbouring configurations have similar blocks, as
+    in a real pool.  Columns are scaled to unit RMS block norm over the pool
+    (paper Eq. 27's ``D_j / sqrt(N)``, as ``wrenchcal.jacobian.scaled_blocks``).
+
+    To benchmark a real robot, replace the body by the pool's scaled blocks of
+    the identifiable parameters (``wrenchcal.study.analyse_pool``).
+    """
+    freq = rng.integers(-1, 2, size=(n_features, n_angles))
+    phase = rng.uniform(0.0, 2.0 * np.pi, size=n_features)
+    decay = 1.0 / np.sqrt(1.0 + np.abs(freq).sum(axis=1))[:, None]
+    omega_map = rng.standard_normal((n_features, 3 * m)) * decay
+    delta_map = 0.05 * rng.standard_normal((n_features, 3 * m)) * decay
+    blocks = np.empty((n_pool, WRENCH_ROWS, m))
+    for start in range(0, n_pool, GENERATION_CHUNK):
+        count = min(GENERATION_CHUNK, n_pool - start)
+        q = rng.uniform(-np.pi / 2, np.pi / 2, size=(count, n_angles))
+        features = np.cos(q @ freq.T + phase)
+        f = TOOL_MASS * GRAVITY * _gravity_direction(q[:, :3])
+        omega = (features @ omega_map).reshape(count, m, 3)
+        delta = (features @ delta_map).reshape(count, m, 3)
+        d_force = np.cross(f[:, None, :], omega)
+        d_torque = np.cross(LEVER, d_force) + np.cross(delta, f[:, None, :])
+        blocks[start : start + count] = np.concatenate([d_force, d_torque], axis=2).transpose(0, 2, 1)
+    blocks /= np.sqrt(np.einsum("nij,nij->j", blocks, blocks) / n_pool)
+    return blocks
+
+
+def _gravity_direction(angles: np.ndarray) -> np.ndarray:
+    """``(Rz(a) Ry(b) Rx(c))^T [0, 0, -1]`` for rows ``(a, b, c)``, shape ``(N, 3)``."""
+    b, c = angles[:, 1], angles[:, 2]
+    return -np.column_stack([-np.sin(b), np.cos(b) * np.sin(c), np.cos(b) * np.cos(c)])
+
+
+def logdet(blocks: np.ndarray, rows: np.ndarray) -> float:
+    stacked = blocks[rows].reshape(-1, blocks.shape[2])
+    return float(np.linalg.slogdet(stacked.T @ stacked)[1])
+
+
+def timed(call: Callable[[], SelectionResult]) -> Timed:
+    start = time.perf_counter()
+    result = call()
+    return Timed(result, time.perf_counter() - start)
+
+
+def fedorov_exchange(blocks: np.ndarray, start: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, int]:
+    """Greedy start + modified Fedorov point exchange, written plainly (independent of design.py).
+
+    For each design point in turn, it is swapped with the candidate that most
+    increases log det M, if any does (by more than ``tol``); passes repeat until
+    one makes no swap.  Returns the design and the number of passes.
+    """
+    design = list(start)
+    size, _, params = blocks.shape
+    passes, improved = 0, True
+    while improved:
+        improved, passes = False, passes + 1
+        for pos in range(len(design)):
+            rest = design[:pos] + design[pos + 1 :]
+            stacked = blocks[rest].reshape(-1, params)
+            chol = np.linalg.cholesky(stacked.T @ stacked)
+            white = np.linalg.solve(chol, blocks.reshape(-1, params).T).T.reshape(size, WRENCH_ROWS, params)
+            forms = white @ white.transpose(0, 2, 1) + np.eye(WRENCH_ROWS)
+            gains = np.linalg.slogdet(forms)[1]
+            gains[rest] = -np.inf
+            best = int(np.argmax(gains))
+            if best != design[pos] and gains[best] > gains[design[pos]] + tol:
+                design[pos], improved = best, True
+    return np.sort(np.array(design)), passes
+
+
+def naive_iteration_seconds(blocks: np.ndarray, design: np.ndarray, sample: int) -> float:
+    """One k = 1 DETMAX iteration with an SVD of the stacked Jacobian per trial design.
+
+    The add step needs ``N - n`` SVDs of ``(n + 1) r x m`` matrices, the remove
+    step ``n + 1``; ``sample`` of them are timed and the rest extrapolated.
+    """
+    size, _, params = blocks.shape
+    outside = np.setdiff1d(np.arange(size), design)[:sample]
+    stacked = blocks[design].reshape(-1, params)
+    start = time.perf_counter()
+    values = [indices_of_jacobian(np.vstack([stacked, blocks[i]]), design.shape[0] + 1).O1 for i in outside]
+    per_svd = (time.perf_counter() - start) / outside.shape[0]
+    best = outside[int(np.argmax(values))]
+    larger = np.append(design, best)
+    start = time.perf_counter()
+    for pos in range(larger.shape[0]):
+        indices_of_jacobian(blocks[np.delete(larger, pos)].reshape(-1, params), design.shape[0])
+    remove = time.perf_counter() - start
+    return per_svd * (size - design.shape[0]) + remove
+
+
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.2f} (1 min), {five:.2f} (5 min)"
+
+
+def section(title: str) -> None:
+    print(f"\n== {title}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-pool", type=int, default=40_000, help="candidates N (default 40000)")
+    parser.add_argument("--n", type=int, default=100, help="configurations to choose (default 100)")
+    parser.add_argument("--m", type=int, default=29, help="identifiable parameters (default 29)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic pool (default 0)")
+    parser.add_argument("--scale-to", type=int, default=1_000_000, help="largest pool of the scaling run")
+    parser.add_argument("--quick", action="store_true", help="small pools, for a smoke test")
+    args = parser.parse_args()
+    n_pool, scale_to, naive_sample = args.n_pool, args.scale_to, 300
+    if args.quick:
+        n_pool, scale_to, naive_sample = min(n_pool, 4_000), min(scale_to, 20_000), 50
+
+    print("wrenchcal DETMAX benchmark")
+    print(f"cores: os.cpu_count() = {os.cpu_count()}, usable = {len(os.sched_getaffinity(0))}; numpy {np.__version__}")
+    print(f"pool N = {n_pool}, n = {args.n}, m = {args.m}, r = {WRENCH_ROWS}, seed = {args.seed}; {load()}")
+    blocks = make_blocks(n_pool, args.m, np.random.default_rng(args.seed))
+
+    section("O1 (D-optimal): DETMAX and baselines")
+    start_only = timed(lambda: select_configurations(blocks, args.n, "O1", settings=DetmaxSettings(max_iterations=0)))
+    exchange = timed(lambda: select_configurations(blocks, args.n, "O1", settings=DetmaxSettings(max_excursion=1)))
+    detmax = timed(lambda: select_configurations(blocks, args.n, "O1"))
+    fedorov_start = time.perf_counter()
+    fedorov, passes = fedorov_exchange(blocks, start_only.result.indices)
+    fedorov_seconds = time.perf_counter() - fedorov_start
+    default = DetmaxSettings()
+    print(f"{'method':44s} {'time/s':>8s} {'log det M':>12s} {'O1':>10s}")
+    rows = [
+        ("greedy start only", start_only.seconds, start_only.result.indices),
+        ("greedy + exchange (DETMAX, max_excursion=1)", exchange.seconds, exchange.result.indices),
+        ("greedy + Fedorov exchange (plain numpy)", fedorov_seconds, fedorov),
+        (f"DETMAX (max_excursion={default.max_excursion}, default)", detmax.seconds, detmax.result.indices),
+    ]
+    for label, seconds, rows_chosen in rows:
+        o1 = indices_of_jacobian(blocks[rows_chosen].reshape(-1, args.m), args.n).O1
+        print(f"{label:44s} {seconds:8.2f} {logdet(blocks, rows_chosen):12.4f} {o1:10.6f}")
+    print(
+        f"DETMAX: {detmax.result.iterations} iterations ({int(detmax.result.accepted.sum())} accepted), "
+        f"stop: {detmax.result.stop_reason}; Fedorov: {passes} passes"
+    )
+    gap = logdet(blocks, detmax.result.indices) - max(logdet(blocks, exchange.result.indices), logdet(blocks, fedorov))
+    print(f"log det of DETMAX minus the better baseline: {gap:+.4f}")
+
+    section("naive SVD-per-candidate DETMAX, one iteration (k = 1: one add, one remove)")
+    naive = naive_iteration_seconds(blocks, start_only.result.indices, naive_sample)
+    per_iteration = (exchange.seconds - start_only.seconds) / max(exchange.result.iterations, 1)
+    print(f"naive: {naive:.2f} s per iteration ({naive_sample} SVDs timed, the rest of the {n_pool} extrapolated)")
+    print(f"wrenchcal (greedy+exchange run, start excluded): {per_iteration * 1e3:.1f} ms per iteration")
+    print(f"speed ratio: {naive / per_iteration:.0f}x")
+
+    section("O2-O5: DETMAX with eigenvalue-bound screening")
+    print(f"{'index':6s} {'time/s':>8s} {'start':>10s} {'final':>10s} {'iter':>5s} {'exact eval.':>12s}")
+    for index in INDEX_NAMES[1:]:
+        run = timed(lambda index=index: select_configurations(blocks, args.n, index))
+        res = run.result
+        print(
+            f"{index:6s} {run.seconds:8.2f} {res.start_value:10.5g} {res.value:10.5g} "
+            f"{res.iterations:5d} {res.exact_evaluations:12d}"
+        )
+    print(load())
+
+    section("O1 scaling with the pool size")
+    print(f"{'N':>9s} {'time/s':>8s} {'iter':>5s} {'blocks/MB':>10s} {'peak extra/MB':>14s} {'max RSS/MB':>11s}")
+    size = n_pool
+    sizes = []
+    while size < scale_to:
+        sizes.append(size)
+        size *= 5
+    sizes.append(scale_to)
+    for size in sizes:
+        pool = make_blocks(size, args.m, np.random.default_rng(args.seed))
+        tracemalloc.start()
+        run = timed(lambda pool=pool: select_configurations(pool, args.n, "O1"))
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(
+            f"{size:9d} {run.seconds:8.2f} {run.result.iterations:5d} {pool.nbytes / 2**20:10.0f} "
+            f"{peak / 2**20:14.0f} {rss:11.0f}"
+        )
+        del pool
+    print(load())
+
+
+if __name__ == "__main__":
+    main()

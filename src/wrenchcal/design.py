@@ -1,0 +1,890 @@
+r"""Choice of calibration configurations by DETMAX (paper §4.1, Mitchell 1974).
+
+Problem
+-------
+A pool of ``N`` candidate configurations is given by their column-scaled
+Jacobian blocks :math:`J_i` (``r x m``: ``r = 6`` wrench rows, ``m``
+identifiable parameters; paper Eqs. 24 and 27).  A design :math:`D` of ``n``
+distinct candidates has the stacked Jacobian of paper Eq. 23 and the
+information matrix
+
+.. math::  M(D) = \sum_{i \in D} J_i^T J_i \qquad (m \times m),
+
+whose eigenvalues are the squared singular values :math:`\sigma_k^2` of the
+stacked Jacobian.  :func:`select_configurations` maximises one observability
+index of :mod:`wrenchcal.observability` over designs of size ``n``:
+:math:`O_1 = \exp(\log\det M / 2m)/\sqrt{n}` (paper Eq. 25, D-optimality) or
+one of :math:`O_2 \dots O_5`, functions of the extreme or of all eigenvalues.
+
+Algorithm (DETMAX)
+------------------
+*Start*: greedy forward selection (default) or a random design.  The greedy
+start adds, one at a time, the candidate that most increases
+:math:`\log\det(R + M)`, with the tiny diagonal ridge
+:math:`R = \texttt{ridge}\cdot\mathrm{diag}(M_{\text{pool}})/N` so that the
+first, rank-deficient steps are defined (a diagonal ridge keeps the choice
+invariant to column scaling).  It is used for every index: the spectral
+indices are flat (zero) until the design has full rank, and from random
+starts DETMAX on O2-O4 often stalls in poor local optima.
+Because :math:`\log\det(I + J_i (R + M)^{-1} J_i^T)` can only decrease as the
+design grows, the gains of earlier steps are upper bounds of the current ones
+("lazy greedy"), the first bounds coming from Hadamard's inequality
+:math:`\log\det(I + J_i R^{-1} J_i^T) \le \sum_{\text{rows } j}
+\log(1 + J_{ij} R^{-1} J_{ij}^T)`; only the candidates whose bound beats the
+best exact gain are evaluated, and the choice is exactly that of the plain
+greedy rule.
+
+*Excursions*: from the current design of size ``n``, an excursion of length
+``k`` adds the ``k`` best candidates one at a time (each maximising the index
+of the enlarged design), then removes the ``k`` worst points one at a time
+(each removal maximising the index of the reduced design), or removes first
+and adds afterwards.  The resulting ``n``-design is accepted only when its
+index, recomputed from scratch, exceeds the current one by the relative
+margin ``min_improvement``; otherwise the design and all state are restored.
+Both directions are tried for ``k = 1``; after a failure of both, ``k`` grows
+by one, after a success it returns to 1, and the search stops when both
+directions fail at ``k = max_excursion`` (or after ``max_iterations``
+excursions).  A candidate already in the design is never added again, so the
+design always has ``n`` distinct configurations, and the final design is
+never worse than the start.
+
+O1: determinant lemma and Woodbury updates
+------------------------------------------
+For ``M`` positive definite and :math:`Q_i = J_i M^{-1} J_i^T` (``r x r``),
+
+.. math::
+
+    \det(M \pm J_i^T J_i) = \det M \cdot \det(I_r \pm Q_i),
+
+so the best addition maximises :math:`\log\det(I + Q_i)` and the best removal
+maximises :math:`\log\det(I - Q_i)`.  After adding (sign ``s = +1``) or
+removing (``s = -1``) candidate ``a``, with :math:`S = I + s Q_a = L_S L_S^T`
+and :math:`W = M^{-1} J_a^T L_S^{-T}` (``m x r``), Woodbury gives
+
+.. math::
+
+    M'^{-1} = M^{-1} - s\, W W^T, \qquad
+    Q'_i = Q_i - s\, E_i E_i^T, \quad E_i = J_i W,
+
+the correction term :math:`(J_i M^{-1} J_a^T) S^{-1} (J_a M^{-1} J_i^T)` of
+every candidate at a cost of :math:`O(N r m r)` per step (one product of the
+pool with an ``m x r`` matrix), never an SVD per candidate.  The :math:`Q_i`
+are stored as their upper triangles and their log-determinants taken by a
+Cholesky factorisation vectorised over candidates.  :math:`M^{-1}` and every
+:math:`Q_i` are recomputed from scratch after ``refresh_every`` updates to
+stop rounding drift.
+
+O2-O5: screening with eigenvalue bounds
+---------------------------------------
+These indices are not smooth, so each addition is decided by branch and
+bound, exactly.  Let :math:`M = V \Lambda V^T` (ascending
+:math:`\lambda_1 \le \dots \le \lambda_m`, computed once per step),
+:math:`A_i = J_i^T J_i` (PSD, rank :math:`\le r`),
+:math:`c_{ik} = \|J_i v_k\|^2`, :math:`a_i = \|J_i\|_F^2 \ge \|A_i\|_2`, and
+:math:`\lambda'_1 \le \dots \le \lambda'_m` the eigenvalues of :math:`M + A_i`.
+
+* (B1) Weyl: :math:`\lambda_k \le \lambda'_k \le \lambda_k + a_i`.
+* (B2) Interlacing for a PSD update of rank :math:`\le r`:
+  :math:`\lambda'_k \le \lambda_{k+r}` for :math:`k + r \le m`.
+* (B3) Rayleigh-Ritz / Schur-Horn: on the span of the ``s`` smallest
+  eigenvectors the compression of :math:`M + A_i` has diagonal
+  :math:`d_{ik} = \lambda_k + c_{ik}` (``k <= s``); hence
+  :math:`\lambda'_1 \le \min_k d_{ik}`, :math:`\lambda'_m \ge \lambda_m + c_{im}`,
+  and, for the convex decreasing :math:`g(x) = x^{-1/2}`, Cauchy interlacing of
+  the compression and Karamata's inequality give
+  :math:`\sum_{k \le s} g(\lambda'_k) \ge \sum_{k \le s} g(d_{ik})`.
+
+With :math:`u_i = \min(\min_{k\le s} d_{ik}, \lambda_{r+1}) \ge \lambda'_1`
+and :math:`\ell_i = \max(\lambda_m + c_{im}, \max_{k\le s} d_{ik}) \le
+\lambda'_m`, the upper bounds are :math:`O_2 \le \sqrt{u_i/\ell_i}`,
+:math:`O_3 \le \sqrt{u_i}`, :math:`O_4 \le u_i/\sqrt{\ell_i}` and
+:math:`O_5 \le 1/\bigl(\sum_{k\le s} g(d_{ik}) + \sum_{k>s} g(w_{ik})\bigr)`
+with :math:`w_{ik} = \min(\lambda_k + a_i, \lambda_{k+r})` (B1, B2).
+Candidates are confirmed exactly (``eigvalsh`` of the ``m x m`` matrix
+:math:`M + A_i`) in decreasing order of their bound, in batches growing
+growing (``screen_growth``), until the best exact value reaches the largest bound left: the
+choice is the brute-force argmax.  Removals (``n`` points only) are evaluated
+exactly.
+
+Scaling of the blocks
+---------------------
+O1 is invariant to a fixed column scaling of all blocks
+(:math:`\det(DMD) = \det(D)^2\det M`, and the greedy start's ridge is
+diagonal), so its choice does not depend on the units; O2-O5 do depend on
+it, so the caller must scale every block by one common ``diag(D)^{-1}``,
+normally the Eq. 27 scales of the whole pool
+(:func:`wrenchcal.observability.column_scale` of ``blocks.reshape(-1, m)``,
+possibly divided by ``sqrt(N)``).  A common factor on all blocks changes no
+choice, only the values of O1 and O3-O5.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from wrenchcal.observability import INDEX_NAMES, ObservabilityIndices, indices_of_jacobian
+
+__all__ = [
+    "START_GREEDY",
+    "START_RANDOM",
+    "STOP_MAX_EXCURSION",
+    "STOP_MAX_ITERATIONS",
+    "DetmaxSettings",
+    "SelectionResult",
+    "select_configurations",
+]
+
+START_GREEDY: Final[str] = "greedy"
+"""Start design: lazy greedy forward selection on the ridge-regularised log det."""
+
+START_RANDOM: Final[str] = "random"
+"""Start design: ``n`` distinct candidates drawn uniformly with ``rng``."""
+
+STOP_MAX_EXCURSION: Final[str] = "no improvement by excursions up to the maximum length"
+"""Stop reason: both directions failed at ``max_excursion`` (DETMAX converged)."""
+
+STOP_MAX_ITERATIONS: Final[str] = "maximum number of iterations reached"
+"""Stop reason: ``max_iterations`` excursions were tried."""
+
+ProgressCallback = Callable[[int, float], None]
+"""``progress(iteration, value)``: called with iteration 0 (the start design) and
+after every excursion with the index value of the current design."""
+
+
+@dataclass(frozen=True)
+class DetmaxSettings:
+    """Settings of :func:`select_configurations`.
+
+    Attributes
+    ----------
+    start : str
+        :data:`START_GREEDY` (default: best start, cheap) or :data:`START_RANDOM`.
+    ridge : float
+        Greedy start: the regularising matrix is ``ridge`` times the mean
+        per-candidate information diagonal ``diag(M_pool) / N`` (dimensionless,
+        > 0); being diagonal in the parameters, it keeps O1's choice invariant
+        to column scaling.
+    max_excursion : int
+        Longest excursion tried (number of points added then removed), >= 1.
+        ``max_excursion = 1`` is the classical greedy-plus-exchange method.
+    max_iterations : int
+        Largest number of excursions (each direction of each length counts
+        as one), >= 0.
+    min_improvement : float
+        Relative increase of the index required to accept an excursion
+        (dimensionless, >= 0).
+    refresh_every : int
+        O1: number of rank-``r`` updates after which ``M^-1`` and all quadratic
+        forms are recomputed from the design (>= 1).
+    chunk_size : int
+        Candidates processed together in the vectorised pool operations; bounds
+        the temporary memory to about ``chunk_size * r * m * 8`` bytes (>= 1).
+    screen_batch : int
+        Candidates confirmed exactly in the first batch of a screened (bounded)
+        argmax (>= 1).
+    screen_growth : int
+        Factor by which each further batch of a screened argmax grows (>= 2).
+    screen_subspace : int
+        O2-O5: number ``s`` of the smallest eigenvectors of ``M`` onto which the
+        blocks are projected for bound (B3) (>= 1; at most ``m`` is used).
+    singular_rtol : float
+        An information matrix whose eigenvalue ratio ``lambda_min / lambda_max``
+        is at most this value is singular: a start design that is, is rejected,
+        and an O1 removal that would make it so ends the excursion (in (0, 1)).
+    """
+
+    start: str = START_GREEDY
+    ridge: float = 1e-6
+    max_excursion: int = 4
+    max_iterations: int = 10_000
+    min_improvement: float = 1e-9
+    refresh_every: int = 64
+    chunk_size: int = 65_536
+    screen_batch: int = 16
+    screen_growth: int = 2
+    screen_subspace: int = 8
+    singular_rtol: float = 1e-12
+
+    def __post_init__(self) -> None:
+        if self.start not in (START_GREEDY, START_RANDOM):
+            raise ValueError(f"start must be {START_GREEDY!r} or {START_RANDOM!r}; got {self.start!r}")
+        if not self.ridge > 0.0:
+            raise ValueError(f"ridge must be > 0; got {self.ridge}")
+        for name, low in (
+            ("max_excursion", 1),
+            ("max_iterations", 0),
+            ("refresh_every", 1),
+            ("chunk_size", 1),
+            ("screen_batch", 1),
+            ("screen_growth", 2),
+            ("screen_subspace", 1),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
+        if not self.min_improvement >= 0.0:
+            raise ValueError(f"min_improvement must be >= 0; got {self.min_improvement}")
+        if not 0.0 < self.singular_rtol < 1.0:
+            raise ValueError(f"singular_rtol must be in (0, 1); got {self.singular_rtol}")
+
+
+@dataclass(frozen=True)
+class SelectionResult:
+    """Outcome of :func:`select_configurations`.
+
+    Attributes
+    ----------
+    indices : numpy.ndarray of int, shape (n,)
+        Chosen candidates (rows of ``blocks``), distinct, in increasing order.
+    index : str
+        The index that was maximised (one of :data:`INDEX_NAMES`).
+    history : numpy.ndarray, shape (iterations + 1,)
+        Value of that index for the current design: ``history[0]`` for the
+        start design, ``history[t]`` after excursion ``t`` (paper Figure 4).
+        Non-decreasing.
+    observability : ObservabilityIndices
+        O1-O5 of the chosen design, from the SVD of its stacked blocks.
+    iterations : int
+        Number of excursions tried.
+    excursion_lengths : numpy.ndarray of int, shape (iterations,)
+        Signed length of each excursion: ``+k`` added ``k`` points then removed
+        ``k``; ``-k`` removed first.
+    accepted : numpy.ndarray of bool, shape (iterations,)
+        Whether each excursion improved the design and was kept.
+    stop_reason : str
+        :data:`STOP_MAX_EXCURSION` or :data:`STOP_MAX_ITERATIONS`.
+    start_indices : numpy.ndarray of int, shape (n,)
+        The start design, in increasing order.
+    exact_evaluations : int
+        Candidate designs whose criterion was computed exactly while choosing
+        additions and removals: log-determinant-lemma evaluations (greedy start
+        and O1) or ``m x m`` eigenvalue problems (O2-O5).  Measures the effect
+        of the screening.
+    """
+
+    indices: NDArray[np.intp]
+    index: str
+    history: NDArray[np.float64] = field(repr=False)
+    observability: ObservabilityIndices
+    iterations: int
+    excursion_lengths: NDArray[np.intp] = field(repr=False)
+    accepted: NDArray[np.bool_] = field(repr=False)
+    stop_reason: str
+    start_indices: NDArray[np.intp] = field(repr=False)
+    exact_evaluations: int
+
+    @property
+    def value(self) -> float:
+        """Index value of the chosen design (``history[-1]``)."""
+        return float(self.history[-1])
+
+    @property
+    def start_value(self) -> float:
+        """Index value of the start design (``history[0]``)."""
+        return float(self.history[0])
+
+
+# --------------------------------------------------------------------------- pool
+
+
+class _Pool:
+    """The candidate blocks, plus a transposed, chunked copy for fast products.
+
+    ``chunks[c]`` holds candidates ``bounds[c][0]:bounds[c][1]`` as an array of
+    shape ``(m, r * size)`` with entry ``[k, i * size + j] = blocks[start + j, i, k]``,
+    so that ``X @ chunk`` for an ``(p, m)`` matrix ``X`` reshapes to ``(p, r, size)``.
+    """
+
+    def __init__(self, blocks: NDArray[np.float64], chunk_size: int) -> None:
+        self.blocks = blocks
+        self.size, self.rows, self.params = blocks.shape
+        self.bounds = [
+            (start, min(start + chunk_size, self.size)) for start in range(0, self.size, chunk_size)
+        ]
+        self.chunks = [
+            np.ascontiguousarray(blocks[a:b].transpose(2, 1, 0)).reshape(self.params, -1)
+            for a, b in self.bounds
+        ]
+        self.frobenius2 = np.einsum("nij,nij->n", blocks, blocks)
+
+    def project(self, basis_t: NDArray[np.float64], chunk: int) -> NDArray[np.float64]:
+        """``basis_t @ J_j^T`` for the candidates of one chunk, shape ``(p, r, size)``."""
+        a, b = self.bounds[chunk]
+        return (basis_t @ self.chunks[chunk]).reshape(basis_t.shape[0], self.rows, b - a)
+
+    def information(self, indices: NDArray[np.intp]) -> NDArray[np.float64]:
+        """``sum_i J_i^T J_i`` over ``indices``, shape ``(m, m)``."""
+        stacked = self.blocks[indices].reshape(-1, self.params)
+        return stacked.T @ stacked
+
+
+class _Packed:
+    """Symmetric ``r x r`` matrices of many candidates, stored as upper triangles ``(p, N)``."""
+
+    def __init__(self, r: int) -> None:
+        self.r = r
+        self.rows, self.cols = np.triu_indices(r)
+        self.position = np.empty((r, r), dtype=np.intp)
+        self.position[self.rows, self.cols] = np.arange(self.rows.shape[0])
+        self.position[self.cols, self.rows] = np.arange(self.rows.shape[0])
+        self.diagonal = self.position[np.arange(r), np.arange(r)]
+
+    def gram(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Packed ``X_j^T X_j`` of ``x`` of shape ``(K, r, c)``: entry ``(a, b)`` is ``sum_k x[k,a] x[k,b]``."""
+        out = np.empty((self.rows.shape[0], x.shape[2]))
+        for p, (a, b) in enumerate(zip(self.rows, self.cols)):
+            np.einsum("kc,kc->c", x[:, a], x[:, b], out=out[p])
+        return out
+
+    def identity_plus(self, packed: NDArray[np.float64], sign: float) -> NDArray[np.float64]:
+        """Packed ``I + sign * Q`` for packed ``Q`` of shape ``(p, c)``."""
+        out = sign * packed
+        out[self.diagonal] += 1.0
+        return out
+
+    def logdet(self, packed: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Log-determinants of packed matrices ``(p, c)``; ``-inf`` where not positive definite.
+
+        Cholesky factorisation, vectorised over the ``c`` matrices.
+        """
+        count = packed.shape[1]
+        lower = np.zeros((self.r, self.r, count))
+        out = np.zeros(count)
+        positive = np.ones(count, dtype=bool)
+        for j in range(self.r):
+            pivot = packed[self.position[j, j]] - np.einsum("kc,kc->c", lower[j, :j], lower[j, :j])
+            positive &= pivot > 0.0
+            pivot = np.where(positive, pivot, 1.0)
+            out += np.log(pivot)
+            root = np.sqrt(pivot)
+            lower[j, j] = root
+            for i in range(j + 1, self.r):
+                dot = np.einsum("kc,kc->c", lower[i, :j], lower[j, :j])
+                lower[i, j] = (packed[self.position[i, j]] - dot) / root
+        out[~positive] = -np.inf
+        return out
+
+
+def _argmax_by_bounds(
+    upper: NDArray[np.float64],
+    evaluate: Callable[[NDArray[np.intp]], NDArray[np.float64]],
+    first_batch: int,
+    growth: int,
+) -> tuple[int | None, int]:
+    """Exact argmax of ``evaluate`` over the candidates with a finite upper bound.
+
+    ``upper[i] >= evaluate([i])`` must hold; ``upper[i] = -inf`` excludes ``i``.
+    Candidates are evaluated in decreasing order of their bound, in batches of
+    ``first_batch``, each next batch ``growth`` times larger, until the best exact value reaches the
+    largest bound not yet evaluated.  ``upper`` is overwritten with the exact
+    values of the evaluated candidates (still valid upper bounds).
+
+    Returns
+    -------
+    best : int or None
+        Index of the best candidate, None when every candidate is excluded.
+    evaluations : int
+        Number of candidates evaluated.
+    """
+    n_open = int(np.count_nonzero(upper > -np.inf))
+    if n_open == 0:
+        return None, 0
+    done = np.zeros(upper.shape[0], dtype=bool)
+    best, best_value, evaluations = -1, -np.inf, 0
+    batch = min(first_batch, n_open)
+    while True:
+        if batch < upper.shape[0]:
+            order = np.argpartition(-upper, batch)
+            top, next_bound = order[:batch], float(upper[order[batch]])
+        else:
+            top, next_bound = np.arange(upper.shape[0]), -np.inf
+        new = top[~done[top] & (upper[top] > -np.inf)]
+        if new.shape[0]:
+            values = evaluate(new)
+            upper[new] = values
+            done[new] = True
+            evaluations += new.shape[0]
+            pos = int(np.argmax(values))
+            if values[pos] > best_value:
+                best, best_value = int(new[pos]), float(values[pos])
+        if best_value >= next_bound or batch >= n_open:
+            return best, evaluations
+        batch = min(growth * batch, n_open)
+
+
+def _whitened_forms(
+    packed: _Packed, blocks: NDArray[np.float64], candidates: NDArray[np.intp], whitener: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Packed ``Q_i = J_i M^-1 J_i^T`` of ``candidates`` for ``M^-1 = whitener^T whitener``, ``(p, b)``."""
+    count, (rows, params) = candidates.shape[0], blocks.shape[1:]
+    white = (blocks[candidates].reshape(-1, params) @ whitener.T).reshape(count, rows, params)
+    forms = white @ white.transpose(0, 2, 1)
+    return forms[:, packed.rows, packed.cols].T
+
+
+def _greedy_start(
+    blocks: NDArray[np.float64], n: int, settings: DetmaxSettings
+) -> tuple[NDArray[np.intp], int]:
+    """Lazy greedy forward selection maximising ``log det(R + M)``, ``R = ridge * diag(M_pool) / N``.
+
+    Parameters
+    ----------
+    blocks : numpy.ndarray, shape (N, r, m)
+        Candidate blocks (validated by the caller).
+    n : int
+        Number of candidates to choose, ``1 <= n <= N``.
+    settings : DetmaxSettings
+        Uses ``ridge`` (the start is ``ridge * diag(M_pool) / N``),
+        ``screen_batch`` and ``screen_growth``.
+
+    Returns
+    -------
+    indices : numpy.ndarray of int, shape (n,)
+        Chosen candidates, in the order of choice.
+    evaluations : int
+        Exact gain evaluations performed.
+    """
+    size, rows, params = blocks.shape
+    packed = _Packed(rows)
+    ridge = settings.ridge * np.einsum("nij,nij->j", blocks, blocks) / size
+    if np.any(ridge <= 0.0):
+        zero = np.flatnonzero(ridge <= 0.0).tolist()
+        raise ValueError(f"blocks have all-zero parameter columns {zero} over the pool: the pool has rank < m")
+    info = np.diag(ridge)
+    # Hadamard bound of the first gains log det(I + J_i R^-1 J_i^T), R = diag(ridge)
+    upper = np.log1p(np.einsum("nij,nij,j->ni", blocks, blocks, 1.0 / ridge)).sum(axis=1)
+    chosen: list[int] = []
+    evaluations = 0
+    for _ in range(n):
+        whitener = np.linalg.inv(np.linalg.cholesky(info))
+
+        def gains(candidates: NDArray[np.intp], whitener: NDArray[np.float64] = whitener) -> NDArray[np.float64]:
+            forms = _whitened_forms(packed, blocks, candidates, whitener)
+            return packed.logdet(packed.identity_plus(forms, 1.0))
+
+        best, count = _argmax_by_bounds(upper, gains, settings.screen_batch, settings.screen_growth)
+        evaluations += count
+        chosen.append(best)
+        upper[best] = -np.inf
+        info += blocks[best].T @ blocks[best]
+    return np.array(chosen, dtype=np.intp), evaluations
+
+
+# ------------------------------------------------------------------ criteria
+
+
+def _spectral_value(index: str, eigenvalues: NDArray[np.float64]) -> NDArray[np.float64]:
+    """O2-O5 from ascending eigenvalues of ``M`` along the last axis (negatives clipped)."""
+    lam = np.maximum(eigenvalues, 0.0)
+    low, high = lam[..., 0], lam[..., -1]
+    safe_high = np.where(high > 0.0, high, 1.0)
+    if index == "O2":
+        return np.sqrt(low / safe_high)
+    if index == "O3":
+        return np.sqrt(low)
+    if index == "O4":
+        return low / np.sqrt(safe_high)
+    with np.errstate(divide="ignore"):
+        return 1.0 / np.sum(1.0 / np.sqrt(lam), axis=-1)
+
+
+class _Saved:
+    """State of an engine before an excursion (mutable: ``forms`` is filled on first write)."""
+
+    def __init__(self, info: NDArray[np.float64], pending: list[tuple[float, NDArray[np.float64]]], updates: int) -> None:
+        self.info = info
+        self.pending = pending
+        self.updates = updates
+        self.forms: NDArray[np.float64] | None = None
+
+
+class _DOptimal:
+    """O1 state: ``M`` and the packed ``Q_i = J_i M^-1 J_i^T`` of every candidate.
+
+    The pool-wide ``Q_i`` are corrected lazily: an update only records its
+    Woodbury factor ``W^T`` (``r x m``), and the pending corrections
+    ``Q_i -= s E_i E_i^T`` (``E_i = J_i W``) are applied to the whole pool when an
+    addition needs every ``Q_i``.  An excursion that is rejected before its
+    corrections were needed never touches the pool, and the copy kept for
+    restoring it is made only when the pool is first written after a snapshot.
+    Removals need ``Q_i`` of the design points only; they are computed from
+    the Cholesky factor of ``M``, re-factorised at every step (``m^3 / 3``
+    flops).
+    """
+
+    def __init__(self, pool: _Pool, settings: DetmaxSettings) -> None:
+        self.pool = pool
+        self.packed = _Packed(pool.rows)
+        self.settings = settings
+        self.evaluations = 0
+        self.saved: _Saved | None = None
+
+    def load(self, design: NDArray[np.intp]) -> None:
+        """Recompute ``M`` and every ``Q_i`` from scratch for ``design``."""
+        self.info = self.pool.information(design)
+        whitener = np.linalg.inv(np.linalg.cholesky(self.info))
+        self.forms = np.empty((self.packed.rows.shape[0], self.pool.size))
+        for c, (a, b) in enumerate(self.pool.bounds):
+            self.forms[:, a:b] = self.packed.gram(self.pool.project(whitener, c))
+        self.pending: list[tuple[float, NDArray[np.float64]]] = []
+        self.updates = 0
+        self.saved = None
+
+    @property
+    def stale(self) -> bool:
+        return self.updates >= self.settings.refresh_every
+
+    def snapshot(self) -> _Saved:
+        self.saved = _Saved(self.info.copy(), list(self.pending), self.updates)
+        return self.saved
+
+    def restore(self, saved: _Saved) -> None:
+        self.info, self.pending, self.updates = saved.info, saved.pending, saved.updates
+        if saved.forms is not None:
+            self.forms = saved.forms
+        self.saved = None
+
+    def current_forms(self) -> NDArray[np.float64]:
+        """The packed ``Q_i`` of all candidates for the current ``M``, shape ``(p, N)``."""
+        if self.pending:
+            if self.saved is not None and self.saved.forms is None:
+                self.saved.forms = self.forms.copy()
+            for sign, w_t in self.pending:
+                for c, (a, b) in enumerate(self.pool.bounds):
+                    self.forms[:, a:b] -= sign * self.packed.gram(self.pool.project(w_t, c))
+            self.pending = []
+        return self.forms
+
+    def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
+        if np.all(excluded):
+            return None
+        forms = self.current_forms()
+        gains = np.empty(self.pool.size)
+        for a, b in self.pool.bounds:
+            gains[a:b] = self.packed.logdet(self.packed.identity_plus(forms[:, a:b], 1.0))
+        gains[excluded] = -np.inf
+        self.evaluations += int(np.count_nonzero(~excluded))
+        return int(np.argmax(gains))
+
+    def best_removal(self, design: NDArray[np.intp]) -> int | None:
+        whitener = np.linalg.inv(np.linalg.cholesky(self.info))
+        forms = _whitened_forms(self.packed, self.pool.blocks, design, whitener)
+        gains = self.packed.logdet(self.packed.identity_plus(forms, -1.0))
+        self.evaluations += design.shape[0]
+        pos = int(np.argmax(gains))
+        if gains[pos] <= math.log(self.settings.singular_rtol):
+            return None
+        return int(design[pos])
+
+    def update(self, candidate: int, sign: float) -> None:
+        """Add (``sign = +1``) or remove (``sign = -1``) ``candidate``."""
+        block = self.pool.blocks[candidate]
+        chol = np.linalg.cholesky(self.info)
+        projected = np.linalg.solve(chol.T, np.linalg.solve(chol, block.T)).T  # J_a M^-1, (r, m)
+        s_chol = np.linalg.cholesky(np.eye(self.pool.rows) + sign * (projected @ block.T))
+        self.pending.append((sign, np.linalg.solve(s_chol, projected)))  # W^T = L_S^-1 J_a M^-1
+        self.info += sign * (block.T @ block)
+        self.updates += 1
+
+
+def _spectral_bounds(
+    index: str, lam: NDArray[np.float64], diag: NDArray[np.float64], rows: int, sign: float
+) -> NDArray[np.float64]:
+    """Upper bounds of O2-O5 of ``M + sign * J_i^T J_i`` (bounds B1-B3 of the module notes).
+
+    Parameters
+    ----------
+    index : str
+        ``"O2"`` ... ``"O5"``.
+    lam : numpy.ndarray, shape (m,)
+        Eigenvalues of ``M``, ascending, non-negative.
+    diag : numpy.ndarray, shape (s + 1, c) or (m, c)
+        ``||J_i v_k||^2`` for the ``s`` smallest eigenvectors and then the largest
+        one (or for all ``m`` eigenvectors, required for O5).
+    rows : int
+        ``r``, the rank bound of ``J_i^T J_i``.
+    sign : float
+        ``+1`` (addition) or ``-1`` (removal).
+    """
+    params = lam.shape[0]
+    sub = diag.shape[0] if diag.shape[0] == params else diag.shape[0] - 1
+    low = lam[:sub, None] + sign * diag[:sub]  # d_ik, diagonal of the compression (B3)
+    top = lam[-1] + sign * diag[-1]  # Rayleigh quotient on v_m
+    if index == "O5":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            total = np.sum(1.0 / np.sqrt(np.maximum(low, 0.0)), axis=0)
+        return 1.0 / total
+    lam_min_ub = low.min(axis=0)
+    lam_max_lb = np.maximum(top, low.max(axis=0))
+    if rows < params:  # interlacing (B2): lambda'_1 <= lambda_{r+1}; lambda'_m >= lambda_{m-r}
+        if sign > 0:
+            lam_min_ub = np.minimum(lam_min_ub, lam[rows])
+        else:
+            lam_max_lb = np.maximum(lam_max_lb, lam[params - 1 - rows])
+    lam_min_ub = np.maximum(lam_min_ub, 0.0)
+    lam_max_lb = np.where(lam_max_lb > 0.0, lam_max_lb, 1.0)
+    if index == "O2":
+        return np.sqrt(lam_min_ub / lam_max_lb)
+    if index == "O3":
+        return np.sqrt(lam_min_ub)
+    return lam_min_ub / np.sqrt(lam_max_lb)
+
+
+class _Spectral:
+    """O2-O5 state: ``M`` only; additions and removals screened by the bounds (B1)-(B3)."""
+
+    def __init__(self, pool: _Pool, settings: DetmaxSettings, index: str) -> None:
+        self.pool = pool
+        self.settings = settings
+        self.index = index
+        self.evaluations = 0
+
+    def load(self, design: NDArray[np.intp]) -> None:
+        self.info = self.pool.information(design)
+        self.updates = 0
+
+    @property
+    def stale(self) -> bool:
+        return self.updates >= self.settings.refresh_every
+
+    def snapshot(self) -> _Saved:
+        return _Saved(self.info.copy(), [], self.updates)
+
+    def restore(self, saved: _Saved) -> None:
+        self.info, self.updates = saved.info, saved.updates
+
+    def update(self, candidate: int, sign: float) -> None:
+        block = self.pool.blocks[candidate]
+        self.info += sign * (block.T @ block)
+        self.updates += 1
+
+    def exact(self, candidates: NDArray[np.intp], sign: float) -> NDArray[np.float64]:
+        """Index of ``M + sign * J_i^T J_i`` for each candidate, by ``eigvalsh``."""
+        block = self.pool.blocks[candidates]
+        updated = self.info + sign * (block.transpose(0, 2, 1) @ block)
+        self.evaluations += candidates.shape[0]
+        return _spectral_value(self.index, np.linalg.eigvalsh(updated))
+
+    def _basis(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Eigenvalues of ``M`` and the transposed eigenvectors used by the bounds."""
+        lam, vec = np.linalg.eigh(self.info)
+        params = self.pool.params
+        sub = params if self.index == "O5" else min(self.settings.screen_subspace, params)
+        basis = vec if sub == params else np.hstack([vec[:, :sub], vec[:, -1:]])
+        return np.maximum(lam, 0.0), np.ascontiguousarray(basis.T)
+
+    def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
+        lam, basis_t = self._basis()
+        upper = np.empty(self.pool.size)
+        for c, (a, b) in enumerate(self.pool.bounds):
+            proj = self.pool.project(basis_t, c)
+            diag = np.einsum("kic,kic->kc", proj, proj)
+            upper[a:b] = _spectral_bounds(self.index, lam, diag, self.pool.rows, 1.0)
+        upper[excluded] = -np.inf
+        best, _ = _argmax_by_bounds(
+            upper, lambda idx: self.exact(idx, 1.0), self.settings.screen_batch, self.settings.screen_growth
+        )
+        return best
+
+    def best_removal(self, design: NDArray[np.intp]) -> int | None:
+        lam, basis_t = self._basis()
+        proj = self.pool.blocks[design] @ basis_t.T  # (n, r, s + 1)
+        diag = np.einsum("nik,nik->kn", proj, proj)
+        upper = _spectral_bounds(self.index, lam, diag, self.pool.rows, -1.0)
+        best, _ = _argmax_by_bounds(
+            upper,
+            lambda pos: self.exact(design[pos], -1.0),
+            self.settings.screen_batch,
+            self.settings.screen_growth,
+        )
+        return None if best is None else int(design[best])
+
+
+# ------------------------------------------------------------------ driver
+
+
+def _score(pool: _Pool, index: str, design: NDArray[np.intp], singular_rtol: float) -> float:
+    """``log`` of the index of ``design``, from scratch; ``-inf`` if its ``M`` is singular."""
+    lam = np.linalg.eigvalsh(pool.information(design))
+    if lam[0] <= singular_rtol * lam[-1]:
+        return -np.inf
+    if index == "O1":
+        return float(np.sum(np.log(lam)) / (2 * pool.params) - 0.5 * math.log(design.shape[0]))
+    return float(math.log(_spectral_value(index, lam)))
+
+
+def _check_blocks(blocks: ArrayLike) -> NDArray[np.float64]:
+    arr = np.asarray(blocks, dtype=float)
+    if arr.ndim != 3:
+        raise ValueError(f"blocks must have shape (N, r, m); got ndim={arr.ndim}, shape {arr.shape}")
+    if min(arr.shape) == 0:
+        raise ValueError(f"blocks must have N, r, m >= 1; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("blocks must be finite; they contain NaN or inf")
+    return arr
+
+
+def select_configurations(
+    blocks: ArrayLike,
+    n: int,
+    index: str = "O1",
+    *,
+    rng: np.random.Generator | None = None,
+    settings: DetmaxSettings = DetmaxSettings(),
+    progress: ProgressCallback | None = None,
+) -> SelectionResult:
+    """Choose ``n`` of ``N`` candidate configurations maximising an observability index.
+
+    Parameters
+    ----------
+    blocks : array_like, shape (N, r, m)
+        Column-scaled Jacobian block of each candidate (``r`` wrench rows
+        ``[Fx, Fy, Fz, Tx, Ty, Tz]``, ``m`` identifiable parameters).  All blocks
+        must share one column scaling (see the module notes); O1's choice does
+        not depend on it.
+    n : int
+        Number of configurations to choose, with ``ceil(m / r) <= n <= N``.
+    index : str, optional
+        ``"O1"`` (default, paper Eq. 25), ``"O2"``, ``"O3"``, ``"O4"`` or ``"O5"``.
+    rng : numpy.random.Generator, optional
+        Required for ``settings.start == "random"``; unused otherwise (the
+        greedy start and DETMAX are deterministic).
+    settings : DetmaxSettings, optional
+    progress : callable, optional
+        ``progress(iteration, value)`` after the start (iteration 0) and after
+        every excursion, with the index value of the current design.
+
+    Returns
+    -------
+    SelectionResult
+
+    Raises
+    ------
+    ValueError
+        If ``blocks`` is not a finite 3-D array; ``n`` is not an integer in
+        ``[ceil(m / r), N]``; ``index`` is unknown; ``rng`` is missing or not a
+        Generator for a random start; or the start design is singular (the pool
+        has rank < m, or ``n`` is too small for it).
+    """
+    arr = _check_blocks(blocks)
+    size, rows, params = arr.shape
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise ValueError(f"n must be an integer; got {type(n).__name__}")
+    n = int(n)
+    if n < 1 or n > size:
+        raise ValueError(f"n must be in [1, N={size}] (candidates in the pool); got n={n}")
+    needed = -(-params // rows)
+    if n * rows < params:
+        raise ValueError(
+            f"n={n} configurations give n*r={n * rows} wrench rows for m={params} parameters; "
+            f"at least {needed} configurations are needed"
+        )
+    if index not in INDEX_NAMES:
+        raise ValueError(f"index must be one of {INDEX_NAMES}; got {index!r}")
+
+    if settings.start == START_RANDOM:
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(
+                "rng must be a numpy.random.Generator when settings.start is 'random'; "
+                f"got {type(rng).__name__}"
+            )
+        start, start_evaluations = rng.choice(size, size=n, replace=False).astype(np.intp), 0
+    else:
+        start, start_evaluations = _greedy_start(arr, n, settings)
+    pool = _Pool(arr, settings.chunk_size)
+    design = np.sort(start)
+    best_score = _score(pool, index, design, settings.singular_rtol)
+    if not np.isfinite(best_score):
+        raise ValueError(
+            f"the {settings.start} start design of n={n} configurations has a singular information "
+            "matrix: the pool's stacked blocks have rank < m (remove the non-identifiable "
+            "parameters first), or n is too small"
+            + (" (try start='greedy')" if settings.start == START_RANDOM else "")
+        )
+    engine: _DOptimal | _Spectral = (
+        _DOptimal(pool, settings) if index == "O1" else _Spectral(pool, settings, index)
+    )
+    engine.load(design)
+    in_design = np.zeros(size, dtype=bool)
+    in_design[design] = True
+
+    tolerance = math.log1p(settings.min_improvement)
+    history = [math.exp(best_score)]
+    lengths: list[int] = []
+    accepted: list[bool] = []
+    if progress is not None:
+        progress(0, history[0])
+
+    def excursion(length: int, add_first: bool) -> NDArray[np.intp] | None:
+        """Run one excursion on ``engine``/``in_design``; the new design or None if blocked."""
+        current = list(np.flatnonzero(in_design))
+        for adding in (add_first, not add_first):
+            for _ in range(length):
+                if adding:
+                    chosen = engine.best_addition(in_design)
+                    if chosen is None:
+                        return None
+                    current.append(chosen)
+                else:
+                    chosen = engine.best_removal(np.array(current, dtype=np.intp))
+                    if chosen is None:
+                        return None
+                    current.remove(chosen)
+                in_design[chosen] = adding
+                engine.update(chosen, 1.0 if adding else -1.0)
+        return np.sort(np.array(current, dtype=np.intp))
+
+    length = 1
+    stop_reason = STOP_MAX_EXCURSION
+    while True:
+        improved = False
+        for add_first in (True, False):
+            if len(lengths) >= settings.max_iterations:
+                stop_reason = STOP_MAX_ITERATIONS
+                break
+            if engine.stale:
+                engine.load(design)
+            saved = engine.snapshot()
+            trial = excursion(length, add_first)
+            score = -np.inf if trial is None else _score(pool, index, trial, settings.singular_rtol)
+            improved = score > best_score + tolerance
+            if improved:
+                design, best_score = trial, score
+            else:
+                engine.restore(saved)
+                in_design[:] = False
+                in_design[design] = True
+            lengths.append(length if add_first else -length)
+            accepted.append(improved)
+            history.append(math.exp(best_score))
+            if progress is not None:
+                progress(len(lengths), history[-1])
+            if improved:
+                break
+        if stop_reason == STOP_MAX_ITERATIONS:
+            break
+        if improved:
+            length = 1
+        elif length >= settings.max_excursion:
+            break
+        else:
+            length += 1
+
+    return SelectionResult(
+        indices=design,
+        index=index,
+        history=np.array(history),
+        observability=indices_of_jacobian(arr[design].reshape(-1, params), n),
+        iterations=len(lengths),
+        excursion_lengths=np.array(lengths, dtype=np.intp),
+        accepted=np.array(accepted, dtype=bool),
+        stop_reason=stop_reason,
+        start_indices=np.sort(start),
+        exact_evaluations=start_evaluations + engine.evaluations,
+    )

@@ -1,0 +1,96 @@
+"""The identification Jacobian of the wrench (paper Eqs. 23–24) and its uses.
+
+For ``n`` configurations the robot's ``∂wrench/∂p`` blocks ``J_i`` (6 × P) stack
+into the identification Jacobian ``J`` (6n × P), rows ordered configuration by
+configuration, ``[Fx, Fy, Fz, Tx, Ty, Tz]`` within each (Eq. 23–24). This module
+builds it over a pool in bounded memory, turns it into the column-scaled blocks
+that the observability indices and DETMAX work on, and wraps a robot and a set
+of calibration configurations as the prediction function of
+:func:`wrenchcal.identify.identify`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wrenchcal.identify import Prediction
+from wrenchcal.robots.base import Robot
+
+Array = NDArray[np.float64]
+Progress = Callable[[int, int], None]
+
+
+def pool_wrench_jacobian(robot: Robot, q: Array, p: Array, chunk: int = 10000, progress: Progress | None = None) -> Array:
+    """``∂wrench/∂p`` of every configuration of a pool, shape ``(N, 6, P)``.
+
+    Raises
+    ------
+    ValueError
+        If a configuration is not assembled at ``p``.
+    """
+    out = np.empty((q.shape[0], 6, len(robot.params)))
+    for start in range(0, q.shape[0], chunk):
+        result = robot.jacobians(q[start : start + chunk], p)
+        if not np.all(result.forward.assembled):
+            raise ValueError("pool holds configurations that cannot be assembled")
+        out[start : start + chunk] = result.d_wrench
+        if progress is not None:
+            progress(min(start + chunk, q.shape[0]), q.shape[0])
+    return out
+
+
+@dataclass(frozen=True)
+class ScaledBlocks:
+    """Column-scaled Jacobian blocks of a pool, restricted to the identifiable parameters.
+
+    Attributes
+    ----------
+    blocks : ndarray, shape (N, 6, m)
+        ``J_i[:, free] / scale`` for each configuration of the pool.
+    free : ndarray of int, shape (m,)
+        Indices of the identifiable parameters.
+    scale : ndarray, shape (m,)
+        Per-column scale: the RMS over the pool of each column's block norm,
+        ``sqrt(Σ_i ‖J_i[:, j]‖² / N)`` (Eq. 27's ``D_j`` of the pool divided by
+        ``√N``), so that a scaled block has columns of unit RMS norm and a design
+        of ``n`` typical configurations has scaled columns of norm about ``√n``.
+    """
+
+    blocks: Array
+    free: NDArray[np.intp]
+    scale: Array
+
+
+def scaled_blocks(jacobian: Array, free: NDArray[np.intp]) -> ScaledBlocks:
+    """Scale the pool's blocks ``(N, 6, P)`` on the identifiable columns ``free``.
+
+    The scale is fixed by the pool, not by the chosen subset, so that the
+    observability index of every candidate design is measured in the same units
+    (DETMAX compares designs; Eq. 27 is applied again, on the chosen rows, by the
+    identification itself).
+    """
+    sub = jacobian[:, :, free]
+    scale = np.sqrt(np.einsum("nij,nij->j", sub, sub) / jacobian.shape[0])
+    if np.any(scale <= 0.0):
+        raise ValueError("an identifiable parameter has a zero column over the pool")
+    return ScaledBlocks(sub / scale, np.asarray(free, dtype=np.intp), scale)
+
+
+def wrench_predictor(robot: Robot, q: Array) -> Callable[[Array], Prediction]:
+    """The prediction function of :func:`wrenchcal.identify.identify` for the wrench at ``q``.
+
+    ``predict(p)`` returns the stacked wrenches ``(6n,)`` and ``J`` ``(6n, P)``;
+    ``valid`` is False where a five-bar of the model with ``p`` cannot close at
+    one of the configurations.
+    """
+
+    def predict(p: Array) -> Prediction:
+        result = robot.jacobians(q, p)
+        valid = bool(np.all(result.forward.assembled))
+        return Prediction(result.forward.wrench.reshape(-1), result.d_wrench.reshape(-1, len(robot.params)), valid)
+
+    return predict

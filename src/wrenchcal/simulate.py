@@ -1,0 +1,168 @@
+"""Simulated robots and simulated F/T measurements (paper §5).
+
+* Actual parameters: nominal plus independent uniform errors of ``±length_error``
+  (default 2 mm) on lengths and ``±angle_error`` (default 1°) on angles (paper §5),
+  and ``±mass_error`` (default 0: Table 1 keeps ``m`` at nominal) on the mass. By
+  default only the identifiable parameters get errors, as the paper's Table 1
+  does; ``which="all"`` perturbs every parameter, the honest case in which part of
+  the error cannot be seen by the wrench and stays after calibration.
+* Measurements: the actual gravity wrench plus zero-mean normal noise, drawn
+  independently per axis and per sample. The paper's "±1 N and ±0.2 N·m" are read
+  as ``bound_sigmas``-sigma bounds (default 3: σ_F = 1/3 N, σ_T = 0.2/3 N·m);
+  ``samples`` readings per configuration (default 100).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wrenchcal.robots.base import Robot
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ParameterErrorModel:
+    """Uniform errors that turn nominal parameters into a simulated actual robot.
+
+    Attributes
+    ----------
+    length_error : float
+        Half-width of the uniform error on lengths, m (paper: 2 mm).
+    angle_error : float
+        Half-width on angles, rad (paper: 1°).
+    mass_error : float
+        Half-width on the mass, kg (paper: 0).
+    which : {"identifiable", "all"}
+        Perturb only the identifiable parameters (paper), or every parameter.
+    """
+
+    length_error: float = 2e-3
+    angle_error: float = math.radians(1.0)
+    mass_error: float = 0.0
+    which: Literal["identifiable", "all"] = "identifiable"
+
+    def half_widths(self, kinds: tuple[str, ...]) -> Array:
+        """Half-width of the error of each parameter, SI, shape ``(P,)``."""
+        table = {"length": self.length_error, "angle": self.angle_error, "mass": self.mass_error}
+        return np.array([table[kind] for kind in kinds])
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Sensor noise of the simulated F/T readings.
+
+    Attributes
+    ----------
+    force_bound : float
+        The paper's force error bound, N (±1 N).
+    torque_bound : float
+        The paper's torque error bound, N·m (±0.2 N·m).
+    bound_sigmas : float
+        How many standard deviations the bounds are (default 3).
+    samples : int
+        Readings per calibration configuration (paper: 100).
+    """
+
+    force_bound: float = 1.0
+    torque_bound: float = 0.2
+    bound_sigmas: float = 3.0
+    samples: int = 100
+
+    def __post_init__(self) -> None:
+        if not (self.force_bound >= 0 and self.torque_bound >= 0 and self.bound_sigmas > 0):
+            raise ValueError("noise bounds must be >= 0 and bound_sigmas > 0")
+        if self.samples < 1:
+            raise ValueError(f"samples must be >= 1, got {self.samples}")
+
+    @property
+    def sigma(self) -> Array:
+        """Standard deviation per wrench axis ``[Fx, Fy, Fz, Tx, Ty, Tz]``, N and N·m."""
+        return np.repeat([self.force_bound, self.torque_bound], 3) / self.bound_sigmas
+
+    def scaled(self, force_bound: float) -> "NoiseModel":
+        """The same model with the force bound changed and the torque bound in proportion (Table 6)."""
+        ratio = force_bound / self.force_bound if self.force_bound > 0 else 0.0
+        return NoiseModel(force_bound, self.torque_bound * ratio, self.bound_sigmas, self.samples)
+
+
+def actual_parameters(
+    nominal: Array, kinds: tuple[str, ...], identifiable: NDArray[np.intp], errors: ParameterErrorModel, rng: np.random.Generator
+) -> Array:
+    """A simulated actual robot: nominal + uniform errors, shape ``(P,)``.
+
+    Parameters
+    ----------
+    nominal : ndarray, shape (P,)
+    kinds : tuple of str
+        Kind of each parameter ("length", "angle", "mass").
+    identifiable : ndarray of int
+        Indices of the identifiable parameters.
+    errors : ParameterErrorModel
+    rng : numpy.random.Generator
+    """
+    half = errors.half_widths(kinds)
+    draw = rng.uniform(-1.0, 1.0, size=nominal.shape) * half
+    if errors.which == "identifiable":
+        mask = np.zeros(nominal.shape, dtype=bool)
+        mask[identifiable] = True
+        draw = np.where(mask, draw, 0.0)
+    elif errors.which != "all":
+        raise ValueError(f"errors.which must be 'identifiable' or 'all', got {errors.which!r}")
+    return nominal + draw
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """Simulated F/T readings at calibration configurations.
+
+    Attributes
+    ----------
+    samples : ndarray, shape (n, S, 6)
+        Every reading, N and N·m.
+    mean : ndarray, shape (n, 6)
+        Mean over the S readings of each configuration.
+    true : ndarray, shape (n, 6)
+        The noise-free wrench of the actual robot.
+    sigma : ndarray, shape (6,)
+        Noise standard deviation per axis of one reading.
+    """
+
+    samples: Array
+    mean: Array
+    true: Array
+    sigma: Array
+
+
+def measure(
+    robot: Robot, q: Array, p_actual: Array, noise: NoiseModel, rng: np.random.Generator, standard_normal: Array | None = None
+) -> Measurements:
+    """Simulate ``noise.samples`` readings per configuration of ``q`` (n, n_joints).
+
+    Parameters
+    ----------
+    standard_normal : ndarray, shape (n, samples, 6), optional
+        Unit normal draws to scale by σ instead of drawing from ``rng`` (common
+        random numbers: the same noise pattern at several noise levels).
+
+    Raises
+    ------
+    ValueError
+        If a configuration is not assembled for the actual robot.
+    """
+    true = robot.forward(q, p_actual)
+    if not np.all(true.assembled):
+        raise ValueError(f"{int(np.count_nonzero(~true.assembled))} configuration(s) cannot be assembled by the actual robot")
+    sigma = noise.sigma
+    shape = (q.shape[0], noise.samples, 6)
+    if standard_normal is None:
+        standard_normal = rng.standard_normal(shape)
+    elif standard_normal.shape != shape:
+        raise ValueError(f"standard_normal must have shape {shape}, got {standard_normal.shape}")
+    samples = true.wrench[:, None, :] + standard_normal * sigma
+    return Measurements(samples, samples.mean(axis=1), true.wrench, sigma)

@@ -1,0 +1,373 @@
+"""The simulation study of the paper (§4–5, Tables 1–6, Figures 4, 6–8), and beyond.
+
+Stages, each timed:
+
+1. pools Ω (whole workspace) and Ω_t (target), :mod:`wrenchcal.workspace`;
+2. the wrench Jacobian over Ω at nominal and the identifiable set (§4.1);
+3. DETMAX selection of ``n`` calibration configurations for each of O1–O5;
+4. one simulated robot (the paper draws one): actual parameters, measurements
+   without and with noise, identification (§4.2) — Table 1;
+5. validation on Ω_w (Ω minus the chosen configurations) and Ω_t, before and
+   after (§4.3) — Tables 2–3, Figures 7–8, the shares within mean ± 2·std;
+6. the five indices compared on that robot — Table 4, with KS normality, ANOVA
+   and Bonferroni-corrected t-tests — Table 5;
+7. the noise levels ±0.2 … ±1 N — Table 6;
+8. the physical limit beside every result: the covariance of the estimator (the
+   "sandwich" of the unweighted least squares the paper uses) and the
+   Cramér–Rao bound (inverse Fisher information with the known noise), mapped to
+   a predicted RMS position error at every validation configuration;
+9. a Monte Carlo over ``K`` simulated robots, so every headline figure has a
+   spread, and a run with errors on all 49 parameters (what the wrench cannot see
+   stays after calibration).
+
+Randomness: one :class:`numpy.random.SeedSequence` from the seed, spawned into
+independent streams per purpose, so a seed gives the same study.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wrenchcal import stats
+from wrenchcal.design import select_configurations
+from wrenchcal.identifiability import IdentifiabilityResult, identifiable_parameters
+from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
+from wrenchcal.jacobian import ScaledBlocks, pool_wrench_jacobian, scaled_blocks, wrench_predictor
+from wrenchcal.observability import INDEX_NAMES
+from wrenchcal.robots.base import Robot
+from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
+from wrenchcal.validate import Errors, errors_against, predicted_position_rms
+from wrenchcal.workspace import ConfigurationPool, target_workspace_pool, whole_workspace_pool
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """Settings of the simulation study.
+
+    Attributes
+    ----------
+    seed : int
+        Seed of every random stream.
+    n_calibration : int
+        Calibration configurations chosen from Ω (paper: 100).
+    pool_size : int or None
+        Configurations in Ω; None takes the robot's workspace data (40,000).
+    indices : tuple of str
+        Observability indices compared (Table 4).
+    selection_index : str
+        Index whose selection is the headline calibration (paper: O1).
+    noise : NoiseModel
+        Sensor noise of the headline study (paper: ±1 N, ±0.2 N·m, 100 samples).
+    noise_levels : tuple of float
+        Force bounds of Table 6, N (torque bound in proportion).
+    errors : ParameterErrorModel
+        Errors of the simulated actual robot (paper: ±2 mm, ±1°, identifiable only).
+    monte_carlo : int
+        Simulated robots K of the Monte Carlo.
+    weighted : bool
+        Weight the residuals by 1/σ of each axis (the paper does not).
+    identify : IdentifySettings
+        Solver settings.
+    quick : bool
+        Marks the reduced ``--quick`` study in its outputs.
+    """
+
+    seed: int = 0
+    n_calibration: int = 100
+    pool_size: int | None = None
+    indices: tuple[str, ...] = INDEX_NAMES
+    selection_index: str = "O1"
+    noise: NoiseModel = field(default_factory=NoiseModel)
+    noise_levels: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
+    errors: ParameterErrorModel = field(default_factory=ParameterErrorModel)
+    monte_carlo: int = 20
+    weighted: bool = False
+    identify: IdentifySettings = field(default_factory=IdentifySettings)
+    quick: bool = False
+
+    def __post_init__(self) -> None:
+        if self.n_calibration < 1:
+            raise ValueError(f"n_calibration must be >= 1, got {self.n_calibration}")
+        if self.pool_size is not None and self.pool_size <= self.n_calibration:
+            raise ValueError(f"pool_size ({self.pool_size}) must exceed n_calibration ({self.n_calibration})")
+        unknown = [name for name in self.indices if name not in INDEX_NAMES]
+        if unknown:
+            raise ValueError(f"unknown observability index: {', '.join(unknown)} (known: {', '.join(INDEX_NAMES)})")
+        if self.selection_index not in self.indices:
+            raise ValueError(f"selection_index {self.selection_index!r} must be one of indices {self.indices}")
+        if self.monte_carlo < 0:
+            raise ValueError(f"monte_carlo must be >= 0, got {self.monte_carlo}")
+
+
+#: The ``--quick`` study: a 4,000-configuration pool and 3 Monte Carlo robots.
+QUICK = StudySettings(pool_size=4000, monte_carlo=3, quick=True)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """One identification of one simulated robot and its validation.
+
+    Attributes
+    ----------
+    chosen : ndarray of int, shape (n,)
+        Indices into Ω of the calibration configurations.
+    p_actual : ndarray, shape (P,)
+        The simulated robot.
+    measurements : Measurements
+    result : IdentificationResult
+    before_whole, after_whole, before_target, after_target : Errors
+        Errors on Ω_w and Ω_t with nominal and identified parameters.
+    estimator_covariance : ndarray, shape (k, k)
+        Covariance of the estimator actually used (sandwich form), SI.
+    crb_covariance : ndarray, shape (k, k)
+        Cramér–Rao bound: inverse Fisher information with the known noise, SI.
+    predicted_whole, predicted_target : dict of str to ndarray, shape (N,)
+        Predicted RMS composed position error per configuration, m, under
+        ``"estimator"`` and ``"crb"``.
+    """
+
+    chosen: NDArray[np.intp]
+    p_actual: Array
+    measurements: Measurements
+    result: IdentificationResult
+    before_whole: Errors
+    after_whole: Errors
+    before_target: Errors
+    after_target: Errors
+    estimator_covariance: Array
+    crb_covariance: Array
+    predicted_whole: dict[str, Array]
+    predicted_target: dict[str, Array]
+
+
+@dataclass
+class StageTimes:
+    """Wall time of each stage, s, in order."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+    _start: float = field(default_factory=time.perf_counter)
+    _current: str | None = None
+
+    def start(self, name: str) -> None:
+        self.stop()
+        self._current, self._start = name, time.perf_counter()
+
+    def stop(self) -> None:
+        if self._current is not None:
+            self.seconds[self._current] = time.perf_counter() - self._start
+            self._current = None
+
+
+@dataclass(frozen=True)
+class Selection:
+    """A DETMAX selection for one index: chosen indices into Ω, the index history and final O1–O5."""
+
+    index: str
+    chosen: NDArray[np.intp]
+    history: Array
+    final_indices: dict[str, float]
+    seconds: float
+
+
+@dataclass
+class Study:
+    """Everything the study computed; the report turns it into files."""
+
+    settings: StudySettings
+    robot: Robot
+    whole: ConfigurationPool
+    target: ConfigurationPool
+    identifiability: IdentifiabilityResult
+    blocks: ScaledBlocks
+    selections: dict[str, Selection]
+    headline: Calibration
+    noise_free: IdentificationResult
+    by_index: dict[str, Calibration]
+    by_noise: dict[float, Calibration]
+    all_parameters: Calibration
+    monte_carlo: list[Calibration]
+    times: StageTimes
+
+
+StageCallback = Callable[[str], None]
+#: ``on_progress(label, done, total, note)``; ``total = 0`` when the end is not known in advance.
+ProgressCallback = Callable[[str, int, int, str], None]
+
+
+def _streams(seed: int) -> dict[str, np.random.Generator]:
+    names = ("pools", "selection", "robot", "noise", "noise_free", "by_index", "by_noise", "all_parameters", "monte_carlo")
+    children = np.random.SeedSequence(seed).spawn(len(names))
+    return {name: np.random.default_rng(child) for name, child in zip(names, children)}
+
+
+def _covariances(robot: Robot, q: Array, p: Array, free: NDArray[np.intp], sigma_mean: Array, weighted: bool) -> tuple[Array, Array]:
+    """Estimator (sandwich) and Cramér–Rao covariances of the free parameters.
+
+    ``sigma_mean`` (6,) is the noise of one averaged reading per axis.
+    """
+    jac = robot.jacobians(q, p).d_wrench[:, :, free].reshape(-1, len(free))
+    variance = np.tile(sigma_mean**2, q.shape[0])
+    fisher = jac.T @ (jac / variance[:, None])
+    crb = np.linalg.inv(fisher)
+    if weighted:
+        return crb, crb
+    normal_inv = np.linalg.inv(jac.T @ jac)
+    return normal_inv @ (jac.T @ (jac * variance[:, None])) @ normal_inv, crb
+
+
+def calibrate_simulated(
+    robot: Robot,
+    whole: ConfigurationPool,
+    target: ConfigurationPool,
+    chosen: NDArray[np.intp],
+    free: NDArray[np.intp],
+    p_actual: Array,
+    noise: NoiseModel,
+    settings: StudySettings,
+    rng: np.random.Generator,
+    standard_normal: Array | None = None,
+) -> Calibration:
+    """Measure a simulated robot at the chosen configurations, identify it, validate it.
+
+    ``standard_normal`` (n, samples, 6), if given, is the unit noise pattern to use
+    (see :func:`wrenchcal.simulate.measure`).
+    """
+    q_cal = whole.q[chosen]
+    measurements = measure(robot, q_cal, p_actual, noise, rng, standard_normal)
+    sigma_mean = measurements.sigma / np.sqrt(noise.samples)
+    weights = np.tile(1.0 / sigma_mean, len(chosen)) if settings.weighted and np.all(sigma_mean > 0) else None
+    result = identify(
+        wrench_predictor(robot, q_cal), measurements.mean.reshape(-1), robot.params.nominal, free, weights=weights, settings=settings.identify
+    )
+    rest = np.setdiff1d(np.arange(len(whole)), chosen)
+    nominal = robot.params.nominal
+    if np.all(sigma_mean > 0):
+        est_cov, crb_cov = _covariances(robot, q_cal, result.p, free, sigma_mean, settings.weighted)
+    else:
+        est_cov = crb_cov = np.zeros((len(free), len(free)))
+    predicted = {}
+    for name, pool_q in (("whole", whole.q[rest]), ("target", target.q)):
+        predicted[name] = {label: predicted_position_rms(robot, pool_q, result.p, free, cov) for label, cov in (("estimator", est_cov), ("crb", crb_cov))}
+    return Calibration(
+        chosen=np.asarray(chosen),
+        p_actual=p_actual,
+        measurements=measurements,
+        result=result,
+        before_whole=errors_against(robot, whole.q[rest], nominal, p_actual),
+        after_whole=errors_against(robot, whole.q[rest], result.p, p_actual),
+        before_target=errors_against(robot, target.q, nominal, p_actual),
+        after_target=errors_against(robot, target.q, result.p, p_actual),
+        estimator_covariance=est_cov,
+        crb_covariance=crb_cov,
+        predicted_whole=predicted["whole"],
+        predicted_target=predicted["target"],
+    )
+
+
+def make_pools(
+    robot: Robot, pool_size: int | None, rng: np.random.Generator, progress: Callable[[int, int], None] | None = None
+) -> tuple[ConfigurationPool, ConfigurationPool]:
+    """Ω (``pool_size`` configurations, or the robot's workspace data) and Ω_t, from one generator."""
+    pools_config = copy.deepcopy(robot.config["pools"])  # type: ignore[attr-defined]
+    if pool_size is not None:
+        pools_config["whole"]["configurations"] = pool_size
+    whole = whole_workspace_pool(robot, pools_config["whole"], rng, progress)  # type: ignore[arg-type]
+    target = target_workspace_pool(robot, pools_config["target"], rng)  # type: ignore[arg-type]
+    return whole, target
+
+
+def analyse_pool(
+    robot: Robot, whole: ConfigurationPool, progress: Callable[[int, int], None] | None = None
+) -> tuple[IdentifiabilityResult, ScaledBlocks]:
+    """Identifiable parameters of the wrench Jacobian over Ω at nominal, and the scaled blocks for DETMAX."""
+    jacobian = pool_wrench_jacobian(robot, whole.q, robot.params.nominal, progress=progress)
+    ident = identifiable_parameters(jacobian.reshape(-1, jacobian.shape[2]), robot.params.names)
+    return ident, scaled_blocks(jacobian, np.asarray(ident.identifiable, dtype=np.intp))
+
+
+def run_study(
+    robot: Robot,
+    settings: StudySettings,
+    on_stage: StageCallback | None = None,
+    on_progress: ProgressCallback | None = None,
+) -> Study:
+    """Run the whole simulation study (see the module docstring)."""
+    times = StageTimes()
+    streams = _streams(settings.seed)
+
+    def stage(name: str) -> None:
+        times.start(name)
+        if on_stage is not None:
+            on_stage(name)
+
+    def progress(label: str) -> Callable[[int, int], None] | None:
+        return None if on_progress is None else (lambda done, total: on_progress(label, done, total, ""))
+
+    stage("pools")
+    whole, target = make_pools(robot, settings.pool_size, streams["pools"], progress("pool"))
+
+    stage("identifiability")
+    ident, blocks = analyse_pool(robot, whole, progress("jacobian"))
+    free = blocks.free
+    nominal = robot.params.nominal
+
+    selections: dict[str, Selection] = {}
+    for name in settings.indices:
+        stage(f"selection {name}")
+        start = time.perf_counter()
+        detmax_progress = None if on_progress is None else (lambda it, value, n=name: on_progress(f"DETMAX {n}", it, 0, f"{n} = {value:.6g}"))
+        chosen = select_configurations(blocks.blocks, settings.n_calibration, index=name, rng=streams["selection"], progress=detmax_progress)
+        final = chosen.observability.as_dict()
+        selections[name] = Selection(name, np.asarray(chosen.indices, dtype=np.intp), np.asarray(chosen.history, dtype=float), final, time.perf_counter() - start)
+
+    stage("headline calibration")
+    p_actual = actual_parameters(nominal, robot.params.kinds, free, settings.errors, streams["robot"])
+    head_chosen = selections[settings.selection_index].chosen
+    headline = calibrate_simulated(robot, whole, target, head_chosen, free, p_actual, settings.noise, settings, streams["noise"])
+    noise_free = calibrate_simulated(
+        robot, whole, target, head_chosen, free, p_actual, replace(settings.noise, force_bound=0.0, torque_bound=0.0, samples=1), settings, streams["noise_free"]
+    ).result
+
+    stage("indices compared")
+    by_index = {
+        name: headline if name == settings.selection_index else calibrate_simulated(robot, whole, target, sel.chosen, free, p_actual, settings.noise, settings, streams["by_index"])
+        for name, sel in selections.items()
+    }
+
+    stage("noise levels")
+    # common random numbers: every level scales the headline's noise pattern, so the
+    # rows differ by the noise level only (and the ±1 N row is the headline)
+    pattern = (headline.measurements.samples - headline.measurements.true[:, None, :]) / np.where(headline.measurements.sigma > 0, headline.measurements.sigma, 1.0)
+    by_noise = {
+        level: calibrate_simulated(robot, whole, target, head_chosen, free, p_actual, settings.noise.scaled(level), settings, streams["by_noise"], pattern)
+        for level in settings.noise_levels
+    }
+
+    stage("errors on all parameters")
+    p_all = actual_parameters(nominal, robot.params.kinds, free, replace(settings.errors, which="all"), streams["all_parameters"])
+    all_parameters = calibrate_simulated(robot, whole, target, head_chosen, free, p_all, settings.noise, settings, streams["all_parameters"])
+
+    stage("monte carlo")
+    monte_carlo = []
+    report = progress("Monte Carlo")
+    for k in range(settings.monte_carlo):
+        p_k = actual_parameters(nominal, robot.params.kinds, free, settings.errors, streams["monte_carlo"])
+        monte_carlo.append(calibrate_simulated(robot, whole, target, head_chosen, free, p_k, settings.noise, settings, streams["monte_carlo"]))
+        if report is not None:
+            report(k + 1, settings.monte_carlo)
+    times.stop()
+    return Study(settings, robot, whole, target, ident, blocks, selections, headline, noise_free, by_index, by_noise, all_parameters, monte_carlo, times)
+
+
+def summary_before_after(before: Array, after: Array) -> dict[str, dict[str, float | None]]:
+    """Table 2/3 rows: before, after and improvement % of a composed error."""
+    b, a = stats.error_summary(before), stats.error_summary(after)
+    return {"before": b.as_dict(), "after": a.as_dict(), "improvement_percent": stats.improvement_percent(b, a).as_dict()}

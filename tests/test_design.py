@@ -1,0 +1,360 @@
+"""Tests of wrenchcal.design: DETMAX selection of calibration configurations."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from wrenchcal import design
+from wrenchcal.design import (
+    START_RANDOM,
+    STOP_MAX_EXCURSION,
+    STOP_MAX_ITERATIONS,
+    DetmaxSettings,
+    select_configurations,
+)
+from wrenchcal.observability import INDEX_NAMES, indices_of_jacobian
+
+SPECTRAL = ("O2", "O3", "O4", "O5")
+
+
+def toy_blocks(size: int, rows: int, params: int, seed: int) -> np.ndarray:
+    """Correlated candidate blocks: a smooth random map of two angles, plus candidate-size spread."""
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(-np.pi, np.pi, size=(size, 2))
+    freq = rng.integers(-2, 3, size=(2 * params, 2))
+    features = np.cos(angles @ freq.T + rng.uniform(0, 2 * np.pi, size=2 * params))
+    mixing = rng.standard_normal((2 * params, rows * params))
+    blocks = (features @ mixing).reshape(size, rows, params)
+    blocks += 0.3 * rng.standard_normal(blocks.shape)
+    return blocks / np.sqrt(np.einsum("nij,nij->j", blocks, blocks) / size)
+
+
+def logdet_of(blocks: np.ndarray, design_rows) -> float:
+    stacked = blocks[list(design_rows)].reshape(-1, blocks.shape[2])
+    return float(np.linalg.slogdet(stacked.T @ stacked)[1])
+
+
+def index_of(blocks: np.ndarray, design_rows, index: str) -> float:
+    stacked = blocks[list(design_rows)].reshape(-1, blocks.shape[2])
+    return getattr(indices_of_jacobian(stacked, len(design_rows)), index)
+
+
+def test_packed_logdet_matches_slogdet_and_flags_indefinite_matrices() -> None:
+    rng = np.random.default_rng(0)
+    packed = design._Packed(4)
+    x = rng.standard_normal((50, 4, 6))
+    mats = x @ x.transpose(0, 2, 1) + 0.1 * np.eye(4)
+    mats[7] -= 5.0 * np.eye(4)  # indefinite
+    got = packed.logdet(mats[:, packed.rows, packed.cols].T)
+    want = np.linalg.slogdet(mats)[1]
+    assert got[7] == -np.inf
+    np.testing.assert_allclose(np.delete(got, 7), np.delete(want, 7), rtol=1e-12)
+    gram = packed.gram(x.transpose(2, 1, 0))
+    np.testing.assert_allclose(gram, (x @ x.transpose(0, 2, 1))[:, packed.rows, packed.cols].T, rtol=1e-12)
+
+
+def test_determinant_lemma_gains_equal_log_det_differences() -> None:
+    blocks = toy_blocks(80, 3, 7, seed=1)
+    pool = design._Pool(blocks, chunk_size=32)
+    engine = design._DOptimal(pool, DetmaxSettings())
+    chosen = np.arange(0, 80, 8)
+    engine.load(chosen)
+    packed = engine.packed
+    base = logdet_of(blocks, chosen)
+    add = packed.logdet(packed.identity_plus(engine.current_forms(), 1.0))
+    want_add = [logdet_of(blocks, list(chosen) + [i]) - base for i in range(80)]
+    np.testing.assert_allclose(add, want_add, rtol=1e-10, atol=1e-10)
+    forms = design._whitened_forms(packed, blocks, chosen, np.linalg.inv(np.linalg.cholesky(engine.info)))
+    remove = packed.logdet(packed.identity_plus(forms, -1.0))
+    want_remove = [logdet_of(blocks, np.delete(chosen, k)) - base for k in range(chosen.shape[0])]
+    np.testing.assert_allclose(remove, want_remove, rtol=1e-10, atol=1e-10)
+
+
+def test_woodbury_updates_of_the_quadratic_forms_equal_recomputation() -> None:
+    blocks = toy_blocks(200, 6, 9, seed=2)
+    pool = design._Pool(blocks, chunk_size=64)
+    engine = design._DOptimal(pool, DetmaxSettings(refresh_every=10**6))
+    rng = np.random.default_rng(3)
+    current = list(rng.choice(200, size=12, replace=False))
+    engine.load(np.array(current))
+    for step in range(40):
+        if step % 3 == 2:
+            engine.current_forms()  # apply the pending corrections at irregular times
+        if rng.uniform() < 0.5 and len(current) > 4:
+            out = current.pop(int(rng.integers(len(current))))
+            engine.update(out, -1.0)
+        else:
+            new = int(rng.choice(np.setdiff1d(np.arange(200), current)))
+            current.append(new)
+            engine.update(new, 1.0)
+    incremental = engine.current_forms().copy()
+    info = engine.info.copy()
+    engine.load(np.array(current))
+    np.testing.assert_allclose(info, engine.info, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(incremental, engine.forms, rtol=1e-9, atol=1e-11)
+
+
+def test_restore_undoes_an_excursion_exactly() -> None:
+    blocks = toy_blocks(100, 6, 8, seed=4)
+    engine = design._DOptimal(design._Pool(blocks, chunk_size=40), DetmaxSettings())
+    engine.load(np.arange(10))
+    forms, info = engine.current_forms().copy(), engine.info.copy()
+    saved = engine.snapshot()
+    engine.update(50, 1.0)
+    engine.current_forms()  # writes the pool: the snapshot gets its copy
+    engine.update(3, -1.0)
+    engine.restore(saved)
+    np.testing.assert_array_equal(engine.current_forms(), forms)
+    np.testing.assert_array_equal(engine.info, info)
+
+
+@pytest.mark.parametrize("index", SPECTRAL)
+@pytest.mark.parametrize("subspace", [1, 3, 20])
+def test_eigenvalue_bounds_are_upper_bounds(index: str, subspace: int) -> None:
+    blocks = toy_blocks(300, 6, 11, seed=5)
+    pool = design._Pool(blocks, chunk_size=300)
+    engine = design._Spectral(pool, DetmaxSettings(screen_subspace=subspace), index)
+    for seed in range(3):
+        chosen = np.random.default_rng(seed).choice(300, size=6, replace=False)
+        engine.load(chosen)
+        lam, basis_t = engine._basis()
+        proj = blocks @ basis_t.T
+        diag = np.einsum("nik,nik->kn", proj, proj)
+        for sign, rows in ((1.0, np.arange(300)), (-1.0, chosen)):
+            bound = design._spectral_bounds(index, lam, diag[:, rows], 6, sign)
+            exact = engine.exact(rows, sign)
+            assert np.all(exact <= bound * (1 + 1e-10) + 1e-14), (index, sign)
+
+
+@pytest.mark.parametrize("index", SPECTRAL)
+def test_screening_returns_the_brute_force_choice(index: str) -> None:
+    blocks = toy_blocks(400, 6, 10, seed=6)
+    pool = design._Pool(blocks, chunk_size=150)
+    engine = design._Spectral(pool, DetmaxSettings(screen_batch=2), index)
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        chosen = np.sort(rng.choice(400, size=int(rng.integers(2, 9)), replace=False))
+        engine.load(chosen)
+        excluded = np.zeros(400, dtype=bool)
+        excluded[chosen] = True
+        values = engine.exact(np.arange(400), 1.0)
+        values[excluded] = -np.inf
+        assert engine.best_addition(excluded) == int(np.argmax(values))
+        assert engine.best_removal(chosen) == int(chosen[np.argmax(engine.exact(chosen, -1.0))])
+
+
+def test_screening_evaluates_few_candidates_exactly() -> None:
+    blocks = toy_blocks(3000, 6, 12, seed=8)
+    result = select_configurations(blocks, 10, "O3", settings=DetmaxSettings(max_iterations=0))
+    engine = design._Spectral(design._Pool(blocks, 3000), DetmaxSettings(), "O3")
+    engine.load(result.indices)
+    excluded = np.zeros(3000, dtype=bool)
+    excluded[result.indices] = True
+    engine.best_addition(excluded)
+    assert engine.evaluations < 300  # of 2990 candidates
+
+
+def test_lazy_greedy_start_equals_plain_greedy() -> None:
+    blocks = toy_blocks(250, 6, 9, seed=9)
+    opts = DetmaxSettings(ridge=1e-6, screen_batch=1)
+    lazy, evaluations = design._greedy_start(blocks, 12, opts)
+    ridge = opts.ridge * np.sum(blocks**2, axis=(0, 1)) / 250
+    info, plain = np.diag(ridge), []
+    for _ in range(12):
+        gains = [
+            -np.inf if i in plain else np.linalg.slogdet(info + blocks[i].T @ blocks[i])[1] for i in range(250)
+        ]
+        plain.append(int(np.argmax(gains)))
+        info += blocks[plain[-1]].T @ blocks[plain[-1]]
+    assert lazy.tolist() == plain
+    assert evaluations < 12 * 250
+
+
+@pytest.mark.parametrize("index", INDEX_NAMES)
+@pytest.mark.parametrize("start", ["greedy", "random"])
+def test_history_never_decreases_and_the_design_has_n_distinct_points(index: str, start: str) -> None:
+    blocks = toy_blocks(300, 6, 10, seed=10)
+    result = select_configurations(
+        blocks, 8, index, rng=np.random.default_rng(11), settings=DetmaxSettings(start=start)
+    )
+    assert result.indices.shape == (8,)
+    assert np.unique(result.indices).shape == (8,)
+    assert np.all(np.diff(result.indices) > 0)
+    assert np.all(np.diff(result.history) >= 0.0)
+    assert result.history.shape == (result.iterations + 1,)
+    assert result.excursion_lengths.shape == result.accepted.shape == (result.iterations,)
+    assert result.value >= result.start_value
+    assert np.all(result.history[1:][result.accepted] > result.history[:-1][result.accepted])
+    assert result.stop_reason == STOP_MAX_EXCURSION
+    assert np.all(np.abs(result.excursion_lengths[-2:]) == DetmaxSettings().max_excursion)
+    assert index_of(blocks, result.start_indices, index) == pytest.approx(result.start_value, rel=1e-9)
+
+
+@pytest.mark.parametrize("index", INDEX_NAMES)
+def test_final_indices_are_those_of_the_chosen_blocks(index: str) -> None:
+    blocks = toy_blocks(200, 6, 7, seed=12)
+    result = select_configurations(blocks, 6, index)
+    stacked = blocks[result.indices].reshape(-1, 7)
+    sigma = np.linalg.svd(stacked, compute_uv=False)
+    assert result.observability.O1 == pytest.approx(np.prod(sigma) ** (1 / 7) / np.sqrt(6), rel=1e-10)
+    assert result.observability.O2 == pytest.approx(sigma[-1] / sigma[0], rel=1e-10)
+    assert result.observability.O5 == pytest.approx(1 / np.sum(1 / sigma), rel=1e-10)
+    assert result.value == pytest.approx(getattr(result.observability, index), rel=1e-9)
+
+
+def tiny_pool(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal((12, 2, 4)) * rng.uniform(0.2, 1.5, size=(12, 1, 1))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_o1_finds_the_brute_force_optimum_of_tiny_pools_from_a_random_start(seed: int) -> None:
+    blocks = tiny_pool(seed)
+    best = max(itertools.combinations(range(12), 4), key=lambda rows: logdet_of(blocks, rows))
+    result = select_configurations(
+        blocks, 4, "O1", rng=np.random.default_rng(seed), settings=DetmaxSettings(start=START_RANDOM)
+    )
+    assert tuple(result.indices) == best
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_o5_finds_the_brute_force_optimum_of_tiny_pools(seed: int) -> None:
+    blocks = tiny_pool(seed)
+    best = max(itertools.combinations(range(12), 4), key=lambda rows: index_of(blocks, rows, "O5"))
+    assert tuple(select_configurations(blocks, 4, "O5").indices) == best
+
+
+def planted_pool() -> np.ndarray:
+    """Three blocks stacking to 2 Q (every sigma = 2, O2 = 1) at rows 20, 41, 42 among 57 weak ones."""
+    rng = np.random.default_rng(13)
+    rotation, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    planted = 2.0 * rotation.T.reshape(3, 2, 6)
+    poor = 0.3 * rng.standard_normal((57, 2, 6))
+    return np.concatenate([poor[:20], planted[:1], poor[20:40], planted[1:], poor[40:]])
+
+
+@pytest.mark.parametrize("index", INDEX_NAMES)
+def test_finds_a_planted_optimal_design_among_poor_candidates(index: str) -> None:
+    result = select_configurations(planted_pool(), 3, index)
+    assert result.indices.tolist() == [20, 41, 42]
+    assert result.observability.O2 == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("index", ["O1", "O5"])
+@pytest.mark.parametrize("seed", range(4))
+def test_smooth_indices_reach_the_planted_design_from_random_starts(index: str, seed: int) -> None:
+    """O1 and O5 are smooth; O2-O4 can stall from a random start (see docs/design_selection.md)."""
+    result = select_configurations(
+        planted_pool(), 3, index, rng=np.random.default_rng(seed), settings=DetmaxSettings(start=START_RANDOM)
+    )
+    assert result.indices.tolist() == [20, 41, 42]
+    assert result.start_indices.tolist() != [20, 41, 42]
+
+
+@pytest.mark.parametrize("index", INDEX_NAMES)
+def test_longer_excursions_never_end_below_plain_exchange(index: str) -> None:
+    blocks = toy_blocks(400, 6, 10, seed=15)
+    exchange = select_configurations(blocks, 8, index, settings=DetmaxSettings(max_excursion=1))
+    detmax = select_configurations(blocks, 8, index, settings=DetmaxSettings(max_excursion=3))
+    assert detmax.value >= exchange.value
+    assert detmax.start_value == exchange.start_value
+
+
+def test_choice_does_not_depend_on_chunking_refresh_or_a_fixed_column_scaling_for_o1() -> None:
+    blocks = toy_blocks(500, 6, 9, seed=16)
+    reference = select_configurations(blocks, 10, "O1")
+    rechunked = select_configurations(blocks, 10, "O1", settings=DetmaxSettings(chunk_size=37, refresh_every=1))
+    rescaled = select_configurations(blocks * np.logspace(-2, 2, 9), 10, "O1")
+    assert rechunked.indices.tolist() == reference.indices.tolist()
+    assert rescaled.indices.tolist() == reference.indices.tolist()
+    np.testing.assert_allclose(rechunked.history, reference.history, rtol=1e-12)
+
+
+def test_random_start_is_reproducible_from_the_generator_and_greedy_needs_none() -> None:
+    blocks = toy_blocks(300, 6, 8, seed=17)
+    opts = DetmaxSettings(start=START_RANDOM)
+    one = select_configurations(blocks, 7, "O1", rng=np.random.default_rng(5), settings=opts)
+    two = select_configurations(blocks, 7, "O1", rng=np.random.default_rng(5), settings=opts)
+    assert one.start_indices.tolist() == two.start_indices.tolist()
+    assert one.indices.tolist() == two.indices.tolist()
+    greedy = select_configurations(blocks, 7, "O1")
+    assert greedy.indices.tolist() == select_configurations(blocks, 7, "O1", rng=np.random.default_rng(1)).indices.tolist()
+
+
+def test_progress_reports_every_iteration_with_the_history() -> None:
+    blocks = toy_blocks(200, 6, 8, seed=18)
+    calls: list[tuple[int, float]] = []
+    result = select_configurations(blocks, 6, "O1", progress=lambda it, value: calls.append((it, value)))
+    assert [it for it, _ in calls] == list(range(result.iterations + 1))
+    np.testing.assert_array_equal([value for _, value in calls], result.history)
+
+
+def test_max_iterations_stops_the_search() -> None:
+    blocks = toy_blocks(200, 6, 8, seed=19)
+    result = select_configurations(blocks, 6, "O3", settings=DetmaxSettings(max_iterations=3))
+    assert result.iterations == 3
+    assert result.stop_reason == STOP_MAX_ITERATIONS
+    none = select_configurations(blocks, 6, "O3", settings=DetmaxSettings(max_iterations=0))
+    assert none.indices.tolist() == none.start_indices.tolist()
+
+
+def test_choosing_the_whole_pool_returns_it() -> None:
+    blocks = toy_blocks(5, 6, 8, seed=20)
+    result = select_configurations(blocks, 5, "O1")
+    assert result.indices.tolist() == [0, 1, 2, 3, 4]
+    assert result.value == result.start_value
+
+
+def test_a_rank_deficient_pool_is_rejected() -> None:
+    blocks = toy_blocks(50, 6, 5, seed=21)
+    blocks[:, :, 4] = blocks[:, :, 3]
+    with pytest.raises(ValueError, match="singular information matrix"):
+        select_configurations(blocks, 5, "O1")
+    blocks[:, :, 2] = 0.0
+    with pytest.raises(ValueError, match=r"all-zero parameter columns \[2\]"):
+        select_configurations(blocks, 5, "O1")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"blocks": np.ones((10, 6))}, r"shape \(N, r, m\); got ndim=2"),
+        ({"blocks": np.full((4, 6, 3), np.nan)}, "finite"),
+        ({"blocks": np.ones((0, 6, 3))}, "N, r, m >= 1"),
+        ({"n": 11}, r"n must be in \[1, N=10\]"),
+        ({"n": 0}, r"n must be in \[1, N=10\]"),
+        ({"n": 2.0}, "n must be an integer"),
+        ({"n": 1}, "n=1 configurations give n\\*r=6 wrench rows for m=9 parameters; at least 2"),
+        ({"index": "O6"}, "index must be one of"),
+        ({"settings": DetmaxSettings(start=START_RANDOM)}, "rng must be a numpy.random.Generator"),
+        ({"settings": DetmaxSettings(start=START_RANDOM), "rng": 3}, "got int"),
+    ],
+)
+def test_bad_arguments_raise_clear_value_errors(kwargs: dict, match: str) -> None:
+    call = {"blocks": toy_blocks(10, 6, 9, seed=22), "n": 3, "index": "O1"} | kwargs
+    with pytest.raises(ValueError, match=match):
+        select_configurations(call.pop("blocks"), call.pop("n"), call.pop("index"), **call)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("start", "best"),
+        ("ridge", 0.0),
+        ("max_excursion", 0),
+        ("max_iterations", -1),
+        ("min_improvement", -1e-3),
+        ("refresh_every", 0),
+        ("chunk_size", 1.5),
+        ("screen_batch", 0),
+        ("screen_growth", 1),
+        ("screen_subspace", 0),
+        ("singular_rtol", 1.0),
+    ],
+)
+def test_bad_settings_are_rejected(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=field):
+        DetmaxSettings(**{field: value})
