@@ -19,7 +19,6 @@ import argparse
 import os
 import resource
 import time
-import tracemalloc
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -146,6 +145,13 @@ def naive_iteration_seconds(blocks: np.ndarray, design: np.ndarray, sample: int)
     return per_svd * (size - design.shape[0]) + remove
 
 
+def current_rss_mb() -> float:
+    """Resident memory of this process now (MB), from /proc/self/statm."""
+    with open("/proc/self/statm") as statm:
+        pages = int(statm.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
 def load() -> str:
     one, five, _ = os.getloadavg()
     return f"load average {one:.2f} (1 min), {five:.2f} (5 min)"
@@ -217,7 +223,7 @@ def main() -> None:
     print(load())
 
     section("O1 scaling with the pool size")
-    print(f"{'N':>9s} {'time/s':>8s} {'iter':>5s} {'blocks/MB':>10s} {'peak extra/MB':>14s} {'max RSS/MB':>11s}")
+    print(f"{'N':>9s} {'time/s':>8s} {'iter':>5s} {'blocks/MB':>10s} {'peak extra/MB':>14s} {'peak RSS/MB':>12s}")
     size = n_pool
     sizes = []
     while size < scale_to:
@@ -226,16 +232,15 @@ def main() -> None:
     sizes.append(scale_to)
     for size in sizes:
         pool = make_blocks(size, args.m, np.random.default_rng(args.seed))
-        tracemalloc.start()
+        before = current_rss_mb()
         run = timed(lambda pool=pool: select_configurations(pool, args.n, "O1"))
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(
             f"{size:9d} {run.seconds:8.2f} {run.result.iterations:5d} {pool.nbytes / 2**20:10.0f} "
-            f"{peak / 2**20:14.0f} {rss:11.0f}"
+            f"{peak - before:14.0f} {peak:12.0f}"
         )
         del pool
+    print("peak extra: peak resident memory of the process during the run minus the resident memory before it")
     print(load())
 
 

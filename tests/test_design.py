@@ -120,13 +120,15 @@ def test_eigenvalue_bounds_are_upper_bounds(index: str, subspace: int) -> None:
     for seed in range(3):
         chosen = np.random.default_rng(seed).choice(300, size=6, replace=False)
         engine.load(chosen)
-        lam, basis_t = engine._basis()
+        lam, vec, basis_t = engine._basis()
         proj = blocks @ basis_t.T
         diag = np.einsum("nik,nik->kn", proj, proj)
         for sign, rows in ((1.0, np.arange(300)), (-1.0, chosen)):
             bound = design._spectral_bounds(index, lam, diag[:, rows], 6, sign)
+            refined = engine._refined(rows, sign, lam, vec)
             exact = engine.exact(rows, sign)
-            assert np.all(exact <= bound * (1 + 1e-10) + 1e-14), (index, sign)
+            assert np.all(exact <= refined * (1 + 1e-10) + 1e-14), (index, sign)
+            assert np.all(refined <= bound * (1 + 1e-10) + 1e-14), (index, sign)
 
 
 @pytest.mark.parametrize("index", SPECTRAL)
@@ -136,7 +138,7 @@ def test_screening_returns_the_brute_force_choice(index: str) -> None:
     engine = design._Spectral(pool, DetmaxSettings(screen_batch=2), index)
     rng = np.random.default_rng(7)
     for _ in range(6):
-        chosen = np.sort(rng.choice(400, size=int(rng.integers(2, 9)), replace=False))
+        chosen = np.sort(rng.choice(400, size=int(rng.integers(3, 9)), replace=False))  # removals stay regular
         engine.load(chosen)
         excluded = np.zeros(400, dtype=bool)
         excluded[chosen] = True

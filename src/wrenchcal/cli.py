@@ -7,6 +7,7 @@ and exits with status 2, leaving no output file behind.
 from __future__ import annotations
 
 import functools
+import json
 import sys
 import time
 from pathlib import Path
@@ -16,7 +17,7 @@ import click
 import numpy as np
 
 from wrenchcal import __version__
-from wrenchcal.io import InputError, read_joints, read_parameters, write_json, write_table
+from wrenchcal.io import InputError, atomic_write, read_joints, read_parameters, read_sensor_bias, read_table, write_json, write_parameters, write_table
 from wrenchcal.robots import get_robot
 from wrenchcal.robots.base import POSITION_COLUMNS, WRENCH_COLUMNS, Robot
 
@@ -241,6 +242,214 @@ def select(
             },
         )
     click.echo(f"{index_name} = {value:.6g} after {result.iterations} DETMAX iterations (start {result.start_value:.6g}); wrote {out_path}", err=True)
+
+
+EXIT_CALIBRATION_FAILED = 3
+
+plan_index_option = click.option("--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5"]), help="Observability index to maximise.")
+
+
+@main.command()
+@click.option("--n", "n_configs", default=100, show_default=True, type=int, help="Configurations to visit.")
+@plan_index_option
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Plan CSV: config_id and joint targets, in visiting order.")
+@click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Choose from the configurations of this joint CSV instead of sampling Ω.")
+@robot_option
+@pool_size_option
+@seed_option
+@reports_input_errors
+def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, robot_name: str, pool_size: int | None, seed: int) -> None:
+    """The calibration configurations to visit, ordered to keep joint travel short.
+
+    DETMAX on the chosen index over the parameters a recorded calibration
+    identifies (kinematics, sensor bias, tool mass and centre of gravity), then a
+    nearest-neighbour + 2-opt order on the move time (slowest joint).
+    """
+    from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, identifiable_set
+    from wrenchcal.design import select_configurations
+    from wrenchcal.jacobian import scaled_blocks
+    from wrenchcal.plan import move_times, order_configurations, path_length, speeds_from_config
+    from wrenchcal.study import make_pools
+
+    robot = get_robot(robot_name)
+    progress = _Progress()
+    if pool_path is None:
+        whole_q = make_pools(robot, pool_size, np.random.default_rng(seed), lambda d, t: progress("pool", d, t))[0].q
+    else:
+        whole_q, _ = read_joints(pool_path, robot.joints.columns, robot.joints.to_si, optional=POOL_EXTRA_COLUMNS)
+        if not np.all(robot.forward(whole_q).valid):
+            raise InputError(f"{pool_path}: holds configurations that are invalid at nominal parameters")
+    free = identifiable_set(robot, CalibrateSettings(seed=seed))
+    if n_configs > len(whole_q):
+        raise InputError(f"--n {n_configs} is larger than the pool ({len(whole_q)} configurations)")
+    if n_configs * 6 <= len(free):
+        raise InputError(f"--n {n_configs} is too small: {len(free)} parameters (kinematics, bias, mass, centre of gravity) need at least {len(free) // 6 + 1} configurations")
+    x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
+    jac = augmented_predictor(robot, whole_q)(x0).jacobian.reshape(len(whole_q), 6, -1)
+    blocks = scaled_blocks(jac, free)
+    click.echo(f"DETMAX on {index_name}: {n_configs} of {len(whole_q)} configurations, {len(free)} parameters", err=True)
+    result = select_configurations(blocks.blocks, n_configs, index=index_name, rng=np.random.default_rng(seed), progress=lambda it, v: progress(f"DETMAX {index_name}", it, 0, f"{index_name} = {v:.6g}"))
+    chosen_q = whole_q[np.asarray(result.indices)]
+    speeds = speeds_from_config(robot.config, robot.joints.columns, robot.joints.to_si)  # type: ignore[attr-defined]
+    order = order_configurations(chosen_q, speeds)
+    times = move_times(chosen_q, speeds)
+    q_plan = chosen_q[order]
+    columns = {"config_id": [f"c{k + 1:03d}" for k in range(n_configs)]} | {c: q_plan[:, k] / robot.joints.to_si[k] for k, c in enumerate(robot.joints.columns)}
+    write_table(
+        out_path,
+        columns,
+        comments=[
+            f"robot: {robot.name}",
+            f"index: {index_name} = {result.value!r} (DETMAX, {n_configs} of {len(whole_q)} configurations, {len(free)} parameters incl. sensor bias)",
+            f"order: nearest neighbour + 2-opt on move time; total move time {path_length(order, times):.1f} s (unordered {path_length(np.arange(n_configs), times):.1f} s)",
+        ],
+    )
+    click.echo(f"wrote {out_path}: {n_configs} configurations, total move time {path_length(order, times):.1f} s", err=True)
+
+
+@main.command("simulate-recording")
+@click.option("--plan", "plan_path", required=True, type=click.Path(dir_okay=False), help="Plan CSV (config_id and joints), e.g. from `wrenchcal plan`.")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV to write.")
+@click.option("--truth-out", "truth_path", type=click.Path(dir_okay=False), help="Also write the simulated robot (parameters and mean sensor bias) as a parameter file.")
+@click.option("--samples", default=50, show_default=True, type=click.IntRange(min=1), help="Samples per configuration.")
+@robot_option
+@seed_option
+@reports_input_errors
+def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | None, samples: int, robot_name: str, seed: int) -> None:
+    """A realistic recording from a simulated robot, to try the whole loop without hardware.
+
+    The simulated robot has errors on the parameters a calibration identifies,
+    a sensor bias that drifts slowly, per-sample noise, a few spikes (a touch)
+    and a few configurations offset by a constant pull (a cable).
+    """
+    from dataclasses import replace
+
+    from wrenchcal.calibrate import CalibrateSettings, identifiable_set
+    from wrenchcal.plan import move_times, speeds_from_config
+    from wrenchcal.recording import write_recording
+    from wrenchcal.simulate import RecordingModel, simulate_recording
+
+    robot = get_robot(robot_name)
+    numbers, texts, _ = read_table(plan_path, ("config_id",) + robot.joints.columns, text_columns=("config_id",))
+    q = np.column_stack([numbers[c] for c in robot.joints.columns]) * robot.joints.to_si
+    ids = tuple(texts["config_id"])
+    if len(set(ids)) != len(ids):
+        raise InputError(f"{plan_path}: duplicate config_id")
+    if not np.all(robot.forward(q).valid):
+        raise InputError(f"{plan_path}: holds configurations that are invalid at nominal parameters")
+    speeds = speeds_from_config(robot.config, robot.joints.columns, robot.joints.to_si)  # type: ignore[attr-defined]
+    times = move_times(q, speeds)
+    moves = np.concatenate([[0.0], times[np.arange(len(q) - 1), np.arange(1, len(q))]])
+    n_params = len(robot.params)
+    free = identifiable_set(robot, CalibrateSettings())
+    model = replace(RecordingModel(), samples=samples)
+    sim = simulate_recording(robot, q, ids, free[free < n_params], model, np.random.default_rng(seed), moves)
+    mean_bias = sim.bias + sim.drift * float(np.mean(sim.recording.t))
+    if truth_path is not None:
+        write_parameters(
+            truth_path, robot.params, robot.name, sim.p_actual, description=f"simulated robot behind {Path(out_path).name} (seed {seed})",
+            extra={"sensor_bias": {c: float(v) for c, v in zip(WRENCH_COLUMNS, mean_bias)},
+                   "calibration": {"bias_at_start": [float(v) for v in sim.bias], "bias_drift_per_s": [float(v) for v in sim.drift],
+                                   "spike_samples": int(sim.spikes.sum()), "pulled_configurations": [ids[k] for k in sim.pulled]}},
+        )
+    write_recording(out_path, sim.recording, robot, comments=[f"robot: {robot.name}", f"simulated recording of {plan_path} (seed {seed})"])
+    click.echo(f"wrote {out_path}: {len(q)} configurations x {samples} samples", err=True)
+
+
+def _predicted_accuracy(robot: Robot, p: np.ndarray, free: np.ndarray, covariance: np.ndarray, seed: int) -> dict[str, np.ndarray]:
+    """Predicted RMS position error over a 4,000-configuration Ω and over Ω_t (m)."""
+    from wrenchcal.study import make_pools
+    from wrenchcal.validate import predicted_position_rms
+
+    whole, target = make_pools(robot, 4000, np.random.default_rng(seed))
+    kin = free < len(p)
+    cov = covariance[np.ix_(kin, kin)]
+    return {name: predicted_position_rms(robot, pool.q, p, free[kin], cov) for name, pool in (("whole", whole), ("target", target))}
+
+
+@main.command()
+@click.option("--data", "data_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV (config_id, joints, Fx_N … Tz_Nm, optional t_s).")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Calibrated parameter file (JSON).")
+@click.option("--params", "params_path", type=click.Path(dir_okay=False), help="Start parameters (default: nominal).")
+@click.option("--keep-outliers", is_flag=True, help="Keep flagged configurations in the final fit.")
+@robot_option
+@seed_option
+@reports_input_errors
+def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, robot_name: str, seed: int) -> None:
+    """Identify the robot's parameters, the sensor bias and the tool's mass and CoG from a recording.
+
+    Writes OUT (parameter file with sensor_bias, standard errors, 95% intervals and
+    the fit's summary), OUT's stem + `_residuals.csv` (per configuration) and
+    `_report.md` / `_report.html`. A fit that is rank-deficient or does not
+    converge writes nothing and exits with status 3.
+    """
+    from wrenchcal.calibrate import CalibrateSettings, CalibrationFailed, calibrate as run_calibration, outcome_document, prepare
+    from wrenchcal.recording import read_recording
+    from wrenchcal.report.calibration_report import build_calibration_document
+
+    robot, p_start = load_robot_and_params(robot_name, params_path)
+    recording = read_recording(data_path, robot)
+    settings = CalibrateSettings(exclude_flagged=not keep_outliers, seed=seed)
+    data = prepare(recording, robot, settings)
+    click.echo(f"{len(data.config_ids)} configurations, {int(data.counts.sum())} samples kept, {int(data.dropped.sum())} dropped as spikes", err=True)
+    try:
+        outcome = run_calibration(robot, data, p_start, settings)
+    except CalibrationFailed as exc:
+        click.echo(f"wrenchcal: calibration failed: {exc}", err=True)
+        sys.exit(EXIT_CALIBRATION_FAILED)
+    predicted = _predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed)
+    extra = outcome_document(robot, outcome, data, Path(data_path).name, predicted)
+    out = Path(out_path)
+    residual_path = out.with_name(out.stem + "_residuals.csv")
+    residual_columns: dict = {"config_id": list(data.config_ids), "samples": data.counts.tolist(), "dropped": data.dropped.tolist()}
+    residual_columns |= {f"residual_{c}": outcome.residuals[:, k] for k, c in enumerate(WRENCH_COLUMNS)}
+    residual_columns |= {"chi2": outcome.standardised, "flagged": outcome.flagged, "used": outcome.used}
+    write_table(residual_path, residual_columns, comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
+    se = outcome.standard_errors[: len(robot.params)]
+    write_parameters(out, robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {Path(data_path).name}", extra=extra)
+    document = build_calibration_document(json.loads(out.read_text(encoding="utf-8")), residual_path.name)
+    with atomic_write(out.with_name(out.stem + "_report.md")) as stream:
+        stream.write(document.to_markdown())
+    with atomic_write(out.with_name(out.stem + "_report.html")) as stream:
+        stream.write(document.to_html())
+    cal = extra["calibration"]
+    click.echo(
+        f"calibrated: {len(outcome.free)} parameters, reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s); "
+        f"predicted RMS position error {cal['predicted_position_rms_mm']['target']['mean']:.3f} mm (target workspace); wrote {out_path}",
+        err=True,
+    )
+
+
+@main.command()
+@click.option("--params", "params_path", required=True, type=click.Path(dir_okay=False), help="Calibrated parameter file.")
+@click.option("--data", "data_path", required=True, type=click.Path(dir_okay=False), help="Held-out recorded-data CSV.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the statistics as JSON.")
+@robot_option
+@reports_input_errors
+def validate(params_path: str, data_path: str, json_path: str | None, robot_name: str) -> None:
+    """Wrench residuals on held-out data, before (nominal, no bias) and after calibration."""
+    from wrenchcal import stats
+    from wrenchcal.calibrate import prepare
+    from wrenchcal.recording import read_recording
+
+    robot, p = load_robot_and_params(robot_name, params_path)
+    bias = read_sensor_bias(params_path, WRENCH_COLUMNS)
+    data = prepare(read_recording(data_path, robot), robot)
+    if len(data.config_ids) < 2:
+        raise InputError(f"{data_path}: validation needs at least 2 configurations")
+    before = data.wrench - robot.forward(data.q).wrench
+    after = data.wrench - (robot.forward(data.q, p).wrench + bias)
+    document: dict = {"robot": robot.name, "params": Path(params_path).name, "data": Path(data_path).name, "configurations": len(data.config_ids)}
+    click.echo(f"{'':12s} {'mean':>10s} {'max':>10s} {'std':>10s}   (composed residual per configuration)")
+    for key, sl in (("force_N", slice(0, 3)), ("torque_Nm", slice(3, 6))):
+        b = stats.error_summary(np.linalg.norm(before[:, sl], axis=1))
+        a = stats.error_summary(np.linalg.norm(after[:, sl], axis=1))
+        document[key] = {"before": b.as_dict(), "after": a.as_dict(), "improvement_percent": stats.improvement_percent(b, a).as_dict()}
+        for when, summary in (("before", b), ("after", a)):
+            click.echo(f"{key + ' ' + when:12s} {summary.mean:10.5f} {summary.max:10.5f} {summary.std:10.5f}")
+    document["per_axis_rms_after"] = {c: float(np.sqrt(np.mean(after[:, k] ** 2))) for k, c in enumerate(WRENCH_COLUMNS)}
+    if json_path is not None:
+        write_json(json_path, document)
 
 
 @main.command()

@@ -57,7 +57,10 @@ For ``M`` positive definite and :math:`Q_i = J_i M^{-1} J_i^T` (``r x r``),
     \det(M \pm J_i^T J_i) = \det M \cdot \det(I_r \pm Q_i),
 
 so the best addition maximises :math:`\log\det(I + Q_i)` and the best removal
-maximises :math:`\log\det(I - Q_i)`.  After adding (sign ``s = +1``) or
+maximises :math:`\log\det(I - Q_i)`.  Additions are screened with Hadamard's
+inequality :math:`\log\det(I + Q_i) \le \sum_a \log(1 + (Q_i)_{aa})`, tight
+once the design is large (``Q_i`` small), and confirmed exactly as for O2-O5
+below.  After adding (sign ``s = +1``) or
 removing (``s = -1``) candidate ``a``, with :math:`S = I + s Q_a = L_S L_S^T`
 and :math:`W = M^{-1} J_a^T L_S^{-T}` (``m x r``), Woodbury gives
 
@@ -70,41 +73,50 @@ the correction term :math:`(J_i M^{-1} J_a^T) S^{-1} (J_a M^{-1} J_i^T)` of
 every candidate at a cost of :math:`O(N r m r)` per step (one product of the
 pool with an ``m x r`` matrix), never an SVD per candidate.  The :math:`Q_i`
 are stored as their upper triangles and their log-determinants taken by a
-Cholesky factorisation vectorised over candidates.  :math:`M^{-1}` and every
-:math:`Q_i` are recomputed from scratch after ``refresh_every`` updates to
-stop rounding drift.
+Cholesky factorisation vectorised over candidates.  ``M`` itself is updated
+and re-factorised at every step (:math:`m^3/3` flops), which gives
+:math:`M^{-1} J_a^T` without drift.  The corrections of the pool are applied
+lazily, only when an addition needs all :math:`Q_i`: an excursion rejected
+after its additions (the common case) never pays for its removals, and the
+copy kept to restore the pool is made on its first write.  All :math:`Q_i`
+are recomputed from scratch after ``refresh_every`` updates, to stop rounding
+drift.  Removals need the ``n`` design points only; their :math:`Q_j` are
+computed from the Cholesky factor of ``M``.
 
 O2-O5: screening with eigenvalue bounds
 ---------------------------------------
-These indices are not smooth, so each addition is decided by branch and
-bound, exactly.  Let :math:`M = V \Lambda V^T` (ascending
+These indices are not smooth, so each addition and removal is decided by
+branch and bound, exactly.  Let :math:`M = V \Lambda V^T` (ascending
 :math:`\lambda_1 \le \dots \le \lambda_m`, computed once per step),
-:math:`A_i = J_i^T J_i` (PSD, rank :math:`\le r`),
-:math:`c_{ik} = \|J_i v_k\|^2`, :math:`a_i = \|J_i\|_F^2 \ge \|A_i\|_2`, and
-:math:`\lambda'_1 \le \dots \le \lambda'_m` the eigenvalues of :math:`M + A_i`.
+:math:`A_i = J_i^T J_i` (PSD, rank :math:`\le r`), :math:`c_{ik} = \|J_i
+v_k\|^2`, and :math:`\lambda'_1 \le \dots \le \lambda'_m` the eigenvalues of
+:math:`M + s A_i` (``s = +1`` addition, ``-1`` removal).
 
-* (B1) Weyl: :math:`\lambda_k \le \lambda'_k \le \lambda_k + a_i`.
-* (B2) Interlacing for a PSD update of rank :math:`\le r`:
-  :math:`\lambda'_k \le \lambda_{k+r}` for :math:`k + r \le m`.
-* (B3) Rayleigh-Ritz / Schur-Horn: on the span of the ``s`` smallest
-  eigenvectors the compression of :math:`M + A_i` has diagonal
-  :math:`d_{ik} = \lambda_k + c_{ik}` (``k <= s``); hence
-  :math:`\lambda'_1 \le \min_k d_{ik}`, :math:`\lambda'_m \ge \lambda_m + c_{im}`,
-  and, for the convex decreasing :math:`g(x) = x^{-1/2}`, Cauchy interlacing of
-  the compression and Karamata's inequality give
-  :math:`\sum_{k \le s} g(\lambda'_k) \ge \sum_{k \le s} g(d_{ik})`.
+* (B1) Weyl monotonicity and interlacing for a PSD update of rank
+  :math:`\le r`: :math:`\lambda_k \le \lambda'_k \le \lambda_{k+r}` for an
+  addition, :math:`\lambda_{k-r} \le \lambda'_k \le \lambda_k` for a removal.
+* (B2) Rayleigh-Ritz and Schur-Horn: the diagonal of :math:`V^T (M + s A_i) V`
+  is :math:`d_{ik} = \lambda_k + s\,c_{ik}`.  Hence :math:`\lambda'_1 \le
+  \min_k d_{ik}`, :math:`\lambda'_m \ge \max_k d_{ik}` (any subset of ``k``
+  gives a valid bound), and, because the eigenvalues majorise the diagonal,
+  :math:`\sum_k g(\lambda'_k) \ge \sum_k g(d_{ik})` for the convex
+  :math:`g(x) = x^{-1/2}` (Karamata).
 
-With :math:`u_i = \min(\min_{k\le s} d_{ik}, \lambda_{r+1}) \ge \lambda'_1`
-and :math:`\ell_i = \max(\lambda_m + c_{im}, \max_{k\le s} d_{ik}) \le
-\lambda'_m`, the upper bounds are :math:`O_2 \le \sqrt{u_i/\ell_i}`,
-:math:`O_3 \le \sqrt{u_i}`, :math:`O_4 \le u_i/\sqrt{\ell_i}` and
-:math:`O_5 \le 1/\bigl(\sum_{k\le s} g(d_{ik}) + \sum_{k>s} g(w_{ik})\bigr)`
-with :math:`w_{ik} = \min(\lambda_k + a_i, \lambda_{k+r})` (B1, B2).
+The bounds use the ``s = screen_subspace`` smallest eigenvectors and the
+largest one for O2-O4, all ``m`` for O5:
+
+* :math:`u_i = \min(\min_{k \le s} d_{ik}, \lambda_{r+1}) \ge \lambda'_1`
+  (addition; a removal has no :math:`\lambda_{r+1}` term),
+* :math:`\ell_i = \max(d_{im}, \max_{k \le s} d_{ik}) \le \lambda'_m`
+  (a removal adds :math:`\lambda_{m-r}` to the max),
+* :math:`O_2 \le \sqrt{u_i/\ell_i}`, :math:`O_3 \le \sqrt{u_i}`,
+  :math:`O_4 \le u_i/\sqrt{\ell_i}`,
+  :math:`O_5 \le 1/\sum_{k=1}^m g(d_{ik})` (0 if some :math:`d_{ik} \le 0`).
+
 Candidates are confirmed exactly (``eigvalsh`` of the ``m x m`` matrix
-:math:`M + A_i`) in decreasing order of their bound, in batches growing
-growing (``screen_growth``), until the best exact value reaches the largest bound left: the
-choice is the brute-force argmax.  Removals (``n`` points only) are evaluated
-exactly.
+:math:`M + s A_i`) in decreasing order of their bound, in batches growing by
+``screen_growth``, until the best exact value reaches the largest bound not
+yet evaluated: the choice is the brute-force argmax.
 
 Scaling of the blocks
 ---------------------
@@ -180,8 +192,8 @@ class DetmaxSettings:
         Relative increase of the index required to accept an excursion
         (dimensionless, >= 0).
     refresh_every : int
-        O1: number of rank-``r`` updates after which ``M^-1`` and all quadratic
-        forms are recomputed from the design (>= 1).
+        Number of rank-``r`` updates after which ``M`` (and, for O1, every
+        quadratic form ``Q_i``) is recomputed from the design (>= 1).
     chunk_size : int
         Candidates processed together in the vectorised pool operations; bounds
         the temporary memory to about ``chunk_size * r * m * 8`` bytes (>= 1).
@@ -311,7 +323,6 @@ class _Pool:
             np.ascontiguousarray(blocks[a:b].transpose(2, 1, 0)).reshape(self.params, -1)
             for a, b in self.bounds
         ]
-        self.frobenius2 = np.einsum("nij,nij->n", blocks, blocks)
 
     def project(self, basis_t: NDArray[np.float64], chunk: int) -> NDArray[np.float64]:
         """``basis_t @ J_j^T`` for the candidates of one chunk, shape ``(p, r, size)``."""
@@ -376,46 +387,54 @@ def _argmax_by_bounds(
     evaluate: Callable[[NDArray[np.intp]], NDArray[np.float64]],
     first_batch: int,
     growth: int,
+    refine: Callable[[NDArray[np.intp]], NDArray[np.float64]] | None = None,
 ) -> tuple[int | None, int]:
     """Exact argmax of ``evaluate`` over the candidates with a finite upper bound.
 
     ``upper[i] >= evaluate([i])`` must hold; ``upper[i] = -inf`` excludes ``i``.
-    Candidates are evaluated in decreasing order of their bound, in batches of
-    ``first_batch``, each next batch ``growth`` times larger, until the best exact value reaches the
-    largest bound not yet evaluated.  ``upper`` is overwritten with the exact
-    values of the evaluated candidates (still valid upper bounds).
+    Candidates are taken in decreasing order of their bound, in batches of
+    ``first_batch``, each next batch ``growth`` times larger.  In a batch, the
+    bounds are first tightened by ``refine`` (if given; it must return valid,
+    tighter upper bounds), then the candidates whose bound still beats the best
+    exact value are evaluated.  The search stops when no candidate left
+    unevaluated has a bound above the best exact value, so the result is the
+    brute-force argmax.  ``upper`` is overwritten with the tightened bounds and
+    the exact values (all still valid upper bounds).
 
     Returns
     -------
     best : int or None
         Index of the best candidate, None when every candidate is excluded.
     evaluations : int
-        Number of candidates evaluated.
+        Number of candidates evaluated exactly.
     """
-    n_open = int(np.count_nonzero(upper > -np.inf))
-    if n_open == 0:
-        return None, 0
-    done = np.zeros(upper.shape[0], dtype=bool)
-    best, best_value, evaluations = -1, -np.inf, 0
-    batch = min(first_batch, n_open)
+    exact = np.zeros(upper.shape[0], dtype=bool)
+    refined = np.zeros(upper.shape[0], dtype=bool)
+    best, best_value, evaluations = None, -np.inf, 0
+    batch = first_batch
     while True:
-        if batch < upper.shape[0]:
-            order = np.argpartition(-upper, batch)
-            top, next_bound = order[:batch], float(upper[order[batch]])
-        else:
-            top, next_bound = np.arange(upper.shape[0]), -np.inf
-        new = top[~done[top] & (upper[top] > -np.inf)]
-        if new.shape[0]:
-            values = evaluate(new)
-            upper[new] = values
-            done[new] = True
-            evaluations += new.shape[0]
+        open_bounds = np.where(exact, -np.inf, upper)
+        n_open = int(np.count_nonzero(open_bounds > -np.inf))
+        if n_open == 0:
+            return best, evaluations
+        count = min(batch, n_open)
+        top = np.argpartition(-open_bounds, count - 1)[:count]
+        if best_value >= open_bounds[top].max():
+            return best, evaluations
+        if refine is not None:
+            raw = top[~refined[top]]
+            upper[raw] = np.minimum(upper[raw], refine(raw))
+            refined[raw] = True
+        contenders = top[upper[top] > best_value]
+        if contenders.shape[0]:
+            values = evaluate(contenders)
+            upper[contenders] = values
+            exact[contenders] = True
+            evaluations += contenders.shape[0]
             pos = int(np.argmax(values))
             if values[pos] > best_value:
-                best, best_value = int(new[pos]), float(values[pos])
-        if best_value >= next_bound or batch >= n_open:
-            return best, evaluations
-        batch = min(growth * batch, n_open)
+                best, best_value = int(contenders[pos]), float(values[pos])
+        batch = growth * batch
 
 
 def _whitened_forms(
@@ -555,22 +574,27 @@ class _DOptimal:
         if self.pending:
             if self.saved is not None and self.saved.forms is None:
                 self.saved.forms = self.forms.copy()
-            for sign, w_t in self.pending:
-                for c, (a, b) in enumerate(self.pool.bounds):
-                    self.forms[:, a:b] -= sign * self.packed.gram(self.pool.project(w_t, c))
+            for sign in (1.0, -1.0):  # the W^T of all pending additions, then of all removals
+                factors = [w_t for s, w_t in self.pending if s == sign]
+                if factors:
+                    stacked = np.vstack(factors)
+                    for c, (a, b) in enumerate(self.pool.bounds):
+                        self.forms[:, a:b] -= sign * self.packed.gram(self.pool.project(stacked, c))
             self.pending = []
         return self.forms
 
     def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
-        if np.all(excluded):
-            return None
+        """Candidate maximising ``log det(I + Q_i)``, screened by Hadamard's bound."""
         forms = self.current_forms()
-        gains = np.empty(self.pool.size)
-        for a, b in self.pool.bounds:
-            gains[a:b] = self.packed.logdet(self.packed.identity_plus(forms[:, a:b], 1.0))
-        gains[excluded] = -np.inf
-        self.evaluations += int(np.count_nonzero(~excluded))
-        return int(np.argmax(gains))
+        upper = np.log1p(forms[self.packed.diagonal]).sum(axis=0)  # >= log det(I + Q_i)
+        upper[excluded] = -np.inf
+
+        def gains(candidates: NDArray[np.intp]) -> NDArray[np.float64]:
+            return self.packed.logdet(self.packed.identity_plus(forms[:, candidates], 1.0))
+
+        best, count = _argmax_by_bounds(upper, gains, self.settings.screen_batch, self.settings.screen_growth)
+        self.evaluations += count
+        return best
 
     def best_removal(self, design: NDArray[np.intp]) -> int | None:
         whitener = np.linalg.inv(np.linalg.cholesky(self.info))
@@ -594,7 +618,12 @@ class _DOptimal:
 
 
 def _spectral_bounds(
-    index: str, lam: NDArray[np.float64], diag: NDArray[np.float64], rows: int, sign: float
+    index: str,
+    lam: NDArray[np.float64],
+    diag: NDArray[np.float64],
+    rows: int,
+    sign: float,
+    ritz: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """Upper bounds of O2-O5 of ``M + sign * J_i^T J_i`` (bounds B1-B3 of the module notes).
 
@@ -606,23 +635,31 @@ def _spectral_bounds(
         Eigenvalues of ``M``, ascending, non-negative.
     diag : numpy.ndarray, shape (s + 1, c) or (m, c)
         ``||J_i v_k||^2`` for the ``s`` smallest eigenvectors and then the largest
-        one (or for all ``m`` eigenvectors, required for O5).
+        one, or for all ``m`` eigenvectors (required for O5 and with ``ritz``).
     rows : int
         ``r``, the rank bound of ``J_i^T J_i``.
     sign : float
         ``+1`` (addition) or ``-1`` (removal).
+    ritz : numpy.ndarray, shape (c, s), optional
+        Ascending eigenvalues of the compression of ``M + sign * J_i^T J_i`` onto
+        the ``s`` smallest eigenvectors (bound B3).
+
+    Returns
+    -------
+    numpy.ndarray, shape (c,)
     """
     params = lam.shape[0]
     sub = diag.shape[0] if diag.shape[0] == params else diag.shape[0] - 1
-    low = lam[:sub, None] + sign * diag[:sub]  # d_ik, diagonal of the compression (B3)
+    low = lam[:sub, None] + sign * diag[:sub]  # d_ik (B2)
     top = lam[-1] + sign * diag[-1]  # Rayleigh quotient on v_m
     if index == "O5":
+        terms = low if ritz is None else np.vstack([ritz.T, low[ritz.shape[1] :]])
         with np.errstate(divide="ignore", invalid="ignore"):
-            total = np.sum(1.0 / np.sqrt(np.maximum(low, 0.0)), axis=0)
+            total = np.sum(1.0 / np.sqrt(np.maximum(terms, 0.0)), axis=0)
         return 1.0 / total
-    lam_min_ub = low.min(axis=0)
+    lam_min_ub = low.min(axis=0) if ritz is None else ritz[:, 0]
     lam_max_lb = np.maximum(top, low.max(axis=0))
-    if rows < params:  # interlacing (B2): lambda'_1 <= lambda_{r+1}; lambda'_m >= lambda_{m-r}
+    if rows < params:  # interlacing (B1): lambda'_1 <= lambda_{r+1}; lambda'_m >= lambda_{m-r}
         if sign > 0:
             lam_min_ub = np.minimum(lam_min_ub, lam[rows])
         else:
@@ -671,16 +708,33 @@ class _Spectral:
         self.evaluations += candidates.shape[0]
         return _spectral_value(self.index, np.linalg.eigvalsh(updated))
 
-    def _basis(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Eigenvalues of ``M`` and the transposed eigenvectors used by the bounds."""
+    def _basis(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Eigenvalues and eigenvectors of ``M``, and the transposed eigenvectors of bound B2.
+
+        Returns ``lam`` (m,), ascending and clipped at 0; ``vec`` (m, m); and
+        ``basis_t``: the ``s`` smallest eigenvectors and the largest one for
+        O2-O4, all ``m`` for O5, as rows.
+        """
         lam, vec = np.linalg.eigh(self.info)
         params = self.pool.params
         sub = params if self.index == "O5" else min(self.settings.screen_subspace, params)
         basis = vec if sub == params else np.hstack([vec[:, :sub], vec[:, -1:]])
-        return np.maximum(lam, 0.0), np.ascontiguousarray(basis.T)
+        return np.maximum(lam, 0.0), vec, np.ascontiguousarray(basis.T)
+
+    def _refined(
+        self, candidates: NDArray[np.intp], sign: float, lam: NDArray[np.float64], vec: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Bounds with the Ritz values on the ``s`` smallest eigenvectors (B3) added."""
+        sub = min(self.settings.screen_subspace, self.pool.params)
+        proj = self.pool.blocks[candidates] @ vec  # (c, r, m)
+        diag = np.einsum("cik,cik->kc", proj, proj)
+        compressed = sign * np.einsum("cik,cil->ckl", proj[:, :, :sub], proj[:, :, :sub])
+        compressed[:, np.arange(sub), np.arange(sub)] += lam[:sub]
+        ritz = np.linalg.eigvalsh(compressed)
+        return _spectral_bounds(self.index, lam, diag, self.pool.rows, sign, ritz)
 
     def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
-        lam, basis_t = self._basis()
+        lam, vec, basis_t = self._basis()
         upper = np.empty(self.pool.size)
         for c, (a, b) in enumerate(self.pool.bounds):
             proj = self.pool.project(basis_t, c)
@@ -688,12 +742,16 @@ class _Spectral:
             upper[a:b] = _spectral_bounds(self.index, lam, diag, self.pool.rows, 1.0)
         upper[excluded] = -np.inf
         best, _ = _argmax_by_bounds(
-            upper, lambda idx: self.exact(idx, 1.0), self.settings.screen_batch, self.settings.screen_growth
+            upper,
+            lambda idx: self.exact(idx, 1.0),
+            self.settings.screen_batch,
+            self.settings.screen_growth,
+            lambda idx: self._refined(idx, 1.0, lam, vec),
         )
         return best
 
     def best_removal(self, design: NDArray[np.intp]) -> int | None:
-        lam, basis_t = self._basis()
+        lam, vec, basis_t = self._basis()
         proj = self.pool.blocks[design] @ basis_t.T  # (n, r, s + 1)
         diag = np.einsum("nik,nik->kn", proj, proj)
         upper = _spectral_bounds(self.index, lam, diag, self.pool.rows, -1.0)
@@ -702,6 +760,7 @@ class _Spectral:
             lambda pos: self.exact(design[pos], -1.0),
             self.settings.screen_batch,
             self.settings.screen_growth,
+            lambda pos: self._refined(design[pos], -1.0, lam, vec),
         )
         return None if best is None else int(design[best])
 
@@ -774,6 +833,8 @@ def select_configurations(
     """
     arr = _check_blocks(blocks)
     size, rows, params = arr.shape
+    if rng is not None and not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator or None; got {type(rng).__name__}")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
         raise ValueError(f"n must be an integer; got {type(n).__name__}")
     n = int(n)

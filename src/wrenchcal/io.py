@@ -13,7 +13,10 @@ Conventions (DESIGN.md "Conventions"):
   "robot": "medrue", "parameters": {"A1y_mm": -233.0, ...}}`` with every key
   of the robot's registry in file units (mm, deg, kg); optional
   ``"standard_errors"`` (same keys) and ``"description"``. A bare mapping of the
-  parameter keys is accepted too.
+  parameter keys is accepted too. Files written by ``wrenchcal calibrate`` add
+  ``"sensor_bias"`` (``{"Fx_N": …, "Tz_Nm": …}``, the F/T sensor's offsets),
+  ``"sensor_bias_standard_errors"``, ``"intervals_95"`` (``{key: [low, high]}``)
+  and ``"calibration"`` (how the fit went); :func:`read_sensor_bias` reads the bias.
 * Every writer writes to a temporary file beside the target and renames it into
   place, so a failed command never leaves a partial file.
 """
@@ -38,7 +41,10 @@ from wrenchcal.params import ParameterSpec
 Array = NDArray[np.float64]
 
 PARAMETER_FORMAT = "wrenchcal-parameters/1"
-_PARAMETER_FILE_KEYS = {"format", "robot", "description", "parameters", "standard_errors"}
+_PARAMETER_FILE_KEYS = {
+    "format", "robot", "description", "parameters", "standard_errors",
+    "sensor_bias", "sensor_bias_standard_errors", "intervals_95", "calibration",
+}
 
 
 class InputError(ValueError):
@@ -243,6 +249,31 @@ def read_parameters(path: str | os.PathLike[str], spec: ParameterSpec, robot: st
         raise InputError(str(exc)) from None
 
 
+def read_sensor_bias(path: str | os.PathLike[str], columns: Sequence[str]) -> Array:
+    """The ``"sensor_bias"`` of a parameter file, shape (6,), N and N·m; zeros when absent.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, or a bias with unknown, missing or non-finite entries.
+    """
+    name = os.fspath(path)
+    try:
+        with open(name, encoding="utf-8") as stream:
+            data = json.load(stream)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{name}: not a JSON parameter file: {exc}") from None
+    bias = data.get("sensor_bias") if isinstance(data, dict) else None
+    if bias is None:
+        return np.zeros(len(columns))
+    if not isinstance(bias, dict) or set(bias) != set(columns):
+        raise InputError(f"{name}: sensor_bias must have exactly the keys {', '.join(columns)}")
+    values = [bias[c] for c in columns]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+        raise InputError(f"{name}: sensor_bias values must be finite numbers")
+    return np.array(values, dtype=float)
+
+
 def write_parameters(
     path: str | os.PathLike[str],
     spec: ParameterSpec,
@@ -250,14 +281,23 @@ def write_parameters(
     p: Array,
     standard_errors: Array | None = None,
     description: str = "",
+    extra: Mapping[str, object] | None = None,
 ) -> None:
-    """Write an SI parameter vector ``(P,)`` (and optional standard errors) as a parameter file."""
+    """Write an SI parameter vector ``(P,)`` (and optional standard errors) as a parameter file.
+
+    ``extra`` adds top-level entries among the documented optional keys
+    (``sensor_bias``, ``sensor_bias_standard_errors``, ``intervals_95``, ``calibration``).
+    """
     document: dict[str, object] = {"format": PARAMETER_FORMAT, "robot": robot}
     if description:
         document["description"] = description
     document["parameters"] = spec.to_file_units(p)
     if standard_errors is not None:
         document["standard_errors"] = spec.to_file_units(standard_errors)
+    for key, value in (extra or {}).items():
+        if key not in _PARAMETER_FILE_KEYS:
+            raise ValueError(f"not a parameter-file key: {key!r}")
+        document[key] = value
     write_json(path, document)
 
 

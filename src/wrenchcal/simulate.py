@@ -15,7 +15,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -166,3 +166,144 @@ def measure(
         raise ValueError(f"standard_normal must have shape {shape}, got {standard_normal.shape}")
     samples = true.wrench[:, None, :] + standard_normal * sigma
     return Measurements(samples, samples.mean(axis=1), true.wrench, sigma)
+
+
+@dataclass(frozen=True)
+class RecordingModel:
+    """A simulated F/T recording along a calibration plan (``wrenchcal simulate-recording``).
+
+    Defaults (wrenchcal's choices): the noise per axis is the ATI Mini40 accuracy
+    quoted in the paper (±0.25, ±0.2, ±0.45 N; ±0.0125, ±0.0125, ±0.02 N·m) read as
+    3σ; the bias is uniform within ±``bias_force`` N / ±``bias_torque`` N·m per axis;
+    the bias drifts linearly in time; a few samples are spikes (a touch), and a few
+    configurations carry a constant offset on all their samples (a cable pulling).
+
+    Attributes
+    ----------
+    samples : int
+        Samples per configuration.
+    rate : float
+        Sample rate, Hz.
+    settle : float
+        Wait after each move before sampling, s.
+    sigma : tuple of 6 float
+        Noise standard deviation per axis, N and N·m.
+    bias_force, bias_torque : float
+        Half-widths of the uniform bias, N and N·m.
+    drift_force, drift_torque : float
+        Largest bias drift rate per axis, N/s and N·m/s (each axis draws its rate
+        uniformly within ±).
+    spike_fraction : float
+        Share of samples replaced by a spike.
+    spike_force, spike_torque : float
+        Spike size, N and N·m (random sign and axis).
+    pulled_configurations : int
+        Configurations whose samples all carry a constant offset.
+    pull_force : float
+        Size of that offset, N (on a random force axis).
+    mass_error : float
+        Half-width of the tool-mass error, kg.
+    errors : ParameterErrorModel
+        Errors of the actual robot on the identified parameters.
+    """
+
+    samples: int = 50
+    rate: float = 100.0
+    settle: float = 0.5
+    sigma: tuple[float, ...] = (0.25 / 3, 0.2 / 3, 0.45 / 3, 0.0125 / 3, 0.0125 / 3, 0.02 / 3)
+    bias_force: float = 1.0
+    bias_torque: float = 0.05
+    drift_force: float = 2e-5
+    drift_torque: float = 1e-6
+    spike_fraction: float = 0.002
+    spike_force: float = 8.0
+    spike_torque: float = 0.4
+    pulled_configurations: int = 2
+    pull_force: float = 1.5
+    mass_error: float = 0.01
+    errors: ParameterErrorModel = ParameterErrorModel()
+
+    def __post_init__(self) -> None:
+        if self.samples < 1 or self.rate <= 0 or self.settle < 0:
+            raise ValueError("samples must be >= 1, rate > 0 and settle >= 0")
+        if len(self.sigma) != 6 or min(self.sigma) < 0:
+            raise ValueError("sigma must hold 6 non-negative values")
+        if not 0 <= self.spike_fraction < 1 or self.pulled_configurations < 0:
+            raise ValueError("spike_fraction must be in [0, 1) and pulled_configurations >= 0")
+
+
+@dataclass(frozen=True)
+class SimulatedRecording:
+    """A simulated recording and the truth behind it.
+
+    Attributes
+    ----------
+    recording : Recording
+        The samples, in the recorded-data format.
+    p_actual : ndarray, shape (P,)
+        The simulated robot's parameters, SI.
+    bias : ndarray, shape (6,)
+        Sensor bias at ``t = 0``, N and N·m.
+    drift : ndarray, shape (6,)
+        Bias drift rate, N/s and N·m/s.
+    spikes : ndarray of bool, shape (M,)
+        Samples that are spikes.
+    pulled : ndarray of int
+        Indices of the configurations with a constant offset.
+    """
+
+    recording: "Recording"  # noqa: F821
+    p_actual: Array
+    bias: Array
+    drift: Array
+    spikes: NDArray[np.bool_]
+    pulled: NDArray[np.intp]
+
+
+def simulate_recording(
+    robot: Robot,
+    q: Array,
+    config_ids: tuple[str, ...],
+    identified: NDArray[np.intp],
+    model: RecordingModel,
+    rng: np.random.Generator,
+    move_time: Array | None = None,
+) -> SimulatedRecording:
+    """Simulate recording ``model.samples`` F/T readings at each configuration of ``q`` (n, n_joints), in order.
+
+    Parameters
+    ----------
+    identified : ndarray of int
+        Parameters that get errors (those a calibration identifies).
+    move_time : ndarray, shape (n,), optional
+        Time to reach each configuration from the previous one, s (0 for the first).
+    """
+    from wrenchcal.recording import Recording
+
+    n = q.shape[0]
+    nominal = robot.params.nominal
+    p_actual = actual_parameters(nominal, robot.params.kinds, identified, replace(model.errors, mass_error=model.mass_error), rng)
+    truth = robot.forward(q, p_actual)
+    if not np.all(truth.assembled):
+        raise ValueError("a plan configuration cannot be assembled by the simulated robot")
+    half = np.repeat([model.bias_force, model.bias_torque], 3)
+    bias = rng.uniform(-1, 1, 6) * half
+    drift = rng.uniform(-1, 1, 6) * np.repeat([model.drift_force, model.drift_torque], 3)
+    moves = np.zeros(n) if move_time is None else np.asarray(move_time, dtype=float)
+    dwell = model.samples / model.rate
+    arrive = np.cumsum(moves + model.settle) + np.arange(n) * dwell
+    t = (arrive[:, None] + np.arange(model.samples)[None, :] / model.rate).reshape(-1)
+    sample_config = np.repeat(np.arange(n), model.samples)
+    wrench = truth.wrench[sample_config] + bias + drift * t[:, None] + rng.standard_normal((n * model.samples, 6)) * np.asarray(model.sigma)
+    spikes = rng.random(n * model.samples) < model.spike_fraction
+    axes = rng.integers(0, 6, spikes.sum())
+    signs = rng.choice([-1.0, 1.0], spikes.sum())
+    sizes = np.where(axes < 3, model.spike_force, model.spike_torque)
+    wrench[np.flatnonzero(spikes), axes] += signs * sizes
+    pulled = np.sort(rng.choice(n, size=min(model.pulled_configurations, n), replace=False)).astype(np.intp)
+    for k in pulled:
+        offset = np.zeros(6)
+        offset[rng.integers(0, 3)] = rng.choice([-1.0, 1.0]) * model.pull_force
+        wrench[sample_config == k] += offset
+    recording = Recording(tuple(config_ids), np.asarray(q, dtype=float), sample_config, wrench, t, ())
+    return SimulatedRecording(recording, p_actual, bias, drift, spikes, pulled)

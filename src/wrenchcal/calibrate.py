@@ -1,0 +1,368 @@
+"""Calibration from recorded data: kinematics, sensor bias, tool mass and centre of gravity.
+
+A real F/T sensor reads ``w = w_gravity(q, p) + b``: the gravity wrench of the
+model (Eqs. 17–22) plus a constant bias ``b`` (6 offsets, N and N·m), absent from
+the paper. wrenchcal identifies the robot's identifiable parameters jointly with
+``b``, the tool's mass ``m`` and its centre of gravity, as follows.
+
+1. **Samples → configurations.** Within each configuration, samples further than
+   ``sample_outlier_mads`` scaled MADs from the configuration's median on any axis
+   are dropped (a touch, a cable tug); the rest are averaged. The sensor's noise per
+   axis is the pooled within-configuration standard deviation; the averaged
+   wrench of a configuration with ``c`` samples has ``σ/√c``. With one sample per
+   configuration the noise is estimated from the fit's residuals instead.
+2. **Parameters.** The identifiable set of the augmented model ``(p, b)`` is found
+   from the Jacobian (paper §4.1) on a reference pool of the robot's workspace.
+   The gravity wrench sees the tool's lever arm only as ``p_G − p_S``; on that exact
+   tie wrenchcal keeps the centre of gravity ``p_G`` and leaves the sensor's position
+   at its drawing value, since a tool changes and a sensor mounting does not — and
+   because ``p_S`` also places the tool centre, moving it to absorb a CoG error would
+   spoil the positions. The data must identify that set: a rank-deficient problem
+   is an error, never a silent fit.
+3. **Robust fit.** ``scipy.optimize.least_squares`` with a soft-L1 loss on the
+   residuals weighted by ``1/σ``; then each configuration's squared standardised
+   residual ``Σ (r/σ)²`` is compared with the χ²(6) quantile ``outlier_quantile``.
+   Flagged configurations are reported and, by default, left out of a final
+   weighted Gauss–Newton fit (linear loss), whose covariance
+   ``σ̂² (JᵀWJ)⁻¹`` (``σ̂²`` the reduced χ², so a wrong noise model widens the
+   intervals) gives the standard errors, 95% intervals (Student t) and
+   correlations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats as sps
+
+from wrenchcal.identifiability import identifiable_parameters
+from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
+from wrenchcal.io import InputError
+from wrenchcal.recording import Recording
+from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
+
+Array = NDArray[np.float64]
+
+#: Names of the six bias parameters, in the order of the wrench.
+BIAS_NAMES: tuple[str, ...] = tuple(f"bias_{c}" for c in WRENCH_COLUMNS)
+
+
+@dataclass(frozen=True)
+class CalibrateSettings:
+    """Settings of :func:`calibrate`.
+
+    Attributes
+    ----------
+    sample_outlier_mads : float
+        A sample further than this many scaled MADs (1.4826·MAD ≈ σ for normal
+        noise) from its configuration's median on any axis is dropped.
+    robust_loss : str
+        Loss of the robust fit (``scipy.optimize.least_squares``): 'soft_l1',
+        'huber', 'cauchy', 'arctan' or 'linear'.
+    robust_scale : float
+        ``f_scale`` of the robust loss, in units of σ.
+    outlier_quantile : float
+        χ²(6) quantile above which a configuration is flagged.
+    exclude_flagged : bool
+        Leave flagged configurations out of the final fit.
+    prefer_to_fix : tuple of str
+        Parameters placed last in the identifiability analysis, so that on an
+        exact tie they are the ones kept at their nominal value.
+    reference_pool : int
+        Configurations of the reference pool for the identifiable set.
+    seed : int
+        Seed of the reference pool.
+    """
+
+    sample_outlier_mads: float = 5.0
+    robust_loss: str = "soft_l1"
+    robust_scale: float = 3.0
+    outlier_quantile: float = 0.999
+    exclude_flagged: bool = True
+    prefer_to_fix: tuple[str, ...] = ("xS", "yS", "zS")
+    reference_pool: int = 2000
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class PreparedData:
+    """Recorded samples reduced to one averaged wrench per configuration.
+
+    Attributes
+    ----------
+    config_ids : tuple of str
+    q : ndarray, shape (n, n_joints)
+        Joints, SI.
+    wrench : ndarray, shape (n, 6)
+        Mean of the kept samples, N and N·m.
+    sigma_mean : ndarray, shape (n, 6) or None
+        Noise of each mean (pooled σ / √count); None with one sample per configuration.
+    sigma : ndarray, shape (6,) or None
+        Pooled within-configuration noise of one sample per axis.
+    counts : ndarray of int, shape (n,)
+        Samples kept per configuration.
+    dropped : ndarray of int, shape (n,)
+        Samples dropped as outliers per configuration.
+    """
+
+    config_ids: tuple[str, ...]
+    q: Array
+    wrench: Array
+    sigma_mean: Array | None
+    sigma: Array | None
+    counts: NDArray[np.int_]
+    dropped: NDArray[np.int_]
+
+
+def prepare(recording: Recording, robot: Robot, settings: CalibrateSettings = CalibrateSettings()) -> PreparedData:
+    """Check the recording against the robot and average its samples per configuration.
+
+    Raises
+    ------
+    InputError
+        If a configuration is invalid for the robot at nominal parameters.
+    """
+    valid = robot.forward(recording.q).valid
+    if not np.all(valid):
+        bad = [recording.config_ids[k] for k in np.flatnonzero(~valid)]
+        raise InputError(f"{len(bad)} invalid configuration(s) for robot {robot.name} (mechanism cannot close or outside the limits): {', '.join(bad[:5])}")
+    n = len(recording.config_ids)
+    wrench = np.empty((n, 6))
+    counts = np.zeros(n, dtype=int)
+    dropped = np.zeros(n, dtype=int)
+    residual_sq = np.zeros(6)
+    dof = 0
+    for k in range(n):
+        samples = recording.wrench[recording.sample_config == k]
+        median = np.median(samples, axis=0)
+        mad = 1.4826 * np.median(np.abs(samples - median), axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            far = np.abs(samples - median) > settings.sample_outlier_mads * np.where(mad > 0, mad, np.inf)
+        keep = samples[~np.any(far, axis=1)]
+        counts[k], dropped[k] = len(keep), len(samples) - len(keep)
+        wrench[k] = keep.mean(axis=0)
+        if len(keep) > 1:
+            residual_sq += np.sum((keep - wrench[k]) ** 2, axis=0)
+            dof += len(keep) - 1
+    if dof == 0:
+        return PreparedData(recording.config_ids, recording.q, wrench, None, None, counts, dropped)
+    sigma = np.sqrt(residual_sq / dof)
+    if np.any(sigma <= 0):
+        raise InputError("the recorded wrench does not vary within any configuration on some axis: cannot estimate the sensor noise")
+    return PreparedData(recording.config_ids, recording.q, wrench, sigma / np.sqrt(counts)[:, None], sigma, counts, dropped)
+
+
+@dataclass(frozen=True)
+class CalibrationOutcome:
+    """The result of :func:`calibrate`.
+
+    Attributes
+    ----------
+    p : ndarray, shape (P,)
+        Calibrated robot parameters, SI (non-identified ones at their start value).
+    bias : ndarray, shape (6,)
+        Sensor bias, N and N·m.
+    names : tuple of str
+        Names of the augmented vector ``(p, bias)``.
+    free : ndarray of int
+        Identified entries of the augmented vector.
+    standard_errors : ndarray, shape (P + 6,)
+        0 for entries not identified.
+    interval_95 : ndarray, shape (P + 6, 2)
+        95% confidence interval of each entry (equal bounds when not identified).
+    correlations : list of (str, str, float)
+        The strongest correlations between identified entries, by |ρ|.
+    covariance : ndarray, shape (k, k)
+        Covariance of the identified entries, SI.
+    residuals : ndarray, shape (n, 6)
+        Measured − predicted mean wrench per configuration, N and N·m.
+    standardised : ndarray, shape (n,)
+        ``Σ (r/σ)²`` per configuration.
+    flagged : ndarray of bool, shape (n,)
+        Configurations flagged as outliers.
+    used : ndarray of bool, shape (n,)
+        Configurations in the final fit.
+    result : IdentificationResult
+        The final fit.
+    noise_sigma : ndarray, shape (6,)
+        Noise of one sample per axis used for the weights (estimated from residuals
+        when the recording has one sample per configuration).
+    """
+
+    p: Array
+    bias: Array
+    names: tuple[str, ...]
+    free: NDArray[np.intp]
+    standard_errors: Array
+    interval_95: Array
+    correlations: list[tuple[str, str, float]]
+    covariance: Array
+    residuals: Array
+    standardised: Array
+    flagged: NDArray[np.bool_]
+    used: NDArray[np.bool_]
+    result: IdentificationResult
+    noise_sigma: Array
+
+    @property
+    def kinematic_free(self) -> NDArray[np.intp]:
+        """Identified robot parameters (indices into ``p``)."""
+        return self.free[self.free < len(self.p)]
+
+
+class CalibrationFailed(RuntimeError):
+    """The data cannot calibrate the robot (rank deficiency, no convergence); the message says why."""
+
+
+def augmented_predictor(robot: Robot, q: Array):
+    """``predict(x)`` for ``x = (p, bias)``: stacked ``wrench(q, p) + bias`` and its Jacobian."""
+    n_params = len(robot.params)
+
+    def predict(x: Array) -> Prediction:
+        result = robot.jacobians(q, x[:n_params])
+        values = (result.forward.wrench + x[n_params:]).reshape(-1)
+        jac = np.concatenate([result.d_wrench, np.broadcast_to(np.eye(6), (q.shape[0], 6, 6))], axis=2).reshape(-1, n_params + 6)
+        return Prediction(values, jac, bool(np.all(result.forward.assembled)))
+
+    return predict
+
+
+def identifiable_set(robot: Robot, settings: CalibrateSettings) -> NDArray[np.intp]:
+    """Identifiable entries of ``(p, bias)`` over a reference pool of the robot's workspace."""
+    from wrenchcal.study import make_pools
+
+    whole, _ = make_pools(robot, settings.reference_pool, np.random.default_rng(settings.seed))
+    names = robot.params.names + BIAS_NAMES
+    n_params = len(robot.params)
+    jac = augmented_predictor(robot, whole.q)(np.concatenate([robot.params.nominal, np.zeros(6)])).jacobian
+    fix_last = [names.index(name) for name in settings.prefer_to_fix if name in names]
+    order = [j for j in range(n_params + 6) if j not in fix_last] + fix_last
+    ident = identifiable_parameters(jac[:, order], [names[j] for j in order])
+    return np.sort(np.array([order[j] for j in ident.identifiable], dtype=np.intp))
+
+
+def calibrate(
+    robot: Robot, data: PreparedData, p_start: Array | None = None, settings: CalibrateSettings = CalibrateSettings()
+) -> CalibrationOutcome:
+    """Identify ``(p, bias)`` from prepared data (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        Fewer configurations than the identifiable entries need.
+    CalibrationFailed
+        The data's Jacobian is rank-deficient for the identifiable set, or a fit
+        did not converge.
+    """
+    n_params = len(robot.params)
+    names = robot.params.names + BIAS_NAMES
+    free = identifiable_set(robot, settings)
+    n = data.q.shape[0]
+    needed = -(-len(free) // 6)
+    if n * 6 <= len(free):
+        raise InputError(f"{n} configurations cannot identify {len(free)} parameters (kinematics, bias, mass, centre of gravity): record at least {needed + 1}")
+    start = np.concatenate([robot.params.nominal if p_start is None else p_start, np.zeros(6)])
+    predict = augmented_predictor(robot, data.q)
+    check = predict(start)
+    jac = check.jacobian[:, free]
+    sv = np.linalg.svd(jac / np.linalg.norm(jac, axis=0), compute_uv=False)
+    if sv[-1] <= 1e-9 * sv[0]:
+        raise CalibrationFailed(
+            f"rank-deficient: these {n} configurations do not identify the {len(free)} parameters (scaled condition number {sv[0] / max(sv[-1], 1e-300):.3g}); "
+            "record more, and more varied, orientations (wrenchcal plan)"
+        )
+    if data.sigma_mean is not None:
+        sigma_mean = data.sigma_mean
+    else:
+        first = identify(predict, data.wrench.reshape(-1), start, free)
+        if not first.success:
+            raise CalibrationFailed(f"did not converge: {first.message}")
+        rms = np.sqrt(np.mean(first.residuals.reshape(n, 6) ** 2, axis=0) * (6 * n) / (6 * n - len(free)))
+        sigma_mean = np.broadcast_to(rms, (n, 6)).copy()
+    weights = 1.0 / sigma_mean.reshape(-1)
+    robust = identify(
+        predict, data.wrench.reshape(-1), start, free, weights=weights,
+        settings=IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale)),  # type: ignore[arg-type]
+    )
+    if not robust.success:
+        raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
+    standardised = np.sum((robust.residuals.reshape(n, 6) / sigma_mean) ** 2, axis=1)
+    flagged = standardised > sps.chi2.ppf(settings.outlier_quantile, 6)
+    used = ~flagged if settings.exclude_flagged else np.ones(n, dtype=bool)
+    if used.sum() * 6 <= len(free):
+        raise CalibrationFailed(f"{int(flagged.sum())} of {n} configurations flagged as outliers: too few left to calibrate")
+    final = identify(
+        augmented_predictor(robot, data.q[used]), data.wrench[used].reshape(-1), robust.p, free, weights=1.0 / sigma_mean[used].reshape(-1),
+        settings=IdentifySettings(covariance="estimated"),
+    )
+    if not final.success:
+        raise CalibrationFailed(f"final fit did not converge: {final.message}")
+    residuals = data.wrench - (predict(final.p).values.reshape(n, 6))
+    standardised = np.sum((residuals / sigma_mean) ** 2, axis=1)
+    dof = int(used.sum()) * 6 - len(free)
+    t = sps.t.ppf(0.975, dof)
+    se = final.standard_errors
+    interval = np.column_stack([final.p - t * se, final.p + t * se])
+    cov = final.covariance
+    sd = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(sd, sd)
+    pairs = [(names[free[a]], names[free[b]], float(corr[a, b])) for a in range(len(free)) for b in range(a + 1, len(free))]
+    pairs.sort(key=lambda item: -abs(item[2]))
+    noise = data.sigma if data.sigma is not None else sigma_mean[0]
+    return CalibrationOutcome(
+        p=final.p[:n_params], bias=final.p[n_params:], names=names, free=free, standard_errors=se, interval_95=interval,
+        correlations=pairs[:10], covariance=cov, residuals=residuals, standardised=standardised, flagged=flagged, used=used,
+        result=final, noise_sigma=np.asarray(noise, dtype=float),
+    )
+
+
+def outcome_document(robot: Robot, outcome: CalibrationOutcome, data: PreparedData, data_name: str, predicted: dict[str, Array]) -> dict:
+    """The calibrated parameter file's optional entries (file units) for ``io.write_parameters``.
+
+    ``predicted`` maps pool names to the predicted RMS position error per configuration (m).
+    """
+    spec = robot.params
+    n_params = len(spec)
+    keys = spec.file_keys + BIAS_NAMES
+    factor = np.concatenate([spec.si_to_file_factor(), np.ones(6)])
+    x = np.concatenate([outcome.p, outcome.bias])
+    free = set(outcome.free.tolist())
+    intervals = {keys[j]: [float(outcome.interval_95[j, 0] * factor[j]), float(outcome.interval_95[j, 1] * factor[j])] for j in sorted(free)}
+    names = spec.names
+    lever = np.array([x[names.index(a)] - x[names.index(b)] for a, b in (("xG", "xS"), ("yG", "yS"), ("zG", "zS"))])
+    from wrenchcal.rotations import euler_xyz
+
+    rs = euler_xyz(*(x[names.index(k)] for k in ("alphaS", "betaS", "gammaS")))
+    m_index = names.index("m")
+    result = outcome.result
+    dof = max(int(outcome.used.sum()) * 6 - len(free), 1)
+    return {
+        "sensor_bias": {c: float(v) for c, v in zip(WRENCH_COLUMNS, outcome.bias)},
+        "sensor_bias_standard_errors": {c: float(v) for c, v in zip(WRENCH_COLUMNS, outcome.standard_errors[n_params:])},
+        "intervals_95": intervals,
+        "calibration": {
+            "data": data_name,
+            "status": result.status.name,
+            "message": result.message,
+            "iterations": int(result.iterations),
+            "configurations": len(data.config_ids),
+            "configurations_used": int(outcome.used.sum()),
+            "flagged": [data.config_ids[k] for k in np.flatnonzero(outcome.flagged)],
+            "samples": int(data.counts.sum() + data.dropped.sum()),
+            "samples_dropped": int(data.dropped.sum()),
+            "noise_sigma_per_sample": [float(v) for v in outcome.noise_sigma],
+            "reduced_chi2": float(result.cost / dof),
+            "identified": [keys[j] for j in sorted(free)],
+            "strongest_correlations": [[a if a in BIAS_NAMES else spec.file_keys[spec.index[a]], b if b in BIAS_NAMES else spec.file_keys[spec.index[b]], r] for a, b, r in outcome.correlations],
+            "tool": {
+                "mass_kg": float(x[m_index]),
+                "mass_standard_error_kg": float(outcome.standard_errors[m_index]),
+                "cog_sensor_frame_mm": [float(v) for v in (rs.T @ lever) * 1e3],
+            },
+            "predicted_position_rms_mm": {
+                name: {"mean": float(np.mean(v) * 1e3), "max": float(np.max(v) * 1e3)} for name, v in predicted.items()
+            },
+        },
+    }
