@@ -249,28 +249,32 @@ def test_arbitrary_bytes_raise_only_input_error(tmp_path, data) -> None:
     _check_read(tmp_path / "fuzz.csv")
 
 
-_CELLS = st.one_of(
-    st.floats(allow_nan=False, allow_infinity=False, width=64).map(repr),
+_NUMBERS = st.floats(allow_nan=False, allow_infinity=False).map(repr)
+_BAD_CELLS = st.one_of(
     st.sampled_from(["", " ", "nan", "NaN", "inf", "-inf", "1e400", "-1e999", "abc", "1,5", '"', "#", "0x10", "1_0", "   2.5 ", "1e308", "-1.7976931348623157e308"]),
     st.integers(-10**30, 10**30).map(str),
     st.text(max_size=5),
 )
-_IDS = st.one_of(st.sampled_from(["a", "b", "1", "01", "", " ", "a b", '"q"']), st.text(max_size=4))
-_NAMES = st.sampled_from([*HEADER, "t_s", "q2_rad", "q1_m", "Fx_kN", "t", "config", "extra", "", "q1_mm"])
+_IDS = st.one_of(st.sampled_from(["a", "b", "1", "01", "a b", '"q"', " b ", "", " "]), st.text(max_size=4))
+_NAMES = st.sampled_from([*HEADER, "t_s", "q2_rad", "q1_m", "Fx_kN", "t", "config", "extra", ""])
 
 
 @st.composite
 def _near_valid_tables(draw) -> str:
+    """A recording CSV with now and then one damage: a header name, a cell, a missing or extra cell."""
     header = list(HEADER) + (["t_s"] if draw(st.booleans()) else [])
-    if draw(st.integers(0, 3)) == 0:  # now and then a damaged header
+    if draw(st.integers(0, 4)) == 0:
         header[draw(st.integers(0, len(header) - 1))] = draw(_NAMES)
-    repeat = draw(st.booleans())
+    poses = [[draw(_NUMBERS) for _ in JOINT_COLUMNS] for _ in range(2)]
     rows = []
     for _ in range(draw(st.integers(0, 6))):
-        joints = ["10.0", "20.0", "90.0", "20.0", "90.0", "0.0"] if repeat else [draw(_CELLS) for _ in JOINT_COLUMNS]
-        cells = [draw(_IDS), *joints, *(draw(_CELLS) for _ in range(len(header) - 7))]
-        if draw(st.integers(0, 5)) == 0:  # a missing or an extra cell
-            cells = cells[:-1] if draw(st.booleans()) else [*cells, draw(_CELLS)]
+        pose = draw(st.integers(0, 1))
+        cells = [draw(_IDS) if draw(st.integers(0, 5)) == 0 else f"c{pose}", *poses[pose], *(draw(_NUMBERS) for _ in range(len(header) - 7))]
+        damage = draw(st.integers(0, 9))
+        if damage == 0:
+            cells[draw(st.integers(1, len(cells) - 1))] = draw(_BAD_CELLS)
+        elif damage == 1:
+            cells = cells[:-1] if draw(st.booleans()) else [*cells, draw(_NUMBERS)]
         rows.append(",".join(cells))
     comments = ["# " + draw(st.text(max_size=10)) for _ in range(draw(st.integers(0, 2)))]
     blank = [""] if draw(st.booleans()) else []

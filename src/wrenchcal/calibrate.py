@@ -19,8 +19,9 @@ the paper. wrenchcal identifies the robot's identifiable parameters jointly with
    because ``p_S`` also places the tool centre, moving it to absorb a CoG error would
    spoil the positions. The data must identify that set: a rank-deficient problem
    is an error, never a silent fit.
-3. **Robust fit.** ``scipy.optimize.least_squares`` with a soft-L1 loss on the
-   residuals weighted by ``1/σ``; then each configuration's squared standardised
+3. **Robust fit.** A weighted Gauss–Newton fit from the start values, then
+   ``scipy.optimize.least_squares`` with a soft-L1 loss on the residuals weighted
+   by ``1/σ``, started there; then each configuration's squared standardised
    residual ``Σ (r/σ)²`` is compared with the χ²(6) quantile ``outlier_quantile``.
    Flagged configurations are reported and, by default, left out of a final
    weighted Gauss–Newton fit (linear loss), whose covariance
@@ -58,6 +59,9 @@ class CalibrateSettings:
     sample_outlier_mads : float
         A sample further than this many scaled MADs (1.4826·MAD ≈ σ for normal
         noise) from its configuration's median on any axis is dropped.
+    min_samples_to_filter : int
+        Configurations with fewer samples are not filtered (their MAD means
+        little); nor is one where the filter would drop more than half.
     robust_loss : str
         Loss of the robust fit (``scipy.optimize.least_squares``): 'soft_l1',
         'huber', 'cauchy', 'arctan' or 'linear'.
@@ -77,6 +81,7 @@ class CalibrateSettings:
     """
 
     sample_outlier_mads: float = 5.0
+    min_samples_to_filter: int = 5
     robust_loss: str = "soft_l1"
     robust_scale: float = 3.0
     outlier_quantile: float = 0.999
@@ -136,11 +141,14 @@ def prepare(recording: Recording, robot: Robot, settings: CalibrateSettings = Ca
     dof = 0
     for k in range(n):
         samples = recording.wrench[recording.sample_config == k]
-        median = np.median(samples, axis=0)
-        mad = 1.4826 * np.median(np.abs(samples - median), axis=0)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        keep = samples
+        if len(samples) >= settings.min_samples_to_filter:
+            median = np.median(samples, axis=0)
+            mad = 1.4826 * np.median(np.abs(samples - median), axis=0)
             far = np.abs(samples - median) > settings.sample_outlier_mads * np.where(mad > 0, mad, np.inf)
-        keep = samples[~np.any(far, axis=1)]
+            kept = samples[~np.any(far, axis=1)]
+            if 2 * len(kept) >= len(samples):  # a filter that drops most samples is not finding spikes
+                keep = kept
         counts[k], dropped[k] = len(keep), len(samples) - len(keep)
         wrench[k] = keep.mean(axis=0)
         if len(keep) > 1:
@@ -244,9 +252,16 @@ def identifiable_set(robot: Robot, settings: CalibrateSettings) -> NDArray[np.in
 
 
 def calibrate(
-    robot: Robot, data: PreparedData, p_start: Array | None = None, settings: CalibrateSettings = CalibrateSettings()
+    robot: Robot,
+    data: PreparedData,
+    p_start: Array | None = None,
+    settings: CalibrateSettings = CalibrateSettings(),
+    free: NDArray[np.intp] | None = None,
 ) -> CalibrationOutcome:
     """Identify ``(p, bias)`` from prepared data (see the module docstring).
+
+    ``free`` (indices into ``(p, bias)``) skips :func:`identifiable_set` when the
+    caller already has it.
 
     Raises
     ------
@@ -258,7 +273,7 @@ def calibrate(
     """
     n_params = len(robot.params)
     names = robot.params.names + BIAS_NAMES
-    free = identifiable_set(robot, settings)
+    free = identifiable_set(robot, settings) if free is None else np.asarray(free, dtype=np.intp)
     n = data.q.shape[0]
     needed = -(-len(free) // 6)
     if n * 6 <= len(free):
@@ -282,8 +297,11 @@ def calibrate(
         rms = np.sqrt(np.mean(first.residuals.reshape(n, 6) ** 2, axis=0) * (6 * n) / (6 * n - len(free)))
         sigma_mean = np.broadcast_to(rms, (n, 6)).copy()
     weights = 1.0 / sigma_mean.reshape(-1)
+    plain = identify(predict, data.wrench.reshape(-1), start, free, weights=weights)
+    if not plain.success:
+        raise CalibrationFailed(f"did not converge: {plain.message}")
     robust = identify(
-        predict, data.wrench.reshape(-1), start, free, weights=weights,
+        predict, data.wrench.reshape(-1), plain.p, free, weights=weights,
         settings=IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale)),  # type: ignore[arg-type]
     )
     if not robust.success:

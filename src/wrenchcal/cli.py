@@ -312,10 +312,11 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV to write.")
 @click.option("--truth-out", "truth_path", type=click.Path(dir_okay=False), help="Also write the simulated robot (parameters and mean sensor bias) as a parameter file.")
 @click.option("--samples", default=50, show_default=True, type=click.IntRange(min=1), help="Samples per configuration.")
+@click.option("--actual", "actual_path", type=click.Path(dir_okay=False), help="Simulate this robot (a parameter file with sensor_bias, e.g. a --truth-out) instead of drawing one.")
 @robot_option
 @seed_option
 @reports_input_errors
-def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | None, samples: int, robot_name: str, seed: int) -> None:
+def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | None, samples: int, actual_path: str | None, robot_name: str, seed: int) -> None:
     """A realistic recording from a simulated robot, to try the whole loop without hardware.
 
     The simulated robot has errors on the parameters a calibration identifies,
@@ -343,7 +344,10 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     n_params = len(robot.params)
     free = identifiable_set(robot, CalibrateSettings())
     model = replace(RecordingModel(), samples=samples)
-    sim = simulate_recording(robot, q, ids, free[free < n_params], model, np.random.default_rng(seed), moves)
+    actual = None
+    if actual_path is not None:
+        actual = (read_parameters(actual_path, robot.params, robot.name), read_sensor_bias(actual_path, WRENCH_COLUMNS))
+    sim = simulate_recording(robot, q, ids, free[free < n_params], model, np.random.default_rng(seed), moves, actual)
     mean_bias = sim.bias + sim.drift * float(np.mean(sim.recording.t))
     if truth_path is not None:
         write_parameters(

@@ -170,16 +170,28 @@ class TerminationSettings:
         successive parameter vectors (units of the weighted measurements).
     residual_tolerance : float
         Threshold on the relative change of the cost, ``|ΔC| / C``.
+    parameter_tolerance : float
+        Threshold on the largest relative change of a free parameter in an
+        accepted step, ``max_j |Δp_j| / max(|p_j|, parameter_floor)``: stops at
+        the round-off floor, where the weighted tolerances above cannot be met
+        (very precise data, large weights).
+    parameter_floor : float
+        Magnitude below which a parameter's change is taken relative to this
+        value instead, SI (1e-3: 1 mm, 1 mrad, 1 g).
     """
 
     max_iterations: int = 100
     step_tolerance: float = 1e-10
     residual_tolerance: float = 1e-12
+    parameter_tolerance: float = 1e-13
+    parameter_floor: float = 1e-3
 
     def __post_init__(self) -> None:
         _require_positive_int("max_iterations", self.max_iterations)
         _require_positive("step_tolerance", self.step_tolerance)
         _require_positive("residual_tolerance", self.residual_tolerance)
+        _require_positive("parameter_tolerance", self.parameter_tolerance)
+        _require_positive("parameter_floor", self.parameter_floor)
 
 
 @dataclass(frozen=True)
@@ -778,6 +790,15 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
         costs.append(current.cost)
         steps.append(_rms(scaled_step))
         relative_change = (previous_cost - current.cost) / previous_cost if previous_cost else 0.0
+        taken = np.abs(scaled_step / lin.scales)
+        parameter_rtol = float(np.max(taken / np.maximum(np.abs(p[problem.free]), term.parameter_floor)))
+        if parameter_rtol <= term.parameter_tolerance:
+            status = IdentifyStatus.CONVERGED_STEP
+            message = (
+                f"converged: largest relative parameter change {parameter_rtol:.3g} <= parameter_tolerance "
+                f"{term.parameter_tolerance:g} after {iteration} iterations (round-off floor)"
+            )
+            break
         if kind == "full" and step_small:
             status = IdentifyStatus.CONVERGED_STEP
             message = (

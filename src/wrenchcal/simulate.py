@@ -268,6 +268,7 @@ def simulate_recording(
     model: RecordingModel,
     rng: np.random.Generator,
     move_time: Array | None = None,
+    actual: tuple[Array, Array] | None = None,
 ) -> SimulatedRecording:
     """Simulate recording ``model.samples`` F/T readings at each configuration of ``q`` (n, n_joints), in order.
 
@@ -277,17 +278,23 @@ def simulate_recording(
         Parameters that get errors (those a calibration identifies).
     move_time : ndarray, shape (n,), optional
         Time to reach each configuration from the previous one, s (0 for the first).
+    actual : (ndarray (P,), ndarray (6,)), optional
+        The robot's parameters and the sensor bias at ``t = 0`` to simulate, instead
+        of drawing them (e.g. a held-out recording of the same robot).
     """
     from wrenchcal.recording import Recording
 
     n = q.shape[0]
     nominal = robot.params.nominal
-    p_actual = actual_parameters(nominal, robot.params.kinds, identified, replace(model.errors, mass_error=model.mass_error), rng)
+    if actual is None:
+        p_actual = actual_parameters(nominal, robot.params.kinds, identified, replace(model.errors, mass_error=model.mass_error), rng)
+        half = np.repeat([model.bias_force, model.bias_torque], 3)
+        bias = rng.uniform(-1, 1, 6) * half
+    else:
+        p_actual, bias = (np.asarray(a, dtype=float) for a in actual)
     truth = robot.forward(q, p_actual)
     if not np.all(truth.assembled):
         raise ValueError("a plan configuration cannot be assembled by the simulated robot")
-    half = np.repeat([model.bias_force, model.bias_torque], 3)
-    bias = rng.uniform(-1, 1, 6) * half
     drift = rng.uniform(-1, 1, 6) * np.repeat([model.drift_force, model.drift_torque], 3)
     moves = np.zeros(n) if move_time is None else np.asarray(move_time, dtype=float)
     dwell = model.samples / model.rate

@@ -1,0 +1,163 @@
+"""Calibrating from recorded data: the plan → record → calibrate → validate loop, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from wrenchcal.calibrate import BIAS_NAMES, CalibrateSettings, CalibrationFailed, calibrate, identifiable_set, prepare
+from wrenchcal.cli import main
+from wrenchcal.design import select_configurations
+from wrenchcal.jacobian import scaled_blocks
+from wrenchcal.calibrate import augmented_predictor
+from wrenchcal.recording import Recording
+from wrenchcal.robots.medrue import MedRUE
+from wrenchcal.simulate import RecordingModel, simulate_recording
+from wrenchcal.study import make_pools
+
+
+@pytest.fixture(scope="module")
+def plan_setup(medrue: MedRUE):
+    free = identifiable_set(medrue, CalibrateSettings())
+    whole, _ = make_pools(medrue, 1500, np.random.default_rng(8))
+    x0 = np.concatenate([medrue.params.nominal, np.zeros(6)])
+    jac = augmented_predictor(medrue, whole.q)(x0).jacobian.reshape(len(whole), 6, -1)
+    chosen = select_configurations(scaled_blocks(jac, free).blocks, 50, index="O1").indices
+    q = whole.q[np.asarray(chosen)]
+    return free, q, tuple(f"c{k:03d}" for k in range(len(q)))
+
+
+def test_identified_set_keeps_the_centre_of_gravity(medrue: MedRUE, plan_setup) -> None:
+    free, _, _ = plan_setup
+    names = medrue.params.names + BIAS_NAMES
+    chosen = {names[j] for j in free}
+    assert {"xG", "yG", "zG", "m"} <= chosen and not {"xS", "yS", "zS"} & chosen
+    assert set(BIAS_NAMES) <= chosen
+    assert len(free) == 27 + 6
+
+
+def test_loop_recovers_truth_within_intervals_and_flags_planted_outliers(medrue: MedRUE, plan_setup) -> None:
+    """Over seeded trials the 95% intervals cover the truth (parameters and mean bias) ≥ 90% of the time."""
+    free, q, ids = plan_setup
+    n_params = len(medrue.params)
+    covered, total, flagged_right, false_flags = 0, 0, 0, 0
+    trials = 12
+    for seed in range(trials):
+        sim = simulate_recording(medrue, q, ids, free[free < n_params], RecordingModel(samples=30), np.random.default_rng(100 + seed))
+        outcome = calibrate(medrue, prepare(sim.recording, medrue), free=free)
+        truth = np.concatenate([sim.p_actual, sim.bias + sim.drift * sim.recording.t.mean()])
+        inside = (outcome.interval_95[free, 0] <= truth[free]) & (truth[free] <= outcome.interval_95[free, 1])
+        covered += int(inside.sum())
+        total += len(free)
+        flagged = set(np.flatnonzero(outcome.flagged).tolist())
+        flagged_right += int(set(sim.pulled.tolist()) <= flagged)
+        false_flags += len(flagged - set(sim.pulled.tolist()))
+    assert covered / total >= 0.90, covered / total
+    assert flagged_right == trials
+    assert false_flags <= 1
+
+
+def test_noise_free_recording_recovers_parameters_exactly(medrue: MedRUE, plan_setup) -> None:
+    free, q, ids = plan_setup
+    n_params = len(medrue.params)
+    model = RecordingModel(samples=3, sigma=(1e-9,) * 6, drift_force=0.0, drift_torque=0.0, spike_fraction=0.0, pulled_configurations=0)
+    sim = simulate_recording(medrue, q, ids, free[free < n_params], model, np.random.default_rng(3))
+    outcome = calibrate(medrue, prepare(sim.recording, medrue), free=free)
+    np.testing.assert_allclose(outcome.p[free[free < n_params]], sim.p_actual[free[free < n_params]], rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(outcome.bias, sim.bias, atol=1e-8)
+
+
+def test_one_orientation_is_rank_deficient(medrue: MedRUE, plan_setup) -> None:
+    free, q, ids = plan_setup
+    same = np.repeat(q[:1], len(q), axis=0)
+    rec = Recording(ids, same, np.arange(len(q)), medrue.forward(same).wrench + np.random.default_rng(0).normal(0, 0.01, (len(q), 6)), None, ())
+    with pytest.raises(CalibrationFailed, match="rank-deficient"):
+        calibrate(medrue, prepare(rec, medrue), free=free)
+
+
+# --- command line ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def loop_files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("loop")
+    runner = CliRunner()
+    steps = [
+        ["plan", "--n", "40", "--pool-size", "1000", "--out", str(folder / "plan.csv")],
+        ["simulate-recording", "--plan", str(folder / "plan.csv"), "--out", str(folder / "rec.csv"), "--truth-out", str(folder / "truth.json"), "--seed", "2"],
+        ["simulate-recording", "--plan", str(folder / "plan.csv"), "--out", str(folder / "holdout.csv"), "--seed", "3", "--samples", "20", "--actual", str(folder / "truth.json")],
+        ["calibrate", "--data", str(folder / "rec.csv"), "--out", str(folder / "cal.json")],
+    ]
+    for args in steps:
+        result = runner.invoke(main, args)
+        assert result.exit_code == 0, (args, result.output)
+    return folder
+
+
+def test_cli_loop_writes_a_complete_calibration(loop_files) -> None:
+    cal = json.loads((loop_files / "cal.json").read_text())
+    assert set(cal) >= {"parameters", "standard_errors", "sensor_bias", "sensor_bias_standard_errors", "intervals_95", "calibration"}
+    assert set(cal["sensor_bias"]) == {"Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm"}
+    assert cal["calibration"]["status"].startswith("CONVERGED")
+    assert 0.5 < cal["calibration"]["reduced_chi2"] < 2.0
+    for name in ("cal_residuals.csv", "cal_report.md", "cal_report.html"):
+        assert (loop_files / name).is_file()
+    truth = json.loads((loop_files / "truth.json").read_text())
+    assert sorted(cal["calibration"]["flagged"]) == sorted(truth["calibration"]["pulled_configurations"])
+    # the calibrated file drives `forward`
+    result = CliRunner().invoke(main, ["forward", "--joints", str(loop_files / "plan.csv"), "--params", str(loop_files / "cal.json"), "--out", str(loop_files / "fw.csv")])
+    assert result.exit_code == 2 and "unknown column" in result.output  # plan has config_id: forward takes joints only
+
+
+def test_cli_validate_improves_held_out_residuals(loop_files) -> None:
+    result = CliRunner().invoke(main, ["validate", "--params", str(loop_files / "cal.json"), "--data", str(loop_files / "holdout.csv"), "--json", str(loop_files / "val.json")])
+    assert result.exit_code == 0, result.output
+    val = json.loads((loop_files / "val.json").read_text())
+    assert val["torque_Nm"]["after"]["mean"] < 0.2 * val["torque_Nm"]["before"]["mean"]
+    assert val["force_N"]["after"]["mean"] < 0.5 * val["force_N"]["before"]["mean"]
+
+
+def _recording_text(loop_files: Path) -> list[str]:
+    return (loop_files / "rec.csv").read_text().splitlines()
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda lines: lines[:3] + [lines[3].replace(lines[3].split(",")[7], "nan", 1)] + lines[4:], "finite"),
+        (lambda lines: lines[:3] + [lines[3].replace(lines[3].split(",")[7], "abc", 1)] + lines[4:], "not a number"),
+        (lambda lines: [lines[2].replace("Fx_N", "Fx_kN")] + lines[3:], "Fx_kN"),
+        (lambda lines: [lines[2].replace(",t_s", "")] + [line.rsplit(",", 1)[0] for line in lines[3:]] + [], None),
+        (lambda lines: [lines[2].replace("q6_deg", "q7_deg")] + lines[3:], "q7_deg"),
+        (lambda lines: [], "empty"),
+        (lambda lines: lines[:3] + [lines[3].replace(lines[3].split(",")[1], "99999", 1)] + lines[4:], "differs from line"),
+        (lambda lines: [lines[2]] + [line for line in lines[3:] if line.split(",")[0] in ("c001", "c002", "c003")], "cannot identify"),
+        (lambda lines: [lines[2]] + [",".join([r.split(",")[0], "0", "0", "0", "0", "0", "0"] + r.split(",")[7:]) for r in lines[3:]], "invalid configuration"),
+    ],
+)
+def test_calibrate_bad_input(loop_files, tmp_path, mutate, message) -> None:
+    lines = _recording_text(loop_files)
+    (tmp_path / "bad.csv").write_text("\n".join(mutate(lines)) + "\n")
+    out = tmp_path / "cal.json"
+    result = CliRunner().invoke(main, ["calibrate", "--data", str(tmp_path / "bad.csv"), "--out", str(out)])
+    if message is None:  # dropping the optional t_s column is fine
+        assert result.exit_code == 0, result.output
+        return
+    assert result.exit_code == 2, result.output
+    errors = [line for line in result.output.splitlines() if line.startswith("wrenchcal: error:")]
+    assert len(errors) == 1 and message in errors[0], result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv"]
+
+
+def test_rank_deficient_recording_exits_3_and_writes_nothing(loop_files, tmp_path) -> None:
+    lines = _recording_text(loop_files)
+    first_joints = lines[3].split(",")[1:7]
+    rows = [",".join([r.split(",")[0]] + first_joints + r.split(",")[7:]) for r in lines[3:]]
+    (tmp_path / "same.csv").write_text("\n".join([lines[2]] + rows) + "\n")
+    result = CliRunner().invoke(main, ["calibrate", "--data", str(tmp_path / "same.csv"), "--out", str(tmp_path / "cal.json")])
+    assert result.exit_code == 3 and "rank-deficient" in result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["same.csv"]
