@@ -457,6 +457,30 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
 
 
 @main.command()
+@click.option("--bag", "bag_path", required=True, type=click.Path(), help="ROS 1 .bag file or ROS 2 bag folder.")
+@click.option("--joint-topic", required=True, help="sensor_msgs/JointState topic, e.g. /joint_states.")
+@click.option("--wrench-topic", required=True, help="geometry_msgs/WrenchStamped topic (sensor frame), e.g. /ft_sensor/wrench.")
+@click.option("--joint-names", help="Comma-separated JointState names of the robot's joints, in robot order (default: the robot's joint names q1,…).")
+@click.option("--settle-s", type=float, default=0.5, show_default=True, help="Time skipped at the start of each still window, s.")
+@click.option("--min-still-s", type=float, default=1.0, show_default=True, help="Shortest still window, s.")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV to write.")
+@robot_option
+@reports_input_errors
+def bag2csv(bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str | None, settle_s: float, min_still_s: float, out_path: str, robot_name: str) -> None:
+    """Convert a ROS bag to the recorded-data CSV: one configuration per window where the robot stands still."""
+    from wrenchcal.recording import StillnessSettings, bag_to_recording, write_recording
+
+    robot = get_robot(robot_name)
+    names = None if joint_names is None else tuple(name.strip() for name in joint_names.split(","))
+    recording = bag_to_recording(
+        bag_path, robot, joint_topic=joint_topic, wrench_topic=wrench_topic, joint_names=names,
+        settings=StillnessSettings(min_still_s=min_still_s, settle_s=settle_s),
+    )
+    write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from ROS bag {Path(bag_path).name}: {joint_topic}, {wrench_topic}"] + list(recording.comments))
+    click.echo(f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples", err=True)
+
+
+@main.command()
 @click.option("--out", "out_dir", default="wrenchcal-report", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
 @seed_option
 @click.option("--quick", is_flag=True, help="A small, fast version of the study.")
