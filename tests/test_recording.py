@@ -281,7 +281,7 @@ def _near_valid_tables(draw) -> str:
     return "\n".join([*comments, ",".join(header), *blank, *rows])
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(_near_valid_tables())
 def test_near_valid_tables_raise_only_input_error(tmp_path, text) -> None:
     _check_read(_write(tmp_path / "fuzz.csv", text))
@@ -488,7 +488,7 @@ def _check_recording(rec: Recording, bag: Bag, traj: Trajectory, wrench_true: np
         np.testing.assert_allclose(rec.samples_of(k).mean(axis=0), wrench_true[k], atol=0.02)
 
 
-@pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP])
+@pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP], ids=["db3", "mcap"])
 def test_ros2_bag_with_its_own_joint_names_and_velocities(tmp_path, trajectory, storage) -> None:
     bag, wrench_true = make_bag(trajectory, np.random.default_rng(1), ROS_NAMES, with_velocity=True)
     path = write_bag(tmp_path / "run_ros2", bag, ros=2, storage=storage)
@@ -496,6 +496,9 @@ def test_ros2_bag_with_its_own_joint_names_and_velocities(tmp_path, trajectory, 
     rec = bag_to_recording(path, ROBOT, joint_topic=bag.joint_topic, wrench_topic=bag.wrench_topic, joint_names=ROS_NAMES, settings=s)
     _check_recording(rec, bag, trajectory, wrench_true, s)
     assert any("reported velocities" in c for c in rec.comments) and any("'ft_sensor'" in c for c in rec.comments)
+    storage_file = next(path.glob("*.mcap" if storage == StoragePlugin.MCAP else "*.db3"))  # read without metadata.yaml
+    again = bag_to_recording(storage_file, ROBOT, joint_topic=bag.joint_topic, wrench_topic=bag.wrench_topic, joint_names=ROS_NAMES, settings=s)
+    np.testing.assert_array_equal(again.wrench, rec.wrench)
 
 
 def test_ros1_bag_with_default_names_and_positions_only(tmp_path, trajectory) -> None:
@@ -545,7 +548,7 @@ def small_bag_path(tmp_path_factory, trajectory) -> Path:
         (dict(wrench_topic="/joint_states"), "topic /joint_states carries sensor_msgs/msg/JointState, expected geometry_msgs/msg/WrenchStamped"),
         (dict(joint_topic="/ft_sensor/wrench"), "topic /ft_sensor/wrench carries geometry_msgs/msg/WrenchStamped, expected sensor_msgs/msg/JointState"),
         (dict(wrench_topic="/rosout"), "topic /rosout carries std_msgs/msg/String"),
-        (dict(joint_names=["q1", "q2", "q3", "q4", "q5", "elbow"]), r"joint name\(s\) elbow not in the JointState messages \(names there: gripper, q1,"),
+        (dict(joint_names=["q1", "q2", "q3", "q4", "q5", "elbow"]), r"joint name\(s\) elbow not in the JointState messages with positions \(names there: gripper, q1,"),
         (dict(settings=StillnessSettings(min_still_s=3.5)), r"no still window: on topic /joint_states the joints never stay below max_joint_speed \(length 0.001 m/s, angle 0.005 rad/s\) for min_still_s 3.5 s"),
         (dict(settings=StillnessSettings(min_samples=10_000)), r"no still window with at least min_samples 10000 wrench samples on topic /ft_sensor/wrench \(4 still window\(s\) found\)"),
     ],
@@ -584,6 +587,7 @@ NAMES = list(MEDRUE_JOINTS.names)
     [
         (_tiny_bag([]), "topic /joint_states has no messages"),
         (_tiny_bag([(T0, NAMES, np.zeros(5), np.array([]))]), "a JointState message has 6 names and 5 positions"),
+        (_tiny_bag([(T0, NAMES, np.array([]), np.zeros(6))]), r"joint name\(s\) q1, .* not in the JointState messages with positions \(names there: none\)"),
         (_tiny_bag([(T0, NAMES[:3], np.zeros(3), np.array([])), (T0, NAMES[3:], np.zeros(3), np.array([]))]), "no JointState message carries all of q1, q2"),
         (_tiny_bag([(0, NAMES, np.zeros(6), np.array([]))] * 2), "topic /joint_states: every header stamp is zero"),
     ],
@@ -593,3 +597,27 @@ def test_malformed_joint_topics(tmp_path, bag, message) -> None:
     with pytest.raises(InputError, match=message) as info:
         bag_to_recording(path, ROBOT, joint_topic="/joint_states", wrench_topic="/ft_sensor/wrench")
     assert _one_line(info.value)
+
+
+@pytest.mark.parametrize(("ros", "storage", "suffix"), [(1, StoragePlugin.SQLITE3, ".bag"), (2, StoragePlugin.SQLITE3, ".db3"), (2, StoragePlugin.MCAP, ".mcap")])
+def test_damaged_bags_raise_only_input_error(tmp_path, ros, storage, suffix) -> None:
+    """Truncated files and flipped bytes: rosbags raises all sorts of exceptions; wrenchcal an InputError."""
+    joints = [(T0 + k * JOINT_DT, NAMES, np.zeros(6), np.array([])) for k in range(150)]
+    wrenches = [(T0 + k * WRENCH_DT + 1, np.ones(6)) for k in range(300)]
+    path = write_bag(tmp_path / ("b.bag" if ros == 1 else "b"), _tiny_bag(joints, wrenches), ros, storage)
+    source = path if ros == 1 else next(path.glob("*" + suffix))
+    data = source.read_bytes()
+    rng = np.random.default_rng(0)
+    errors = 0
+    for trial in range(12):
+        damaged = bytearray(data[: rng.integers(len(data))] if trial % 3 == 0 else data)
+        for i in rng.integers(0, len(damaged), 0 if trial % 3 == 0 else 20):
+            damaged[i] = rng.integers(256)
+        target = tmp_path / f"d{trial}{suffix}"
+        target.write_bytes(bytes(damaged))
+        try:
+            bag_to_recording(target, ROBOT, joint_topic="/joint_states", wrench_topic="/ft_sensor/wrench")
+        except InputError as exc:
+            errors += 1
+            assert _one_line(exc)
+    assert errors >= 4

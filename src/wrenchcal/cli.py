@@ -483,10 +483,40 @@ def bag2csv(bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str
 @main.command()
 @click.option("--out", "out_dir", default="wrenchcal-report", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
 @seed_option
-@click.option("--quick", is_flag=True, help="A small, fast version of the study.")
+@click.option("--quick", is_flag=True, help="A small, fast version of the study (4,000-configuration pool, 3 Monte Carlo robots).")
+@click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=0), default=None, help="Simulated robots K of the Monte Carlo (default 20; 3 with --quick).")
+@click.option("--bound-sigmas", type=click.FloatRange(min=0, min_open=True), default=3.0, show_default=True, help="How many σ the paper's ±1 N / ±0.2 N·m noise bounds are.")
+@click.option("--samples", type=click.IntRange(min=1), default=100, show_default=True, help="Readings per calibration configuration.")
+@click.option("--weighted", is_flag=True, help="Weight residuals by 1/σ of each axis (the paper mixes N and N·m unweighted).")
+@click.option("--method", type=click.Choice(["gauss-newton", "scipy"]), default="gauss-newton", show_default=True, help="Identification solver.")
+@click.option("--errors-on", type=click.Choice(["identifiable", "all"]), default="identifiable", show_default=True, help="Parameters that get errors in the simulated robot of the headline study.")
 @reports_input_errors
-def reproduce(out_dir: str = "wrenchcal-report", seed: int = 0, quick: bool = False) -> None:
+def reproduce(
+    out_dir: str = "wrenchcal-report",
+    seed: int = 0,
+    quick: bool = False,
+    monte_carlo: int | None = None,
+    bound_sigmas: float = 3.0,
+    samples: int = 100,
+    weighted: bool = False,
+    method: str = "gauss-newton",
+    errors_on: str = "identifiable",
+) -> None:
     """Run the paper's simulation study and write the report to --out."""
-    from wrenchcal.report.study_report import run_reproduce
+    from dataclasses import replace
 
-    run_reproduce(Path(out_dir), seed=seed, quick=quick)
+    from wrenchcal.identify import IdentifySettings
+    from wrenchcal.report.study_report import run_reproduce
+    from wrenchcal.study import QUICK, StudySettings
+
+    settings = QUICK if quick else StudySettings()
+    settings = replace(
+        settings,
+        seed=seed,
+        monte_carlo=settings.monte_carlo if monte_carlo is None else monte_carlo,
+        noise=replace(settings.noise, bound_sigmas=bound_sigmas, samples=samples),
+        weighted=weighted,
+        identify=IdentifySettings(method=method),  # type: ignore[arg-type]
+        errors=replace(settings.errors, which=errors_on),  # type: ignore[arg-type]
+    )
+    run_reproduce(Path(out_dir), settings)

@@ -60,6 +60,7 @@ JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED_TYPE = "geometry_msgs/msg/WrenchStamped"
 
 _UNIT_WORDS = {"mm": "millimetres", "deg": "degrees", "N": "newtons", "Nm": "newton-metres", "s": "seconds"}
+_SPEED_UNITS = {"length": "m/s", "angle": "rad/s"}
 _NS = 1_000_000_000
 
 
@@ -288,7 +289,8 @@ def read_recording(path: str | os.PathLike[str], robot: Robot, *, joint_toleranc
     joints_file = np.column_stack([numbers[column] for column in robot.joints.columns])
     first_row = np.array(first, dtype=np.intp)
     reference = joints_file[first_row[sample_config]]
-    deviation = joints_file - reference
+    with np.errstate(over="ignore"):  # joints far apart differ by inf: beyond any tolerance
+        deviation = joints_file - reference
     beyond = np.argwhere(np.abs(deviation) > joint_tolerance)
     if beyond.size:
         row, col = beyond[0]
@@ -488,9 +490,7 @@ def _check_topics(name: str, topics: Mapping[str, TopicInfo], wanted: Sequence[t
 
 def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple[str, ...]) -> _BagStreams:
     """Read the joint and wrench topics of a ROS 1 or ROS 2 bag (raises InputError as :func:`bag_to_recording`)."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.rosbag1 import ReaderError as Rosbag1Error
-    from rosbags.rosbag2 import ReaderError as Rosbag2Error
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     path = Path(name)
@@ -523,6 +523,8 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
                 names = list(message.name)  # type: ignore[attr-defined]
                 position = np.asarray(message.position, dtype=float)  # type: ignore[attr-defined]
                 velocity = np.asarray(message.velocity, dtype=float)  # type: ignore[attr-defined]
+                if position.size == 0:  # JointState allows messages without positions
+                    continue
                 if position.size != len(names):
                     raise InputError(f"{name}: topic {joint_topic}: a JointState message has {len(names)} names and {position.size} positions")
                 seen_names.update(names)
@@ -533,13 +535,16 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
                 joint_stamps.append(stamp)
                 positions.append(position[index])
                 velocities.append(velocity[index] if velocity.size == len(names) else None)
-    except (AnyReaderError, Rosbag1Error, Rosbag2Error, OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{name}: cannot read the bag: {_one_line(str(exc))[:300]}") from None
+    except (InputError, MemoryError):
+        raise
+    except Exception as exc:  # a damaged bag makes rosbags raise whatever its parser hits: KeyError, struct.error, sqlite errors...
+        detail = _one_line(str(exc))[:300]
+        raise InputError(f"{name}: cannot read the bag ({type(exc).__name__}{': ' + detail if detail else ''})") from None
     if not joint_stamps:
         absent = [joint for joint in joint_names if joint not in seen_names]
         there = ", ".join(sorted(seen_names)) or "none"
         if absent:
-            raise InputError(f"{name}: topic {joint_topic}: joint name(s) {', '.join(absent)} not in the JointState messages (names there: {there})")
+            raise InputError(f"{name}: topic {joint_topic}: joint name(s) {', '.join(absent)} not in the JointState messages with positions (names there: {there})")
         raise InputError(f"{name}: topic {joint_topic}: no JointState message carries all of {', '.join(joint_names)}")
     for topic, stamps in ((joint_topic, joint_stamps), (wrench_topic, wrench_stamps)):
         if not any(stamps):
@@ -620,12 +625,12 @@ def bag_to_recording(
     names = tuple(robot.joints.names if joint_names is None else joint_names)
     if len(names) != len(robot.joints) or len(set(names)) != len(names) or not all(isinstance(n, str) for n in names):
         raise ValueError(f"joint_names must be {len(robot.joints)} distinct strings, got {names!r}")
-    settings.speed_limits(robot.joints)
+    settings.speed_limits(robot.joints)  # a missing limit fails before the bag is read
     streams = _read_bag(name, joint_topic, wrench_topic, names)
     t_joint = (streams.joint_stamps - streams.origin) * 1e-9
     t_wrench = (streams.wrench_stamps - streams.origin) * 1e-9
     windows = still_windows(t_joint, streams.positions, robot.joints, settings, streams.velocity)
-    limits = ", ".join(f"{kind} {speed!r} {'m/s' if kind == 'length' else 'rad/s'}" for kind, speed in settings.max_joint_speed.items())
+    limits = ", ".join(f"{kind} {speed!r} {_SPEED_UNITS.get(kind, '/s')}" for kind, speed in settings.max_joint_speed.items())
     if not len(windows):
         raise InputError(
             f"{name}: no still window: on topic {joint_topic} the joints never stay below max_joint_speed "

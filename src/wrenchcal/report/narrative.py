@@ -291,8 +291,15 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
         [", ".join(files["figures"].values()), "the figures"],
     ]
     doc.table(["file", "content"], listing)
+    options = [f"--seed {results['seed']}"] + (["--quick"] if s["quick"] else [])
+    options += [f"--monte-carlo {s['monte_carlo_robots']}"] if s["monte_carlo_robots"] != (3 if s["quick"] else 20) else []
+    options += [f"--bound-sigmas {s['noise']['bound_sigmas']:g}"] if s["noise"]["bound_sigmas"] != 3 else []
+    options += [f"--samples {s['noise']['samples_per_configuration']}"] if s["noise"]["samples_per_configuration"] != 100 else []
+    options += ["--weighted"] if s["weighted"] else []
+    options += [f"--method {s['method']}"] if s["method"] != "gauss-newton" else []
+    options += [f"--errors-on {s['parameter_errors']['which']}"] if s["parameter_errors"]["which"] != "identifiable" else []
     doc.paragraph(
-        f"Reproduce: `wrenchcal reproduce --seed {results['seed']}{' --quick' if s['quick'] else ''}`. The same seed gives the same files, byte for byte; "
+        f"Reproduce: `wrenchcal reproduce {' '.join(options)}`. The same seed gives the same files, byte for byte; "
         "stage times are printed on the terminal only, for that reason."
     )
     return doc

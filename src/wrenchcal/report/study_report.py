@@ -37,7 +37,7 @@ from wrenchcal.report import figures
 from wrenchcal.report.document import Document
 from wrenchcal.robots import MedRUE
 from wrenchcal.robots.base import POSITION_COLUMNS
-from wrenchcal.study import QUICK, Calibration, Study, StudySettings, run_study
+from wrenchcal.study import Calibration, Study, StudySettings, run_study
 from wrenchcal.validate import Errors
 
 RESULTS_FORMAT = "wrenchcal-results/1"
@@ -392,13 +392,8 @@ def write_study(study: Study, out_dir: Path) -> dict:
     return results
 
 
-def run_reproduce(out_dir: Path, seed: int = 0, quick: bool = False, monte_carlo: int | None = None) -> dict:
+def run_reproduce(out_dir: Path, settings: StudySettings = StudySettings()) -> dict:
     """The ``reproduce`` command: run the study with progress on stderr and write its files."""
-    from dataclasses import replace
-
-    settings = replace(QUICK if quick else StudySettings(), seed=seed)
-    if monte_carlo is not None:
-        settings = replace(settings, monte_carlo=monte_carlo)
     robot = MedRUE()
     start = time.perf_counter()
     last: dict[str, float] = {}
