@@ -544,14 +544,29 @@ def small_bag_path(tmp_path_factory, trajectory) -> Path:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        (dict(joint_topic="/joints"), r"no topic '/joints'; the bag has: /ft_sensor/wrench \(geometry_msgs/msg/WrenchStamped\), /joint_states \(sensor_msgs/msg/JointState\), /rosout \(std_msgs/msg/String\)"),
+        (
+            dict(joint_topic="/joints"),
+            r"no topic '/joints'; the bag has: /ft_sensor/wrench \(geometry_msgs/msg/WrenchStamped\), "
+            r"/joint_states \(sensor_msgs/msg/JointState\), /rosout \(std_msgs/msg/String\)",
+        ),
         (dict(wrench_topic="/joint_states"), "topic /joint_states carries sensor_msgs/msg/JointState, expected geometry_msgs/msg/WrenchStamped"),
         (dict(joint_topic="/ft_sensor/wrench"), "topic /ft_sensor/wrench carries geometry_msgs/msg/WrenchStamped, expected sensor_msgs/msg/JointState"),
         (dict(wrench_topic="/rosout"), "topic /rosout carries std_msgs/msg/String"),
-        (dict(joint_names=["q1", "q2", "q3", "q4", "q5", "elbow"]), r"joint name\(s\) elbow not in the JointState messages with positions \(names there: gripper, q1,"),
-        (dict(settings=StillnessSettings(min_still_s=3.5)), r"no still window: on topic /joint_states the joints never stay below max_joint_speed \(length 0.001 m/s, angle 0.005 rad/s\) for min_still_s 3.5 s"),
-        (dict(settings=StillnessSettings(min_samples=10_000)), r"no still window with at least min_samples 10000 wrench samples on topic /ft_sensor/wrench \(4 still window\(s\) found\)"),
+        (
+            dict(joint_names=["q1", "q2", "q3", "q4", "q5", "elbow"]),
+            r"joint name\(s\) elbow not in the JointState messages with positions \(names there: gripper, q1,",
+        ),
+        (
+            dict(settings=StillnessSettings(min_still_s=3.5)),
+            r"no still window: on topic /joint_states the joints never stay below max_joint_speed "
+            r"\(length 0.001 m/s, angle 0.005 rad/s\) for min_still_s 3.5 s",
+        ),
+        (
+            dict(settings=StillnessSettings(min_samples=10_000)),
+            r"no still window with at least min_samples 10000 wrench samples on topic /ft_sensor/wrench \(4 still window\(s\) found\)",
+        ),
     ],
+    ids=["missing-topic", "wrench-type", "joint-type", "other-type", "joint-name", "no-window", "few-samples"],
 )
 def test_bag_errors_name_the_problem(small_bag_path, kwargs, message) -> None:
     args = {"joint_topic": "/joint_states", "wrench_topic": "/ft_sensor/wrench", **kwargs}

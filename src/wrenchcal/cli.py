@@ -476,7 +476,7 @@ def bag2csv(bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str
         bag_path, robot, joint_topic=joint_topic, wrench_topic=wrench_topic, joint_names=names,
         settings=StillnessSettings(min_still_s=min_still_s, settle_s=settle_s),
     )
-    write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from ROS bag {Path(bag_path).name}: {joint_topic}, {wrench_topic}"] + list(recording.comments))
+    write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from ROS bag {Path(bag_path).name}: {joint_topic}, {wrench_topic}"])
     click.echo(f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples", err=True)
 
 

@@ -111,7 +111,7 @@ def read_table(
     """
     name = os.fspath(path)
     try:
-        with open(name, encoding="utf-8", newline="") as stream:
+        with open(name, encoding="utf-8-sig", newline="") as stream:  # -sig: a spreadsheet's byte-order mark is not a column name
             text = stream.read()
     except FileNotFoundError:
         raise InputError(f"{name}: no such file") from None
@@ -124,7 +124,10 @@ def read_table(
         if lines[start].startswith("#"):
             comments.append(lines[start][1:].strip())
         start += 1
-    rows = list(csv.reader(lines[start:]))
+    try:
+        rows = list(csv.reader(lines[start:]))
+    except csv.Error as exc:
+        raise InputError(f"{name}: not a readable CSV: {exc}") from None
     if not rows:
         raise InputError(f"{name}: empty file (expected a header with columns {', '.join(required)})")
     header = [column.strip() for column in rows[0]]
