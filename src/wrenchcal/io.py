@@ -124,8 +124,12 @@ def read_table(
         if lines[start].startswith("#"):
             comments.append(lines[start][1:].strip())
         start += 1
+    rows, row_lines = [], []  # row_lines: the file line where each row ends (1-based)
+    reader = csv.reader(lines[start:])
     try:
-        rows = list(csv.reader(lines[start:]))
+        for row in reader:
+            rows.append(row)
+            row_lines.append(start + reader.line_num)
     except csv.Error as exc:
         raise InputError(f"{name}: not a readable CSV: {exc}") from None
     if not rows:
@@ -141,7 +145,8 @@ def read_table(
     duplicated = sorted({column for column in header if header.count(column) > 1})
     if duplicated:
         raise InputError(f"{name}: duplicated column(s): {', '.join(duplicated)}")
-    data = [row for row in rows[1:] if any(cell.strip() for cell in row)]
+    kept = [(row, line) for row, line in zip(rows[1:], row_lines[1:]) if any(cell.strip() for cell in row)]
+    data = [row for row, _ in kept]
     if not data:
         raise InputError(f"{name}: no data rows")
     numbers: dict[str, Array] = {}
@@ -151,8 +156,7 @@ def read_table(
             texts[column] = []
         else:
             numbers[column] = np.empty(len(data))
-    for r, row in enumerate(data):
-        line = r + 2 + start
+    for r, (row, line) in enumerate(kept):
         if len(row) != len(header):
             raise InputError(f"{name}: line {line}: {len(row)} cells, expected {len(header)}")
         for column, cell in zip(header, row):
