@@ -84,6 +84,10 @@ def test_tables_recompute_from_the_csv_files(quick_runs) -> None:
 
 def test_report_shows_the_paper_beside_ours(quick_runs) -> None:
     text = (quick_runs[0] / "report.md").read_text()
+    results = json.loads((quick_runs[0] / "results.json").read_text())
     assert "0.2771" in text  # the paper's headline figure
-    assert "does not reach the paper's figure" in text or "reaches the paper's figure" in text
+    ours = results["headline"]["target"]["position_mm"]["after"]["mean"]
+    verdict = "does not reach the paper's figure" if ours > 0.2771 else "The model reaches the paper's figure"
+    assert verdict in text
+    assert f"{ours:.3f} mm for this robot" in text
     assert "--quick study" in text

@@ -156,3 +156,31 @@ def test_quick_settings_are_small() -> None:
         replace(QUICK, indices=("O1", "O9"))
     with pytest.raises(ValueError, match="pool_size"):
         replace(QUICK, pool_size=50)
+
+
+def test_study_covariances_match_the_spread_of_the_estimator(medrue: MedRUE, small_setup) -> None:
+    """The sandwich covariance of the unweighted estimator predicts its Monte Carlo spread; the CRB is smaller."""
+    from scipy import stats as sps
+
+    from wrenchcal.study import _covariances
+
+    whole, _, ident, _ = small_setup
+    free = np.asarray(ident.identifiable)
+    rng = np.random.default_rng(9)
+    p_actual = actual_parameters(medrue.params.nominal, medrue.params.kinds, free, ParameterErrorModel(), rng)
+    q = _calibration_set(whole, 60)
+    noise = NoiseModel(force_bound=0.03, torque_bound=0.006, samples=4)
+    sigma_mean = noise.sigma / np.sqrt(noise.samples)
+    estimator, crb = _covariances(medrue, q, p_actual, free, sigma_mean, weighted=False)
+    weighted_est, weighted_crb = _covariances(medrue, q, p_actual, free, sigma_mean, weighted=True)
+    np.testing.assert_array_equal(weighted_est, weighted_crb)
+    # the CRB is a lower bound: estimator − CRB is positive semi-definite
+    assert np.linalg.eigvalsh(estimator - crb).min() > -1e-9 * np.abs(estimator).max()
+    draws, d2 = 30, []
+    for _ in range(draws):
+        m = measure(medrue, q, p_actual, noise, rng)
+        result = identify(wrench_predictor(medrue, q), m.mean.reshape(-1), medrue.params.nominal, free)
+        err = result.p[free] - p_actual[free]
+        d2.append(err @ np.linalg.solve(estimator, err))
+    low, high = sps.chi2.ppf([0.001, 0.999], draws * len(free))
+    assert low < float(np.sum(d2)) < high

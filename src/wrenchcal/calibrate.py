@@ -14,10 +14,10 @@ the paper. wrenchcal identifies the robot's identifiable parameters jointly with
 2. **Parameters.** The identifiable set of the augmented model ``(p, b)`` is found
    from the Jacobian (paper §4.1) on a reference pool of the robot's workspace.
    The gravity wrench sees the tool's lever arm only as ``p_G − p_S``; on that exact
-   tie wrenchcal keeps the centre of gravity ``p_G`` and leaves the sensor's position
-   at its drawing value, since a tool changes and a sensor mounting does not — and
-   because ``p_S`` also places the tool centre, moving it to absorb a CoG error would
-   spoil the positions. The data must identify that set: a rank-deficient problem
+   tie (the robot's ``tie_preference``) wrenchcal keeps the centre of gravity ``p_G``
+   and leaves the sensor's position at its drawing value, since a tool changes and a
+   sensor mounting does not — and because ``p_S`` also places the tool centre,
+   moving it to absorb a CoG error would spoil the positions. The data must identify that set: a rank-deficient problem
    is an error, never a silent fit.
 3. **Robust fit.** A weighted Gauss–Newton fit from the start values, then
    ``scipy.optimize.least_squares`` with a soft-L1 loss on the residuals weighted
@@ -38,9 +38,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats as sps
 
-from wrenchcal.identifiability import identifiable_parameters
 from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
 from wrenchcal.io import InputError
+from wrenchcal.jacobian import identifiability_with_ties
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
 
@@ -71,9 +71,6 @@ class CalibrateSettings:
         χ²(6) quantile above which a configuration is flagged.
     exclude_flagged : bool
         Leave flagged configurations out of the final fit.
-    prefer_to_fix : tuple of str
-        Parameters placed last in the identifiability analysis, so that on an
-        exact tie they are the ones kept at their nominal value.
     reference_pool : int
         Configurations of the reference pool for the identifiable set.
     seed : int
@@ -86,7 +83,6 @@ class CalibrateSettings:
     robust_scale: float = 3.0
     outlier_quantile: float = 0.999
     exclude_flagged: bool = True
-    prefer_to_fix: tuple[str, ...] = ("xS", "yS", "zS")
     reference_pool: int = 2000
     seed: int = 0
 
@@ -197,6 +193,9 @@ class CalibrationOutcome:
     noise_sigma : ndarray, shape (6,)
         Noise of one sample per axis used for the weights (estimated from residuals
         when the recording has one sample per configuration).
+    inflation : ndarray, shape (2,)
+        Factor (≥ 1) applied to the noise of forces and of torques for the errors
+        that vary between configurations but not within them.
     """
 
     p: Array
@@ -213,6 +212,7 @@ class CalibrationOutcome:
     used: NDArray[np.bool_]
     result: IdentificationResult
     noise_sigma: Array
+    inflation: Array
 
     @property
     def kinematic_free(self) -> NDArray[np.intp]:
@@ -238,17 +238,17 @@ def augmented_predictor(robot: Robot, q: Array):
 
 
 def identifiable_set(robot: Robot, settings: CalibrateSettings) -> NDArray[np.intp]:
-    """Identifiable entries of ``(p, bias)`` over a reference pool of the robot's workspace."""
+    """Identifiable entries of ``(p, bias)`` over a reference pool of the robot's workspace.
+
+    Exact ties are broken by the robot's ``tie_preference`` (for the MedRUE: keep
+    the sensor position, identify the centre of gravity).
+    """
     from wrenchcal.study import make_pools
 
     whole, _ = make_pools(robot, settings.reference_pool, np.random.default_rng(settings.seed))
-    names = robot.params.names + BIAS_NAMES
-    n_params = len(robot.params)
     jac = augmented_predictor(robot, whole.q)(np.concatenate([robot.params.nominal, np.zeros(6)])).jacobian
-    fix_last = [names.index(name) for name in settings.prefer_to_fix if name in names]
-    order = [j for j in range(n_params + 6) if j not in fix_last] + fix_last
-    ident = identifiable_parameters(jac[:, order], [names[j] for j in order])
-    return np.sort(np.array([order[j] for j in ident.identifiable], dtype=np.intp))
+    ident = identifiability_with_ties(jac, robot.params.names + BIAS_NAMES, robot.tie_preference)
+    return np.array(ident.identifiable, dtype=np.intp)
 
 
 def calibrate(
@@ -275,50 +275,62 @@ def calibrate(
     names = robot.params.names + BIAS_NAMES
     free = identifiable_set(robot, settings) if free is None else np.asarray(free, dtype=np.intp)
     n = data.q.shape[0]
-    needed = -(-len(free) // 6)
     if n * 6 <= len(free):
-        raise InputError(f"{n} configurations cannot identify {len(free)} parameters (kinematics, bias, mass, centre of gravity): record at least {needed + 1}")
+        raise InputError(f"{n} configurations cannot identify {len(free)} parameters (kinematics, bias, mass, centre of gravity): record at least {len(free) // 6 + 1}, better {len(free)}")
     start = np.concatenate([robot.params.nominal if p_start is None else p_start, np.zeros(6)])
     predict = augmented_predictor(robot, data.q)
     check = predict(start)
-    jac = check.jacobian[:, free]
-    sv = np.linalg.svd(jac / np.linalg.norm(jac, axis=0), compute_uv=False)
-    if sv[-1] <= 1e-9 * sv[0]:
-        raise CalibrationFailed(
-            f"rank-deficient: these {n} configurations do not identify the {len(free)} parameters (scaled condition number {sv[0] / max(sv[-1], 1e-300):.3g}); "
-            "record more, and more varied, orientations (wrenchcal plan)"
-        )
+    if not check.valid:
+        closed = robot.forward(data.q, start[:n_params]).assembled
+        bad = [data.config_ids[k] for k in np.flatnonzero(~closed)]
+        raise InputError(f"the start parameters cannot assemble {len(bad)} configuration(s): {', '.join(bad[:5])}")
+    _check_rank(check.jacobian[:, free], f"these {n} configurations do not identify the {len(free)} parameters")
+    measured = data.wrench.reshape(-1)
     if data.sigma_mean is not None:
         sigma_mean = data.sigma_mean
     else:
-        first = identify(predict, data.wrench.reshape(-1), start, free)
+        first = identify(predict, measured, start, free)
         if not first.success:
             raise CalibrationFailed(f"did not converge: {first.message}")
-        rms = np.sqrt(np.mean(first.residuals.reshape(n, 6) ** 2, axis=0) * (6 * n) / (6 * n - len(free)))
-        sigma_mean = np.broadcast_to(rms, (n, 6)).copy()
-    weights = 1.0 / sigma_mean.reshape(-1)
-    plain = identify(predict, data.wrench.reshape(-1), start, free, weights=weights)
+        # one sample per configuration: noise from the residuals, robustly (scaled MAD)
+        mad = 1.4826 * np.median(np.abs(first.residuals.reshape(n, 6)), axis=0) * np.sqrt(6 * n / (6 * n - len(free)))
+        sigma_mean = np.broadcast_to(np.maximum(mad, np.finfo(float).tiny), (n, 6)).copy()
+    plain = identify(predict, measured, start, free, weights=1.0 / sigma_mean.reshape(-1))
     if not plain.success:
         raise CalibrationFailed(f"did not converge: {plain.message}")
-    robust = identify(
-        predict, data.wrench.reshape(-1), plain.p, free, weights=weights,
-        settings=IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale)),  # type: ignore[arg-type]
-    )
+    robust_settings = IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale))  # type: ignore[arg-type]
+    robust = identify(predict, measured, plain.p, free, weights=1.0 / sigma_mean.reshape(-1), settings=robust_settings)
     if not robust.success:
         raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
-    standardised = np.sum((robust.residuals.reshape(n, 6) / sigma_mean) ** 2, axis=1)
+    # errors that repeat within a configuration but not across them (deflection,
+    # hysteresis, temperature) are not in the within-configuration noise: inflate
+    # σ per group (forces, torques) by the median standardised residual of the
+    # robust fit, never below 1, and fit again
+    residual = robust.residuals.reshape(n, 6) / sigma_mean
+    half = sps.chi2.ppf(0.5, 3)
+    inflation = np.array([max(1.0, float(np.sqrt(np.median(np.sum(residual[:, g] ** 2, axis=1)) / half))) for g in (slice(0, 3), slice(3, 6))])
+    sigma_eff = sigma_mean * np.repeat(inflation, 3)
+    if np.any(inflation > 1.0):
+        robust = identify(predict, measured, robust.p, free, weights=1.0 / sigma_eff.reshape(-1), settings=robust_settings)
+        if not robust.success:
+            raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
+    standardised = np.sum((robust.residuals.reshape(n, 6) / sigma_eff) ** 2, axis=1)
     flagged = standardised > sps.chi2.ppf(settings.outlier_quantile, 6)
     used = ~flagged if settings.exclude_flagged else np.ones(n, dtype=bool)
+    flagged_ids = ", ".join(data.config_ids[k] for k in np.flatnonzero(flagged)[:8])
     if used.sum() * 6 <= len(free):
-        raise CalibrationFailed(f"{int(flagged.sum())} of {n} configurations flagged as outliers: too few left to calibrate")
-    final = identify(
-        augmented_predictor(robot, data.q[used]), data.wrench[used].reshape(-1), robust.p, free, weights=1.0 / sigma_mean[used].reshape(-1),
-        settings=IdentifySettings(covariance="estimated"),
+        raise CalibrationFailed(f"{int(flagged.sum())} of {n} configurations flagged as outliers ({flagged_ids}): too few left to calibrate")
+    final_predict = augmented_predictor(robot, data.q[used])
+    _check_rank(
+        final_predict(robust.p).jacobian[:, free],
+        f"without the {int(flagged.sum())} flagged configuration(s) ({flagged_ids}) the other {int(used.sum())} do not identify the {len(free)} parameters "
+        "(--keep-outliers keeps them)",
     )
+    final = identify(final_predict, data.wrench[used].reshape(-1), robust.p, free, weights=1.0 / sigma_eff[used].reshape(-1), settings=IdentifySettings(covariance="estimated"))
     if not final.success:
         raise CalibrationFailed(f"final fit did not converge: {final.message}")
     residuals = data.wrench - (predict(final.p).values.reshape(n, 6))
-    standardised = np.sum((residuals / sigma_mean) ** 2, axis=1)
+    standardised = np.sum((residuals / sigma_eff) ** 2, axis=1)
     dof = int(used.sum()) * 6 - len(free)
     t = sps.t.ppf(0.975, dof)
     se = final.standard_errors
@@ -332,8 +344,20 @@ def calibrate(
     return CalibrationOutcome(
         p=final.p[:n_params], bias=final.p[n_params:], names=names, free=free, standard_errors=se, interval_95=interval,
         correlations=pairs[:10], covariance=cov, residuals=residuals, standardised=standardised, flagged=flagged, used=used,
-        result=final, noise_sigma=np.asarray(noise, dtype=float),
+        result=final, noise_sigma=np.asarray(noise, dtype=float), inflation=inflation,
     )
+
+
+def _check_rank(jacobian: Array, what: str) -> None:
+    """Raise :class:`CalibrationFailed` (``rank-deficient: <what>``) if the column-scaled ``jacobian`` is singular."""
+    norms = np.linalg.norm(jacobian, axis=0)
+    if np.any(norms == 0):
+        raise CalibrationFailed(f"rank-deficient: {what} (a parameter has no effect on these data)")
+    sv = np.linalg.svd(jacobian / norms, compute_uv=False)
+    if sv[-1] <= 1e-9 * sv[0]:
+        raise CalibrationFailed(
+            f"rank-deficient: {what} (scaled condition number {sv[0] / max(sv[-1], 1e-300):.3g}); record more, and more varied, orientations (wrenchcal plan)"
+        )
 
 
 def outcome_document(robot: Robot, outcome: CalibrationOutcome, data: PreparedData, data_name: str, predicted: dict[str, Array]) -> dict:
@@ -379,8 +403,9 @@ def outcome_document(robot: Robot, outcome: CalibrationOutcome, data: PreparedDa
                 "mass_standard_error_kg": float(outcome.standard_errors[m_index]),
                 "cog_sensor_frame_mm": [float(v) for v in (rs.T @ lever) * 1e3],
             },
+            "noise_inflation": {"force": float(outcome.inflation[0]), "torque": float(outcome.inflation[1])},
             "predicted_position_rms_mm": {
-                name: {"mean": float(np.mean(v) * 1e3), "max": float(np.max(v) * 1e3)} for name, v in predicted.items()
+                name: {"rms": float(np.sqrt(np.mean(v**2)) * 1e3), "max": float(np.max(v) * 1e3)} for name, v in predicted.items()
             },
         },
     }

@@ -144,6 +144,24 @@ def _pool_and_identifiability(robot: Robot, pool_size: int | None, seed: int, po
 POOL_EXTRA_COLUMNS = ("x_mm", "y_mm", "z_mm", "alpha_deg", "beta_deg", "gamma_deg", "layer", "pool_row")
 
 
+def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress):
+    """DETMAX with a usable message when ``n`` is too small to identify the parameters."""
+    from wrenchcal.design import select_configurations
+
+    try:
+        return select_configurations(
+            blocks, n_configs, index=index_name, rng=np.random.default_rng(seed), progress=lambda it, v: progress(f"DETMAX {index_name}", it, 0, f"{index_name} = {v:.6g}")
+        )
+    except ValueError as exc:
+        if "singular" not in str(exc):
+            raise
+        k = blocks.shape[2]
+        raise InputError(
+            f"--n {n_configs} is too small: DETMAX found no {n_configs} configurations of the pool that identify the {k} parameters "
+            f"(gravity gives about 2 independent equations per configuration for the kinematics); try --n {-(-k // 2)} or more"
+        ) from None
+
+
 def _identifiability_document(robot: Robot, ident, n_configs: int) -> dict:
     return {
         "robot": robot.name,
@@ -201,8 +219,6 @@ def select(
     index_name: str, n_configs: int, out_path: str, pool_out: str | None, json_path: str | None, pool_path: str | None, robot_name: str, pool_size: int | None, seed: int
 ) -> None:
     """Choose calibration configurations by DETMAX on an observability index (paper §4.1)."""
-    from wrenchcal.design import select_configurations
-
     robot = get_robot(robot_name)
     progress = _Progress()
     whole, ident, blocks = _pool_and_identifiability(robot, pool_size, seed, pool_path, progress)
@@ -212,9 +228,7 @@ def select(
     if n_configs < needed:
         raise InputError(f"--n {n_configs} is too small: {ident.rank} identifiable parameters need at least {needed} configurations (6 wrench rows each)")
     click.echo(f"DETMAX on {index_name}: {n_configs} of {len(whole)} configurations, {ident.rank} identifiable parameters", err=True)
-    result = select_configurations(
-        blocks.blocks, n_configs, index=index_name, rng=np.random.default_rng(seed), progress=lambda it, v: progress(f"DETMAX {index_name}", it, 0, f"{index_name} = {v:.6g}")
-    )
+    result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress)
     to_file = robot.joints.to_si
     chosen = np.asarray(result.indices)
     value = result.value
@@ -266,7 +280,6 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     nearest-neighbour + 2-opt order on the move time (slowest joint).
     """
     from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, identifiable_set
-    from wrenchcal.design import select_configurations
     from wrenchcal.jacobian import scaled_blocks
     from wrenchcal.plan import move_times, order_configurations, path_length, speeds_from_config
     from wrenchcal.study import make_pools
@@ -288,7 +301,7 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     jac = augmented_predictor(robot, whole_q)(x0).jacobian.reshape(len(whole_q), 6, -1)
     blocks = scaled_blocks(jac, free)
     click.echo(f"DETMAX on {index_name}: {n_configs} of {len(whole_q)} configurations, {len(free)} parameters", err=True)
-    result = select_configurations(blocks.blocks, n_configs, index=index_name, rng=np.random.default_rng(seed), progress=lambda it, v: progress(f"DETMAX {index_name}", it, 0, f"{index_name} = {v:.6g}"))
+    result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress)
     chosen_q = whole_q[np.asarray(result.indices)]
     speeds = speeds_from_config(robot.config, robot.joints.columns, robot.joints.to_si)  # type: ignore[attr-defined]
     order = order_configurations(chosen_q, speeds)
@@ -312,7 +325,7 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV to write.")
 @click.option("--truth-out", "truth_path", type=click.Path(dir_okay=False), help="Also write the simulated robot (parameters and mean sensor bias) as a parameter file.")
 @click.option("--samples", default=50, show_default=True, type=click.IntRange(min=1), help="Samples per configuration.")
-@click.option("--actual", "actual_path", type=click.Path(dir_okay=False), help="Simulate this robot (a parameter file with sensor_bias, e.g. a --truth-out) instead of drawing one.")
+@click.option("--actual", "actual_path", type=click.Path(dir_okay=False), help="Simulate this robot (a parameter file with sensor_bias, or a --truth-out, whose start bias is used) instead of drawing one.")
 @robot_option
 @seed_option
 @reports_input_errors
@@ -346,7 +359,11 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     model = replace(RecordingModel(), samples=samples)
     actual = None
     if actual_path is not None:
-        actual = (read_parameters(actual_path, robot.params, robot.name), read_sensor_bias(actual_path, WRENCH_COLUMNS))
+        bias = read_sensor_bias(actual_path, WRENCH_COLUMNS)
+        start_bias = json.loads(Path(actual_path).read_text(encoding="utf-8")).get("calibration", {}).get("bias_at_start")
+        if isinstance(start_bias, list) and len(start_bias) == 6 and all(isinstance(v, (int, float)) for v in start_bias):
+            bias = np.array(start_bias, dtype=float)  # a --truth-out file: its sensor_bias is the mean over its own recording
+        actual = (read_parameters(actual_path, robot.params, robot.name), bias)
     sim = simulate_recording(robot, q, ids, free[free < n_params], model, np.random.default_rng(seed), moves, actual)
     mean_bias = sim.bias + sim.drift * float(np.mean(sim.recording.t))
     if truth_path is not None:
@@ -409,7 +426,7 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     residual_columns |= {f"residual_{c}": outcome.residuals[:, k] for k, c in enumerate(WRENCH_COLUMNS)}
     residual_columns |= {"chi2": outcome.standardised, "flagged": outcome.flagged, "used": outcome.used}
     write_table(residual_path, residual_columns, comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
-    se = outcome.standard_errors[: len(robot.params)]
+    se = np.where(np.isin(np.arange(len(robot.params)), outcome.kinematic_free), outcome.standard_errors[: len(robot.params)], np.nan)
     write_parameters(out, robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {Path(data_path).name}", extra=extra)
     document = build_calibration_document(json.loads(out.read_text(encoding="utf-8")), residual_path.name)
     with atomic_write(out.with_name(out.stem + "_report.md")) as stream:
@@ -419,7 +436,7 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     cal = extra["calibration"]
     click.echo(
         f"calibrated: {len(outcome.free)} parameters, reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s); "
-        f"predicted RMS position error {cal['predicted_position_rms_mm']['target']['mean']:.3f} mm (target workspace); wrote {out_path}",
+        f"predicted RMS position error {cal['predicted_position_rms_mm']['target']['rms']:.3f} mm (target workspace); wrote {out_path}",
         err=True,
     )
 
@@ -431,26 +448,43 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
 @robot_option
 @reports_input_errors
 def validate(params_path: str, data_path: str, json_path: str | None, robot_name: str) -> None:
-    """Wrench residuals on held-out data, before (nominal, no bias) and after calibration."""
+    """Wrench residuals on held-out data: before (nominal, no bias), with the bias alone, and after calibration.
+
+    The mean of each configuration's samples (spikes dropped as in `calibrate`) is
+    compared with the model; the median is given beside the mean and max because a
+    held-out recording may hold outliers of its own.
+    """
     from wrenchcal import stats
     from wrenchcal.calibrate import prepare
     from wrenchcal.recording import read_recording
 
     robot, p = load_robot_and_params(robot_name, params_path)
     bias = read_sensor_bias(params_path, WRENCH_COLUMNS)
+    if not np.any(bias):
+        click.echo(f"warning: {params_path} has no sensor_bias; validating with zero bias", err=True)
     data = prepare(read_recording(data_path, robot), robot)
     if len(data.config_ids) < 2:
         raise InputError(f"{data_path}: validation needs at least 2 configurations")
-    before = data.wrench - robot.forward(data.q).wrench
-    after = data.wrench - (robot.forward(data.q, p).wrench + bias)
+    calibrated = robot.forward(data.q, p)
+    if not np.all(calibrated.assembled):
+        bad = [data.config_ids[k] for k in np.flatnonzero(~calibrated.assembled)]
+        raise InputError(f"the calibrated parameters cannot assemble {len(bad)} configuration(s) of {data_path}: {', '.join(bad[:5])}")
+    nominal = robot.forward(data.q).wrench
+    rows = {
+        "before": data.wrench - nominal,  # nominal model, no bias
+        "bias_only": data.wrench - (nominal + bias),  # nominal kinematics with the calibrated bias
+        "after": data.wrench - (calibrated.wrench + bias),
+    }
     document: dict = {"robot": robot.name, "params": Path(params_path).name, "data": Path(data_path).name, "configurations": len(data.config_ids)}
-    click.echo(f"{'':12s} {'mean':>10s} {'max':>10s} {'std':>10s}   (composed residual per configuration)")
+    click.echo(f"{'':20s} {'mean':>10s} {'median':>10s} {'max':>10s} {'std':>10s}   (composed residual of each configuration's mean)")
     for key, sl in (("force_N", slice(0, 3)), ("torque_Nm", slice(3, 6))):
-        b = stats.error_summary(np.linalg.norm(before[:, sl], axis=1))
-        a = stats.error_summary(np.linalg.norm(after[:, sl], axis=1))
-        document[key] = {"before": b.as_dict(), "after": a.as_dict(), "improvement_percent": stats.improvement_percent(b, a).as_dict()}
-        for when, summary in (("before", b), ("after", a)):
-            click.echo(f"{key + ' ' + when:12s} {summary.mean:10.5f} {summary.max:10.5f} {summary.std:10.5f}")
+        norms = {when: np.linalg.norm(r[:, sl], axis=1) for when, r in rows.items()}
+        summaries = {when: stats.error_summary(v) for when, v in norms.items()}
+        document[key] = {when: s.as_dict() | {"median": float(np.median(norms[when]))} for when, s in summaries.items()}
+        document[key]["improvement_percent"] = stats.improvement_percent(summaries["before"], summaries["after"]).as_dict()
+        for when, summary in summaries.items():
+            click.echo(f"{key + ' ' + when:20s} {summary.mean:10.5f} {np.median(norms[when]):10.5f} {summary.max:10.5f} {summary.std:10.5f}")
+    after = rows["after"]
     document["per_axis_rms_after"] = {c: float(np.sqrt(np.mean(after[:, k] ** 2))) for k, c in enumerate(WRENCH_COLUMNS)}
     if json_path is not None:
         write_json(json_path, document)

@@ -292,6 +292,9 @@ def write_parameters(
 ) -> None:
     """Write an SI parameter vector ``(P,)`` (and optional standard errors) as a parameter file.
 
+    ``standard_errors`` (P,) lists only its finite entries: NaN marks a parameter
+    held at its value (not identified), which has no standard error.
+
     ``extra`` adds top-level entries among the documented optional keys
     (``sensor_bias``, ``sensor_bias_standard_errors``, ``intervals_95``, ``calibration``).
     """
@@ -300,7 +303,9 @@ def write_parameters(
         document["description"] = description
     document["parameters"] = spec.to_file_units(p)
     if standard_errors is not None:
-        document["standard_errors"] = spec.to_file_units(standard_errors)
+        # only the parameters that have one (NaN marks those held fixed)
+        finite = np.isfinite(standard_errors)
+        document["standard_errors"] = {k: v for k, v, ok in zip(spec.file_keys, spec.to_file_units(np.where(finite, standard_errors, 0.0)).values(), finite) if ok}
     for key, value in (extra or {}).items():
         if key not in _PARAMETER_FILE_KEYS:
             raise ValueError(f"not a parameter-file key: {key!r}")

@@ -11,12 +11,14 @@ of calibration configurations as the prediction function of
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
+from wrenchcal.identifiability import IdentifiabilityResult, identifiable_parameters
 from wrenchcal.identify import Prediction
 from wrenchcal.robots.base import Robot
 
@@ -94,3 +96,32 @@ def wrench_predictor(robot: Robot, q: Array) -> Callable[[Array], Prediction]:
         return Prediction(result.forward.wrench.reshape(-1), result.d_wrench.reshape(-1, len(robot.params)), valid)
 
     return predict
+
+
+def identifiability_with_ties(jacobian: Array, names: tuple[str, ...], eliminate_first: tuple[str, ...] = ()) -> IdentifiabilityResult:
+    """:func:`~wrenchcal.identifiability.identifiable_parameters` with a choice on exact ties.
+
+    The analysis is the paper's (§4.1), from the Jacobian alone; only where two
+    removals are exactly equivalent (an exact redundancy such as the lever arm
+    ``p_G − p_S``) does ``eliminate_first`` say which parameter to keep at its
+    nominal value: those columns are placed last, and the tie rule removes the last
+    tied column. Indices and names in the result refer to the original order.
+
+    Parameters
+    ----------
+    jacobian : ndarray, shape (rows, P)
+    names : tuple of str, length P
+    eliminate_first : tuple of str
+        Parameters to eliminate on exact ties, first listed first.
+    """
+    last = [names.index(name) for name in reversed(eliminate_first) if name in names]
+    order = [k for k in range(len(names)) if k not in last] + last
+    result = identifiable_parameters(jacobian[:, order], [names[k] for k in order])
+    keep = sorted(order[k] for k in result.identifiable)
+    return dataclasses.replace(
+        result,
+        identifiable=tuple(keep),
+        identifiable_names=tuple(names[k] for k in keep),
+        eliminated=tuple(dataclasses.replace(e, index=order[e.index]) for e in result.eliminated),
+        scale=result.scale[np.argsort(order)],
+    )

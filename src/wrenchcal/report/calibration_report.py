@@ -14,7 +14,9 @@ def build_calibration_document(document: dict, residual_file: str) -> Document:
         f"Data: `{cal['data']}`: {cal['configurations']} configurations, {cal['samples']} samples "
         f"({cal['samples_dropped']} dropped as spikes). {cal['configurations_used']} configurations used; "
         f"flagged as outliers: {', '.join(cal['flagged']) or 'none'}. Status: {cal['status']} ({cal['message']}), "
-        f"{cal['iterations']} iterations; reduced χ² {cal['reduced_chi2']:.3f} (near 1 when the noise model holds)."
+        f"{cal['iterations']} iterations; reduced χ² {cal['reduced_chi2']:.3f} (near 1 when the noise model holds). "
+        f"Noise inflated for errors between configurations by ×{cal['noise_inflation']['force']:.2f} (forces), "
+        f"×{cal['noise_inflation']['torque']:.2f} (torques)."
     )
     doc.paragraph(
         "Noise of one sample per axis (Fx, Fy, Fz N; Tx, Ty, Tz N·m): " + ", ".join(f"{v:.4g}" for v in cal["noise_sigma_per_sample"]) + "."
@@ -38,9 +40,9 @@ def build_calibration_document(document: dict, residual_file: str) -> Document:
     doc.heading("Predicted position accuracy")
     pred = cal["predicted_position_rms_mm"]
     doc.paragraph(
-        f"First-order RMS position error implied by the parameter covariance, over the robot's workspace pools: whole workspace mean "
-        f"{pred['whole']['mean']:.3f} mm (max {pred['whole']['max']:.3f}); target workspace mean {pred['target']['mean']:.3f} mm "
-        f"(max {pred['target']['max']:.3f}). Parameters the wrench cannot see (base position, tool frame, …) keep their drawing "
+        f"First-order RMS position error implied by the parameter covariance, over the robot's workspace pools: whole workspace "
+        f"{pred['whole']['rms']:.3f} mm RMS (largest at one configuration {pred['whole']['max']:.3f}); target workspace {pred['target']['rms']:.3f} mm "
+        f"RMS (largest {pred['target']['max']:.3f}). Parameters the wrench cannot see (base position, tool frame, …) keep their drawing "
         "values and are not in this figure."
     )
     doc.paragraph(f"Residuals per configuration: `{residual_file}`.")

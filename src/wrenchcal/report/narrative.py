@@ -80,19 +80,32 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
     )
     ratio = target_after["after"]["mean"] / paper["table3"]["target"]["after"]["mean"]
     verdict = "The model does not reach the paper's figure." if ratio > 1.0 else "The model reaches the paper's figure."
+    converged = head["identification"]["success"]
+    agreement = target_after["after_rms_mm"] / target_after["predicted_rms_estimator_mm"] if target_after["predicted_rms_estimator_mm"] else float("inf")
+    if not converged:
+        physics = f"**The headline identification did not converge** ({head['identification']['message']}): its figures are not a calibration result."
+    elif 0.5 <= agreement <= 2.0:
+        physics = (
+            f"The achieved RMS error ({target_after['after_rms_mm']:.3f} mm) is within a factor 2 of that prediction: the error is where "
+            "the noise and the geometry put it, not a solver failure"
+        )
+    else:
+        physics = f"The achieved RMS error ({target_after['after_rms_mm']:.3f} mm) differs from that prediction by a factor {agreement:.2f}: a single draw far in the tail, or a model problem to look into"
+    known = head["predicted_rms_if_known_target_mm"]
+    mass = next(row["nominal"] for row in results["table1"] if row["name"] == "m")
     doc.paragraph(
         f"**{verdict}** After calibration the mean error in the target workspace is "
         f"{target_after['after']['mean']:.3f} mm for this robot, {ratio:.2g}× the paper's {paper['table3']['target']['after']['mean']} mm, "
         f"and the estimator's own covariance predicts an RMS error of {target_after['predicted_rms_estimator_mm']:.3f} mm "
-        f"(Cramér–Rao bound with the known noise: {target_after['predicted_rms_crb_mm']:.3f} mm): the achieved error is where the "
-        f"physics puts it, not a solver failure (noise-free identification recovers the actual identifiable parameters to a relative "
-        f"error of {results['identification']['noise_free']['max_relative_error_identifiable']:.1e}). Why: the wrench sees only the orientation of "
-        f"the tool, through a {0.365 * 9.81:.2f} N weight and noisy readings. A common change of both five-bars moves the tool "
-        f"without tilting it; it shows in the wrench only through the small differences between the two five-bars "
-        f"(the bar G1G2 is 83 mm long against 400–520 mm links), so lengths are identified far less well than angles, "
-        f"and their errors dominate the position error. The paper gives neither its joint limits nor its workspace, nor how "
-        f"it read \"±1 N\"; its Table 1 keeps 29 parameters identifiable where this model's Jacobian has rank {ident['rank']}. "
-        f"No parameter of wrenchcal was tuned to approach the paper's numbers."
+        f"(Cramér–Rao bound with the known noise: {target_after['predicted_rms_crb_mm']:.3f} mm). {physics} (noise-free identification recovers "
+        f"the actual identifiable parameters to a relative error of {results['identification']['noise_free']['max_relative_error_identifiable']:.1e}). "
+        f"Why: the wrench sees only the orientation of the tool, through a {mass * 9.81:.2f} N weight and noisy readings. Were the lengths "
+        f"known exactly (measured on the parts), the predicted RMS error in Ω_t would fall from {known['all']:.3f} mm to "
+        f"{known['lengths_known']:.3f} mm; were the angles known, to {known['angles_known']:.3f} mm. A common change of both "
+        "five-bars moves the tool without tilting it; it shows in the wrench only through the small differences between the two five-bars "
+        "(the bar G1G2 is 83 mm long against 400–520 mm links). The paper gives neither its joint limits nor its workspace, nor how it read "
+        f"\"±1 N\"; its Table 1 keeps 29 parameters identifiable where this model's Jacobian has rank {ident['rank']}. No parameter of "
+        "wrenchcal was tuned to approach the paper's numbers."
     )
 
     # -- decisions ------------------------------------------------------------
@@ -125,12 +138,18 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
     # -- identifiability ---------------------------------------------------------
     doc.heading("Identifiability (paper §4.1)")
     counts = paper["identifiable_counts"]
+    eliminated = len(ident["eliminated"])
+    if eliminated == counts["section_4_1_text_eliminated"]:
+        count_verdict = f"wrenchcal's count agrees with the second: {eliminated} eliminated, {ident['rank']} identifiable."
+    elif ident["rank"] == counts["section_3_text"]:
+        count_verdict = f"wrenchcal's count agrees with the first: {ident['rank']} identifiable."
+    else:
+        count_verdict = f"wrenchcal's count agrees with neither: {eliminated} eliminated, {ident['rank']} identifiable."
     doc.paragraph(
         f"On the column-scaled wrench Jacobian of Ω, {len(ident['eliminated'])} of {ident['parameters']} parameters are eliminated "
         f"and {ident['rank']} are identifiable (condition number of the scaled Jacobian after elimination: {_f(ident['condition_after'], 1)}). "
         f"The paper gives two counts: {counts['section_3_text']} identifiable (§3, Table 1) and \"{counts['section_4_1_text_eliminated']} of "
-        f"{counts['parameters_considered']} non-identifiable\" (§4.1). **wrenchcal's count agrees with the second: "
-        f"{len(ident['eliminated'])} eliminated, {ident['rank']} identifiable.** The paper's Table 1 lists 46 parameters (it omits `dq1, d31, d32`) "
+        f"{counts['parameters_considered']} non-identifiable\" (§4.1). **{count_verdict}** The paper's Table 1 lists 46 parameters (it omits `dq1, d31, d32`) "
         "and stars 17 as non-identifiable: with the three omitted that is 20 eliminated and 29 identifiable. The anchors and lengths of the "
         "five-bars carry four exact redundancies (a common translation in y and in z, a rotation about x0 that equals `gamma0`, and a common "
         "scale), so four of them must go; Table 1 drops two (`C2y`, `L23`). The invariances below are exact in the model, and the algorithm "
@@ -218,8 +237,9 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
         for name, v in results["table4"][where].items():
             pp = paper["table4"][where].get(name, {})
             rows.append([f"{label} {name}", _f(v["force_N"]["mean"]), _f(v["torque_Nm"]["mean"]), _f(v["position_mm"]["mean"]), _f(v["position_mm"]["max"]),
-                         _f(v["position_mm"]["std"]), _f(v["predicted_rms_estimator_mm"]), " / ".join(str(x) for x in pp.get("position", [])) or "–"])
-    doc.table(["set, index", "force mean (N)", "torque mean (N·m)", "position mean (mm)", "max", "std", "predicted RMS", "paper position mean / max / std"], rows,
+                         _f(v["position_mm"]["std"]), _f(v["predicted_rms_estimator_mm"]), "yes" if v["converged"] else "**no**",
+                         " / ".join(str(x) for x in pp.get("position", [])) or "–"])
+    doc.table(["set, index", "force mean (N)", "torque mean (N·m)", "position mean (mm)", "max", "std", "predicted RMS", "converged", "paper position mean / max / std"], rows,
               caption="The same simulated robot calibrated from each index's selection.")
     t5 = results["table5"]
     if "t_tests_paper_pairs" in t5:
@@ -237,7 +257,7 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
             pp = paper["table5"].get(key, {})
             rows.append([key, _f(test["t_stat"], 2), _f(test["t_critical_two_tail"], 4), f"{test['pvalue']:.3g}", "yes" if test["significant"] else "no",
                          f"{pp.get('t', '–')} / {pp.get('t_critical', '–')}"])
-        doc.table(["pair", "t", "t critical (two-tail)", "p", f"significant (Bonferroni, α/{t5['t_tests_paper_pairs']['n_tests']})", "paper t / t critical"], rows,
+        doc.table(["pair", "t", "t critical (two-tail, uncorrected α)", "p", f"significant (Bonferroni, α/{t5['t_tests_paper_pairs']['n_tests']})", "paper t / t critical"], rows,
                   caption="Welch t-tests of the Ω_w position errors (paper Table 5).")
         rows = [
             [name, _f(v["statistic"], 4), (f"≤ {v['pvalue']:.3g}" if v["n_mc_samples"] and v["pvalue"] <= 1.0 / (v["n_mc_samples"] + 1) + 1e-15 else f"{v['pvalue']:.3g}"),
@@ -250,8 +270,9 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
     # -- table 6 ------------------------------------------------------------------------
     doc.heading("Measurement noise (paper Table 6)")
     rows = [[f"±{r['force_bound_N']:g} N / ±{r['torque_bound_Nm']:.3g} N·m", _f(r["position_mm"]["mean"]), _f(r["position_mm"]["max"]), _f(r["position_mm"]["std"]),
-             _f(r["predicted_rms_estimator_mm"]), _f(r["predicted_rms_crb_mm"]), " / ".join(str(x) for x in (r["paper"] or [])) or "–"] for r in results["table6"]]
-    doc.table(["noise bound", "mean (mm)", "max", "std", "predicted RMS", "CRB RMS", "paper mean / max / std"], rows, caption="Ω_t position error after calibration, one robot, O1 selection.")
+             _f(r["predicted_rms_estimator_mm"]), _f(r["predicted_rms_crb_mm"]), "yes" if r["converged"] else "**no**",
+             " / ".join(str(x) for x in (r["paper"] or [])) or "–"] for r in results["table6"]]
+    doc.table(["noise bound", "mean (mm)", "max", "std", "predicted RMS", "CRB RMS", "converged", "paper mean / max / std"], rows, caption=f"Ω_t position error after calibration, one robot, {s['selection_index']} selection.")
     if "noise_levels" in figures:
         doc.figure(figures["noise_levels"], "Ω_t position error against the force noise bound.")
 

@@ -99,6 +99,29 @@ def _calibration_tables(cal: Calibration) -> dict:
     return out
 
 
+def _error_if_known(study: Study, cal: Calibration) -> dict[str, float]:
+    """Predicted RMS position error on Ω_t (mm), and what it would be if a kind of parameter were known exactly.
+
+    With ``A = mean_i J_x,iᵀ J_x,i`` over Ω_t and the estimator covariance ``Σ``,
+    the predicted mean-square error is ``trace(A Σ)``. Knowing the group ``g`` exactly
+    leaves the conditional covariance of the others,
+    ``Σ_rr − Σ_rg Σ_gg⁻¹ Σ_gr`` (``r`` the rest), whose predicted error is given
+    under ``<kind>_known``.
+    """
+    free = np.asarray(study.identifiability.identifiable)
+    jx = study.robot.jacobians(study.target.q, cal.result.p).d_position[:, :, free]
+    a = np.einsum("nik,nil->kl", jx, jx) / len(jx)
+    sigma = cal.estimator_covariance
+    kinds = np.array([study.robot.params.kinds[j] for j in free])
+    out = {"all": float(np.sqrt(max(np.trace(a @ sigma), 0.0))) * MM}
+    for kind in ("length", "angle"):
+        g, rest = kinds == kind, kinds != kind
+        s_rr, s_rg, s_gg = sigma[np.ix_(rest, rest)], sigma[np.ix_(rest, g)], sigma[np.ix_(g, g)]
+        conditional = s_rr - s_rg @ np.linalg.solve(s_gg, s_rg.T)
+        out[f"{kind}s_known"] = float(np.sqrt(max(np.trace(a[np.ix_(rest, rest)] @ conditional), 0.0))) * MM
+    return out
+
+
 def _results(study: Study, settings: StudySettings, files: dict) -> dict:
     robot = study.robot
     spec = robot.params
@@ -134,6 +157,7 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
                 "torque_Nm": _summary(getattr(cal, f"after_{where}").torque_norm),
                 "position_mm": _summary(getattr(cal, f"after_{where}").position_norm * MM),
                 "predicted_rms_estimator_mm": _rms(getattr(cal, f"predicted_{where}")["estimator"] * MM),
+                "converged": bool(cal.result.success),
             }
             for name, cal in study.by_index.items()
         }
@@ -159,6 +183,7 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
                 "position_mm": _summary(cal.after_target.position_norm * MM),
                 "predicted_rms_estimator_mm": _rms(cal.predicted_target["estimator"] * MM),
                 "predicted_rms_crb_mm": _rms(cal.predicted_target["crb"] * MM),
+                "converged": bool(cal.result.success),
                 "paper": paper["table6"].get(f"{level:.1f}"),
             }
         )
@@ -266,7 +291,7 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
             },
         },
         "table1": table1,
-        "headline": _calibration_tables(head),
+        "headline": _calibration_tables(head) | {"predicted_rms_if_known_target_mm": _error_if_known(study, head)},
         "table4": index_table,
         "table5": table5,
         "table6": table6,
@@ -322,7 +347,8 @@ def write_study(study: Study, out_dir: Path) -> dict:
     write_parameters(out_dir / "params_nominal.json", spec, robot.name, spec.nominal, description="nominal (paper Table 1)")
     write_parameters(out_dir / "params_actual.json", spec, robot.name, head.p_actual, description="simulated actual robot")
     write_parameters(
-        out_dir / "params_identified.json", spec, robot.name, head.result.p, standard_errors=head.result.standard_errors,
+        out_dir / "params_identified.json", spec, robot.name, head.result.p,
+        standard_errors=np.where(np.isin(np.arange(len(spec)), free), head.result.standard_errors, np.nan),
         description=f"identified with noise from the {settings.selection_index} selection; standard_errors from the solver's covariance",
     )
     write_parameters(out_dir / "params_identified_noise_free.json", spec, robot.name, study.noise_free.p, description="identified without noise")

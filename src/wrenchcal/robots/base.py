@@ -107,6 +107,9 @@ class Robot(abc.ABC):
     params: ParameterSpec
     #: The joint registry.
     joints: JointSpec
+    #: Parameters to keep at their nominal value where the wrench cannot tell two
+    #: parameters apart exactly (ties of the identifiability analysis), first listed first.
+    tie_preference: tuple[str, ...] = ()
 
     @abc.abstractmethod
     def forward(self, q: Array, p: Array | None = None) -> ForwardResult:

@@ -330,6 +330,11 @@ class MedRUE(Robot):
     name = "medrue"
     params = MEDRUE_PARAMETERS
     joints = MEDRUE_JOINTS
+    #: Exact ties (docs/model.md): the lever arm is p_G − p_S, so keep the sensor
+    #: position (a drawing value that also places the tool) and identify the tool's
+    #: centre of gravity; the bar length is d41 + d42 − d31 − d32, so identify d41
+    #: (which also places the wrist), as the paper's Table 1 does.
+    tie_preference = ("xS", "yS", "zS", "d42", "d31", "d32")
 
     def __init__(self, limits: MedRUELimits | None = None) -> None:
         self.config = load_medrue_config()
