@@ -41,6 +41,9 @@ def test_identifiability_finds_the_physical_invariances(small_setup) -> None:
     # ... 3 of the bar length d41 + d42 − d31 − d32, and 4 among anchors and lengths
     assert len({"d31", "d32", "d41", "d42"} & set(redundant)) == 3
     assert len(set(redundant) - lever - {"d31", "d32", "d41", "d42"}) == 4
+    # exact ties are broken by the robot's tie preference: the CoG and d41 are identified
+    assert {"xG", "yG", "zG", "d41"} <= set(ident.identifiable_names)
+    assert not {"xS", "yS", "zS", "d31", "d32", "d42"} & set(ident.identifiable_names)
 
 
 def test_noise_free_identification_recovers_the_actual_parameters(medrue: MedRUE, small_setup) -> None:
