@@ -255,7 +255,7 @@ def calibrate_simulated(
         est_cov = crb_cov = np.zeros((len(free), len(free)))
     predicted = {}
     for name, pool_q in (("whole", whole.q[rest]), ("target", target.q)):
-        predicted[name] = {label: predicted_position_rms(robot, pool_q, result.p, free, cov) for label, cov in (("estimator", est_cov), ("crb", crb_cov))}
+        predicted[name] = predicted_position_rms(robot, pool_q, result.p, free, {"estimator": est_cov, "crb": crb_cov})
     return Calibration(
         chosen=np.asarray(chosen),
         p_actual=p_actual,

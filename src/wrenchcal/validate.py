@@ -66,7 +66,9 @@ def errors_against(robot: Robot, q: Array, p_believed: Array, p_actual: Array) -
     return Errors(dx, np.linalg.norm(dx, axis=1), np.linalg.norm(dw[:, :3], axis=1), np.linalg.norm(dw[:, 3:], axis=1))
 
 
-def predicted_position_rms(robot: Robot, q: Array, p: Array, free: NDArray[np.intp], covariance: Array, chunk: int = 8192) -> Array:
+def predicted_position_rms(
+    robot: Robot, q: Array, p: Array, free: NDArray[np.intp], covariance: Array | dict[str, Array], chunk: int = 8192
+) -> Array | dict[str, Array]:
     """First-order (Cramér–Rao) RMS composed position error at each configuration.
 
     Parameters
@@ -77,21 +79,25 @@ def predicted_position_rms(robot: Robot, q: Array, p: Array, free: NDArray[np.in
         Parameters at which the position Jacobian is evaluated (the identified ones).
     free : ndarray of int, shape (k,)
         Indices of the identified parameters, in the order of ``covariance``.
-    covariance : ndarray, shape (k, k)
-        Covariance of the identified parameters, SI.
+    covariance : ndarray, shape (k, k), or dict of them
+        Covariance of the identified parameters, SI; a dict evaluates several
+        covariances on one Jacobian evaluation.
     chunk : int
         Configurations per Jacobian evaluation (bounds memory).
 
     Returns
     -------
-    ndarray, shape (N,)
+    ndarray, shape (N,), or dict of them (same keys as ``covariance``)
         ``sqrt(trace(J_x Σ_p J_xᵀ))``, m.
     """
-    covariance = np.asarray(covariance, dtype=float)
-    if covariance.shape != (len(free), len(free)):
-        raise ValueError(f"covariance must have shape ({len(free)}, {len(free)}), got {covariance.shape}")
-    out = np.empty(q.shape[0])
+    covariances = covariance if isinstance(covariance, dict) else {"": covariance}
+    for name, cov in covariances.items():
+        if np.shape(cov) != (len(free), len(free)):
+            label = f"covariance {name!r}" if name else "covariance"
+            raise ValueError(f"{label} must have shape ({len(free)}, {len(free)}), got {np.shape(cov)}")
+    out = {name: np.empty(q.shape[0]) for name in covariances}
     for start in range(0, q.shape[0], chunk):
         jx = robot.jacobians(q[start : start + chunk], p).d_position[:, :, free]  # (n, 3, k)
-        out[start : start + chunk] = np.sqrt(np.sum((jx @ covariance) * jx, axis=(1, 2)))
-    return out
+        for name, cov in covariances.items():
+            out[name][start : start + chunk] = np.sqrt(np.sum((jx @ np.asarray(cov, dtype=float)) * jx, axis=(1, 2)))
+    return out if isinstance(covariance, dict) else out[""]
