@@ -92,10 +92,14 @@ def logdet(blocks: np.ndarray, rows: np.ndarray) -> float:
     return float(np.linalg.slogdet(stacked.T @ stacked)[1])
 
 
-def timed(call: Callable[[], SelectionResult]) -> Timed:
-    start = time.perf_counter()
-    result = call()
-    return Timed(result, time.perf_counter() - start)
+def timed(call: Callable[[], SelectionResult], repeat: int = 1) -> Timed:
+    """Run ``call`` ``repeat`` times; the last result with the shortest wall-clock time."""
+    best = np.inf
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = call()
+        best = min(best, time.perf_counter() - start)
+    return Timed(result, best)
 
 
 def fedorov_exchange(blocks: np.ndarray, start: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, int]:
@@ -128,21 +132,23 @@ def naive_iteration_seconds(blocks: np.ndarray, design: np.ndarray, sample: int)
     """One k = 1 DETMAX iteration with an SVD of the stacked Jacobian per trial design.
 
     The add step needs ``N - n`` SVDs of ``(n + 1) r x m`` matrices, the remove
-    step ``n + 1``; ``sample`` of them are timed and the rest extrapolated.
+    step ``n + 1``; ``sample`` + ``n + 1`` of them are timed one by one, and the
+    median time is multiplied by the number of SVDs of the iteration.
     """
     size, _, params = blocks.shape
     outside = np.setdiff1d(np.arange(size), design)[:sample]
     stacked = blocks[design].reshape(-1, params)
-    start = time.perf_counter()
-    values = [indices_of_jacobian(np.vstack([stacked, blocks[i]]), design.shape[0] + 1).O1 for i in outside]
-    per_svd = (time.perf_counter() - start) / outside.shape[0]
-    best = outside[int(np.argmax(values))]
-    larger = np.append(design, best)
-    start = time.perf_counter()
+    values, seconds = [], []
+    for i in outside:  # each SVD timed alone: the median ignores bursts of other work
+        start = time.perf_counter()
+        values.append(indices_of_jacobian(np.vstack([stacked, blocks[i]]), design.shape[0] + 1).O1)
+        seconds.append(time.perf_counter() - start)
+    larger = np.append(design, outside[int(np.argmax(values))])
     for pos in range(larger.shape[0]):
+        start = time.perf_counter()
         indices_of_jacobian(blocks[np.delete(larger, pos)].reshape(-1, params), design.shape[0])
-    remove = time.perf_counter() - start
-    return per_svd * (size - design.shape[0]) + remove
+        seconds.append(time.perf_counter() - start)
+    return float(np.median(seconds)) * (size - design.shape[0] + larger.shape[0])
 
 
 def current_rss_mb() -> float:
@@ -168,6 +174,7 @@ def main() -> None:
     parser.add_argument("--m", type=int, default=29, help="identifiable parameters (default 29)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic pool (default 0)")
     parser.add_argument("--scale-to", type=int, default=1_000_000, help="largest pool of the scaling run")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per timing, the fastest is shown (default 3)")
     parser.add_argument("--quick", action="store_true", help="small pools, for a smoke test")
     args = parser.parse_args()
     n_pool, scale_to, naive_sample = args.n_pool, args.scale_to, 300
@@ -179,10 +186,15 @@ def main() -> None:
     print(f"pool N = {n_pool}, n = {args.n}, m = {args.m}, r = {WRENCH_ROWS}, seed = {args.seed}; {load()}")
     blocks = make_blocks(n_pool, args.m, np.random.default_rng(args.seed))
 
-    section("O1 (D-optimal): DETMAX and baselines")
-    start_only = timed(lambda: select_configurations(blocks, args.n, "O1", settings=DetmaxSettings(max_iterations=0)))
-    exchange = timed(lambda: select_configurations(blocks, args.n, "O1", settings=DetmaxSettings(max_excursion=1)))
-    detmax = timed(lambda: select_configurations(blocks, args.n, "O1"))
+    section(f"O1 (D-optimal): DETMAX and baselines (fastest of {args.repeat} runs; Fedorov: 1 run)")
+    repeat = args.repeat
+    start_only = timed(
+        lambda: select_configurations(blocks, args.n, "O1", settings=DetmaxSettings(max_iterations=0)), repeat
+    )
+    exchange = timed(
+        lambda: select_configurations(blocks, args.n, "O1", settings=DetmaxSettings(max_excursion=1)), repeat
+    )
+    detmax = timed(lambda: select_configurations(blocks, args.n, "O1"), repeat)
     fedorov_start = time.perf_counter()
     fedorov, passes = fedorov_exchange(blocks, start_only.result.indices)
     fedorov_seconds = time.perf_counter() - fedorov_start
@@ -207,14 +219,14 @@ def main() -> None:
     section("naive SVD-per-candidate DETMAX, one iteration (k = 1: one add, one remove)")
     naive = naive_iteration_seconds(blocks, start_only.result.indices, naive_sample)
     per_iteration = (exchange.seconds - start_only.seconds) / max(exchange.result.iterations, 1)
-    print(f"naive: {naive:.2f} s per iteration ({naive_sample} SVDs timed, the rest of the {n_pool} extrapolated)")
-    print(f"wrenchcal (greedy+exchange run, start excluded): {per_iteration * 1e3:.1f} ms per iteration")
+    print(f"naive: {naive:.2f} s per iteration (median of {naive_sample + args.n + 1} single SVDs x {n_pool + 1} SVDs)")
+    print(f"wrenchcal (greedy+exchange run minus the start, per iteration): {per_iteration * 1e3:.1f} ms")
     print(f"speed ratio: {naive / per_iteration:.0f}x")
 
-    section("O2-O5: DETMAX with eigenvalue-bound screening")
+    section(f"O2-O5: DETMAX with eigenvalue-bound screening (fastest of {args.repeat} runs)")
     print(f"{'index':6s} {'time/s':>8s} {'start':>10s} {'final':>10s} {'iter':>5s} {'exact eval.':>12s}")
     for index in INDEX_NAMES[1:]:
-        run = timed(lambda index=index: select_configurations(blocks, args.n, index))
+        run = timed(lambda index=index: select_configurations(blocks, args.n, index), repeat)
         res = run.result
         print(
             f"{index:6s} {run.seconds:8.2f} {res.start_value:10.5g} {res.value:10.5g} "
@@ -222,7 +234,7 @@ def main() -> None:
         )
     print(load())
 
-    section("O1 scaling with the pool size")
+    section("O1 scaling with the pool size (1 run each)")
     print(f"{'N':>9s} {'time/s':>8s} {'iter':>5s} {'blocks/MB':>10s} {'peak extra/MB':>14s} {'peak RSS/MB':>12s}")
     size = n_pool
     sizes = []

@@ -91,6 +91,9 @@ class JacobianResult:
         ∂position/∂p, m per SI unit of each parameter.
     d_wrench : ndarray, shape (N, 6, P)
         ∂wrench/∂p, N (or N·m) per SI unit of each parameter.
+
+    The derivative arrays may be non-contiguous views (the MedRUE computes them
+    parameter-major); ``reshape`` copies when it must.
     """
 
     forward: ForwardResult

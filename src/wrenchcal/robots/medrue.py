@@ -496,11 +496,9 @@ class MedRUE(Robot):
         d_wrench = self._wrench_jacobian(p, rotation, d_rotation, frames, to_params)
         assembled = fb1.closes & fb2.closes
         valid = assembled & self._within_limits(q, fb1, fb2, wrist)
-        return JacobianResult(
-            ForwardResult(position, wrench, assembled, valid),
-            np.ascontiguousarray(d_position.transpose(2, 1, 0)),
-            np.ascontiguousarray(d_wrench.transpose(2, 1, 0)),
-        )
+        # (N, k, 49) views of the parameter-major arrays: a copy here would cost more
+        # than the derivatives themselves; consumers that reshape copy what they need
+        return JacobianResult(ForwardResult(position, wrench, assembled, valid), d_position.transpose(2, 1, 0), d_wrench.transpose(2, 1, 0))
 
     @staticmethod
     def _position_jacobian(
