@@ -225,18 +225,18 @@ def main() -> None:
 
     section(f"O2-O5: DETMAX with eigenvalue-bound screening (fastest of {args.repeat} runs)")
     start_evaluations = start_only.result.exact_evaluations  # the greedy start, shared by every index
-    print(f"{'index':6s} {'time/s':>8s} {'start':>10s} {'final':>10s} {'iter':>5s} {'eigvalsh':>9s} {'of pool x steps':>16s}")
+    print(f"{'index':6s} {'time/s':>8s} {'start':>10s} {'final':>10s} {'iter':>5s} {'eigvalsh':>9s} {'of unscreened':>16s}")
     for index in INDEX_NAMES[1:]:
         run = timed(lambda index=index: select_configurations(blocks, args.n, index), repeat)
         res = run.result
         solved = res.exact_evaluations - start_evaluations
-        steps = int(np.abs(res.excursion_lengths).sum()) * 2
+        brute_force = int(np.abs(res.excursion_lengths).sum()) * (n_pool + args.n)
         print(
             f"{index:6s} {run.seconds:8.2f} {res.start_value:10.5g} {res.value:10.5g} "
-            f"{res.iterations:5d} {solved:9d} {solved / (steps * n_pool):16.2%}"
+            f"{res.iterations:5d} {solved:9d} {solved / brute_force:16.2%}"
         )
-    print("eigvalsh: m x m eigenvalue problems solved by DETMAX (start excluded); last column: their")
-    print("share of the N candidates x add/remove steps that a brute-force search would solve")
+    print("eigvalsh: m x m eigenvalue problems solved by DETMAX (start excluded); last column: their share")
+    print("of the ~(N + n) per add/remove pair that the same search without screening would solve")
     print(load())
 
     section("O1 scaling with the pool size (1 run each)")

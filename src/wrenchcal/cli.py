@@ -1,7 +1,8 @@
 """The ``wrenchcal`` command line. Only this module and :mod:`wrenchcal.io` touch files or the terminal.
 
 Every command reports bad input as one line on stderr (``wrenchcal: error: ...``)
-and exits with status 2, leaving no output file behind.
+and exits with status 2, leaving no output file behind; ``calibrate`` exits with
+status 3 when the data cannot calibrate the robot (rank-deficient, no convergence).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Callable, TypeVar
+from typing import Callable, NoReturn, TypeVar
 
 import click
 import numpy as np
@@ -26,7 +27,7 @@ F = TypeVar("F", bound=Callable[..., object])
 EXIT_INPUT = 2
 
 
-def fail(message: str) -> "NoReturn":  # type: ignore[name-defined]  # noqa: F821
+def fail(message: str) -> NoReturn:
     """Print one error line to stderr and exit with status 2."""
     click.echo(f"wrenchcal: error: {message}", err=True)
     sys.exit(EXIT_INPUT)

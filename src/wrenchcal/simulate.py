@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from wrenchcal.recording import Recording
 from wrenchcal.robots.base import Robot
 
 Array = NDArray[np.float64]
@@ -252,7 +253,7 @@ class SimulatedRecording:
         Indices of the configurations with a constant offset.
     """
 
-    recording: "Recording"  # noqa: F821
+    recording: Recording
     p_actual: Array
     bias: Array
     drift: Array
@@ -282,8 +283,6 @@ def simulate_recording(
         The robot's parameters and the sensor bias at ``t = 0`` to simulate, instead
         of drawing them (e.g. a held-out recording of the same robot).
     """
-    from wrenchcal.recording import Recording
-
     n = q.shape[0]
     nominal = robot.params.nominal
     if actual is None:

@@ -34,7 +34,6 @@ import numpy as np
 from wrenchcal import __version__, stats
 from wrenchcal.io import write_json, write_parameters, write_table
 from wrenchcal.report import figures
-from wrenchcal.report.document import Document
 from wrenchcal.robots import MedRUE
 from wrenchcal.robots.base import POSITION_COLUMNS
 from wrenchcal.study import Calibration, Study, StudySettings, run_study
