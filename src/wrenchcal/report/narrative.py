@@ -293,7 +293,8 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
     doc.paragraph(
         f"{mc['converged']} of {mc['robots']} identifications converged. "
         f"Ω_t after, mean error per robot: {_pm(mc['spread']['target_after_mean_mm'])} mm (min {_f(mc['spread']['target_after_mean_mm']['min'], 3)}, "
-        f"max {_f(mc['spread']['target_after_mean_mm']['max'], 3)}); RMS per robot {_pm(mc['spread']['target_after_rms_mm'])} mm against a predicted RMS of "
+        f"max {_f(mc['spread']['target_after_mean_mm']['max'], 3)}); RMS per robot {_pm(mc['spread']['target_after_rms_mm'])} mm, "
+        f"RMS over all robots {_f(mc['target_after_rms_pooled_mm'], 3)} mm, against a predicted RMS of "
         f"{_pm(mc['spread']['target_predicted_rms_estimator_mm'])} mm. Ω_w after, mean: {_pm(mc['spread']['whole_after_mean_mm'])} mm. "
         "One robot's figure is one draw from a wide distribution: the paper's single draw cannot carry four significant digits."
     )

@@ -200,9 +200,11 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
             "max": float(values.max()),
         }
 
+    pooled = [t["target"]["position_mm"]["after_rms_mm"] ** 2 for t in mc]
     monte_carlo = {
         "robots": len(mc),
         "converged": int(sum(t["identification"]["success"] for t in mc)),
+        "target_after_rms_pooled_mm": float(np.sqrt(np.mean(pooled))) if pooled else None,
         "per_robot": [
             {
                 "status": t["identification"]["status"],
