@@ -65,6 +65,9 @@ def test_estimator_errors_agree_with_its_covariance(medrue: MedRUE, small_setup)
     rng = np.random.default_rng(3)
     p_actual = actual_parameters(medrue.params.nominal, medrue.params.kinds, free, ParameterErrorModel(), rng)
     q = _calibration_set(whole)
+    # low noise keeps the problem in its linear regime: at ±0.3 N the first-order
+    # covariance underestimates the spread (mean Mahalanobis² ≈ 31 for k = 27 was
+    # observed), the nonlinearity of the five-bars at mm-size errors
     noise = NoiseModel(force_bound=0.03, torque_bound=0.006, samples=4)
     sigma_mean = noise.sigma / np.sqrt(noise.samples)
     weights = np.tile(1.0 / sigma_mean, len(q))
