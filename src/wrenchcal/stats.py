@@ -611,8 +611,12 @@ def pairwise_t_tests(
     pairs: Sequence[tuple[str, str]] | None = None,
     alpha: float = 0.05,
     equal_var: bool = False,
+    paired: bool = False,
 ) -> PairwiseTTests:
     """Two-sample t-tests between pairs of groups, Bonferroni-corrected (Table 5).
+
+    With ``paired`` the groups are matched samples (the same simulated robots
+    under each index): ``scipy.stats.ttest_rel``, ``n − 1`` degrees of freedom.
 
     Parameters
     ----------
@@ -653,7 +657,12 @@ def pairwise_t_tests(
     bonferroni_alpha = alpha / len(pair_list)
     tests = []
     for name_a, name_b in pair_list:
-        result = scipy.stats.ttest_ind(checked[name_a], checked[name_b], equal_var=bool(equal_var))
+        if paired:
+            if checked[name_a].shape != checked[name_b].shape:
+                raise ValueError(f"paired groups {name_a!r} and {name_b!r} differ in size")
+            result = scipy.stats.ttest_rel(checked[name_a], checked[name_b])
+        else:
+            result = scipy.stats.ttest_ind(checked[name_a], checked[name_b], equal_var=bool(equal_var))
         df = float(result.df)
         pvalue = float(result.pvalue)
         tests.append(

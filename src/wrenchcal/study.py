@@ -17,8 +17,10 @@ Stages, each timed:
    Cramér–Rao bound (inverse Fisher information with the known noise), mapped to
    a predicted RMS position error at every validation configuration;
 9. a Monte Carlo over ``K`` simulated robots, so every headline figure has a
-   spread, and a run with errors on all 49 parameters (what the wrench cannot see
-   stays after calibration).
+   spread — each robot calibrated from every index's selection with the same noise
+   pattern, so the indices are compared on matched robots (paired tests) — and a run
+   with errors on all 49 parameters (what the wrench cannot see stays after
+   calibration).
 
 Randomness: one :class:`numpy.random.SeedSequence` from the seed, spawned into
 independent streams per purpose, so a seed gives the same study.
@@ -167,6 +169,23 @@ class StageTimes:
 
 
 @dataclass(frozen=True)
+class IndexRun:
+    """What the Monte Carlo keeps of one calibration per index: RMS position errors after, mm, and convergence."""
+
+    target_rms_mm: float
+    whole_rms_mm: float
+    converged: bool
+
+    @staticmethod
+    def of(cal: "Calibration") -> "IndexRun":
+        return IndexRun(
+            float(np.sqrt(np.mean(cal.after_target.position_norm**2)) * 1e3),
+            float(np.sqrt(np.mean(cal.after_whole.position_norm**2)) * 1e3),
+            bool(cal.result.success),
+        )
+
+
+@dataclass(frozen=True)
 class Selection:
     """A DETMAX selection for one index: chosen indices into Ω, the index history and final O1–O5."""
 
@@ -194,6 +213,7 @@ class Study:
     by_noise: dict[float, Calibration]
     all_parameters: Calibration
     monte_carlo: list[Calibration]
+    monte_carlo_by_index: dict[str, list["IndexRun"]]
     times: StageTimes
 
 
@@ -234,11 +254,13 @@ def calibrate_simulated(
     settings: StudySettings,
     rng: np.random.Generator,
     standard_normal: Array | None = None,
+    predict_errors: bool = True,
 ) -> Calibration:
     """Measure a simulated robot at the chosen configurations, identify it, validate it.
 
     ``standard_normal`` (n, samples, 6), if given, is the unit noise pattern to use
-    (see :func:`wrenchcal.simulate.measure`).
+    (see :func:`wrenchcal.simulate.measure`). ``predict_errors=False`` skips the
+    predicted errors (their dicts are then empty) and the covariances (zeros).
     """
     q_cal = whole.q[chosen]
     measurements = measure(robot, q_cal, p_actual, noise, rng, standard_normal)
@@ -249,13 +271,13 @@ def calibrate_simulated(
     )
     rest = np.setdiff1d(np.arange(len(whole)), chosen)
     nominal = robot.params.nominal
-    if np.all(sigma_mean > 0):
-        est_cov, crb_cov = _covariances(robot, q_cal, result.p, free, sigma_mean, settings.weighted)
-    else:
-        est_cov = crb_cov = np.zeros((len(free), len(free)))
-    predicted = {}
-    for name, pool_q in (("whole", whole.q[rest]), ("target", target.q)):
-        predicted[name] = predicted_position_rms(robot, pool_q, result.p, free, {"estimator": est_cov, "crb": crb_cov})
+    est_cov = crb_cov = np.zeros((len(free), len(free)))
+    predicted: dict[str, dict[str, Array]] = {"whole": {}, "target": {}}
+    if predict_errors:
+        if np.all(sigma_mean > 0):
+            est_cov, crb_cov = _covariances(robot, q_cal, result.p, free, sigma_mean, settings.weighted)
+        for name, pool_q in (("whole", whole.q[rest]), ("target", target.q)):
+            predicted[name] = predicted_position_rms(robot, pool_q, result.p, free, {"estimator": est_cov, "crb": crb_cov})
     return Calibration(
         chosen=np.asarray(chosen),
         p_actual=p_actual,
@@ -357,14 +379,23 @@ def run_study(
 
     stage("monte carlo")
     monte_carlo = []
+    by_index_mc: dict[str, list[IndexRun]] = {name: [] for name in selections}
     report = progress("Monte Carlo")
     for k in range(settings.monte_carlo):
         p_k = actual_parameters(nominal, robot.params.kinds, free, settings.errors, streams["monte_carlo"])
-        monte_carlo.append(calibrate_simulated(robot, whole, target, head_chosen, free, p_k, settings.noise, settings, streams["monte_carlo"]))
+        cal = calibrate_simulated(robot, whole, target, head_chosen, free, p_k, settings.noise, settings, streams["monte_carlo"])
+        monte_carlo.append(cal)
+        # the same robot and noise pattern calibrated from every index's selection (paired comparison)
+        pattern = (cal.measurements.samples - cal.measurements.true[:, None, :]) / np.where(cal.measurements.sigma > 0, cal.measurements.sigma, 1.0)
+        for name, sel in selections.items():
+            run = cal if name == settings.selection_index else calibrate_simulated(
+                robot, whole, target, sel.chosen, free, p_k, settings.noise, settings, streams["monte_carlo"], pattern, predict_errors=False
+            )
+            by_index_mc[name].append(IndexRun.of(run))
         if report is not None:
             report(k + 1, settings.monte_carlo)
     times.stop()
-    return Study(settings, robot, whole, target, ident, blocks, selections, headline, noise_free, by_index, by_noise, all_parameters, monte_carlo, times)
+    return Study(settings, robot, whole, target, ident, blocks, selections, headline, noise_free, by_index, by_noise, all_parameters, monte_carlo, by_index_mc, times)
 
 
 def summary_before_after(before: Array, after: Array) -> dict[str, dict[str, float | None]]:

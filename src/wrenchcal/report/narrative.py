@@ -249,7 +249,7 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
             f"p = {anova['pvalue']:.3g}: {'the null hypothesis of equal means is rejected' if anova['reject'] else 'equal means are not rejected'}. "
             "Caveat the paper does not make: the errors of one calibration at different configurations all come from one identified "
             "parameter vector, so they are not independent samples; these tests say that this draw's error distributions differ, "
-            "not that one index is better in expectation. The Monte Carlo below is the honest comparison of spreads."
+            "not that one index is better in expectation. The paired Monte Carlo comparison below is the honest one."
         )
         rows = []
         for test in t5["t_tests_paper_pairs"]["tests"]:
@@ -266,6 +266,21 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
         ]
         doc.table(["index", "KS D", "p", "p-value method", "normal not rejected"], rows,
                   caption="Kolmogorov–Smirnov normality of the Ω_w position errors (first 2,000 configurations; Lilliefors Monte Carlo p-value). The paper reports all five Gaussian without showing the test.")
+
+    mci = results["monte_carlo_by_index"]
+    if mci["robots"] >= 2:
+        tests = {t["group_b"]: t for t in mci.get("paired_t_tests_target", {}).get("tests", [])}
+        rows = []
+        for name, v in mci["indices"].items():
+            t = tests.get(name)
+            rows.append([name, _f(v["target_rms_mean_mm"], 3), _f(v["target_rms_std_mm"], 3), _f(v["whole_rms_mean_mm"], 3), f"{v['converged']}/{mci['robots']}",
+                         "–" if t is None else f"{t['t_stat']:+.2f}", "–" if t is None else f"{t['pvalue']:.3g}", "–" if t is None else ("yes" if t["significant"] else "no")])
+        doc.table(
+            ["index", "Ω_t RMS, mean over robots (mm)", "std", "Ω_w RMS, mean (mm)", "converged", f"paired t vs {s['selection_index']}", "p", "significant (Bonferroni)"],
+            rows,
+            caption=f"The honest comparison (beyond the paper): {mci['robots']} simulated robots, each calibrated from every index's selection with the same noise; "
+            f"paired t-tests of the per-robot Ω_t RMS error against {s['selection_index']} (t > 0: {s['selection_index']} has the larger error).",
+        )
 
     # -- table 6 ------------------------------------------------------------------------
     doc.heading("Measurement noise (paper Table 6)")

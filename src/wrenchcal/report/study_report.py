@@ -233,6 +233,23 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
             "whole_predicted_rms_estimator_mm": spread(lambda t: t["whole"]["position_mm"]["predicted_rms_estimator_mm"]),
         },
     }
+    runs = study.monte_carlo_by_index
+    by_index_mc: dict = {"robots": len(mc), "indices": {}}
+    for name, items in runs.items():
+        target_rms = np.array([run.target_rms_mm for run in items])
+        whole_rms = np.array([run.whole_rms_mm for run in items])
+        by_index_mc["indices"][name] = {
+            "converged": int(sum(run.converged for run in items)),
+            "target_rms_mm": [float(v) for v in target_rms],
+            "target_rms_mean_mm": float(target_rms.mean()) if len(items) else None,
+            "target_rms_std_mm": float(target_rms.std(ddof=1)) if len(items) > 1 else None,
+            "whole_rms_mean_mm": float(whole_rms.mean()) if len(items) else None,
+        }
+    if len(mc) >= 2 and len(runs) >= 2:
+        groups_mc = {name: [run.target_rms_mm for run in items] for name, items in runs.items()}
+        head_name = settings.selection_index
+        pairs = [(head_name, name) for name in runs if name != head_name]
+        by_index_mc["paired_t_tests_target"] = stats.pairwise_t_tests(groups_mc, pairs=pairs, paired=True).as_dict()
     config = robot.config  # type: ignore[attr-defined]
     return {
         "format": RESULTS_FORMAT,
@@ -298,6 +315,7 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
         "table6": table6,
         "all_parameters_perturbed": _calibration_tables(study.all_parameters),
         "monte_carlo": monte_carlo,
+        "monte_carlo_by_index": by_index_mc,
         "paper": paper,
     }
 
