@@ -362,3 +362,22 @@ def test_results_are_frozen():
     s = error_summary([1.0, 2.0])
     with pytest.raises(AttributeError):
         s.mean = 0.0  # type: ignore[misc]
+
+
+def test_paired_t_tests_match_scipy_ttest_rel() -> None:
+    import scipy.stats
+
+    from wrenchcal.stats import pairwise_t_tests
+
+    rng = np.random.default_rng(4)
+    a = rng.normal(5.0, 1.0, 12)
+    b = a + rng.normal(0.3, 0.2, 12)  # matched: b is a plus a small shift
+    result = pairwise_t_tests({"a": a, "b": b}, paired=True)
+    expected = scipy.stats.ttest_rel(a, b)
+    (test,) = result.tests
+    assert test.t_stat == pytest.approx(expected.statistic) and test.pvalue == pytest.approx(expected.pvalue)
+    assert test.df == 11
+    # unpaired, the same shift is lost in the spread between robots
+    assert pairwise_t_tests({"a": a, "b": b}).tests[0].pvalue > test.pvalue
+    with pytest.raises(ValueError, match="differ in size"):
+        pairwise_t_tests({"a": a, "b": b[:5]}, paired=True)
