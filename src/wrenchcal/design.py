@@ -275,9 +275,9 @@ class SelectionResult:
         The start design, in increasing order.
     exact_evaluations : int
         Candidate designs whose criterion was computed exactly while choosing
-        additions and removals: log-determinant-lemma evaluations (greedy start
-        and O1) or ``m x m`` eigenvalue problems (O2-O5).  Measures the effect
-        of the screening.
+        additions and removals: the greedy start's log-determinant gains, plus
+        the determinant-lemma evaluations of O1 or the ``m x m`` eigenvalue
+        problems of O2-O5.  Measures the effect of the screening.
     """
 
     indices: NDArray[np.intp]
