@@ -541,8 +541,9 @@ def reproduce(
     from dataclasses import replace
 
     from wrenchcal.identify import IdentifySettings
-    from wrenchcal.report.study_report import run_reproduce
-    from wrenchcal.study import QUICK, StudySettings
+    from wrenchcal.report.study_report import write_study
+    from wrenchcal.robots import MedRUE
+    from wrenchcal.study import QUICK, StudySettings, run_study
 
     settings = QUICK if quick else StudySettings()
     settings = replace(
@@ -554,4 +555,15 @@ def reproduce(
         identify=IdentifySettings(method=method),  # type: ignore[arg-type]
         errors=replace(settings.errors, which=errors_on),  # type: ignore[arg-type]
     )
-    run_reproduce(Path(out_dir), settings)
+    start = time.perf_counter()
+
+    def on_stage(name: str) -> None:
+        click.echo(f"[{time.perf_counter() - start:7.1f} s] {name}", err=True)
+
+    study = run_study(MedRUE(), settings, on_stage, _Progress())
+    on_stage("writing report")
+    write_study(study, Path(out_dir))
+    click.echo("stage times (s):", err=True)
+    for name, seconds in study.times.seconds.items():
+        click.echo(f"    {name:28s} {seconds:8.2f}", err=True)
+    click.echo(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}", err=True)

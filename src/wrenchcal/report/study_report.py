@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import time
 from importlib import resources
 from pathlib import Path
 from typing import Callable
@@ -34,9 +32,8 @@ import numpy as np
 from wrenchcal import __version__, stats
 from wrenchcal.io import write_json, write_parameters, write_table
 from wrenchcal.report import figures
-from wrenchcal.robots import MedRUE
 from wrenchcal.robots.base import POSITION_COLUMNS
-from wrenchcal.study import Calibration, Study, StudySettings, run_study
+from wrenchcal.study import Calibration, Study, StudySettings
 from wrenchcal.validate import Errors
 
 RESULTS_FORMAT = "wrenchcal-results/1"
@@ -434,30 +431,4 @@ def write_study(study: Study, out_dir: Path) -> dict:
     document = build_document(results, figs)
     (out_dir / "report.md").write_text(document.to_markdown(), encoding="utf-8")
     (out_dir / "report.html").write_text(document.to_html(), encoding="utf-8")
-    return results
-
-
-def run_reproduce(out_dir: Path, settings: StudySettings = StudySettings()) -> dict:
-    """The ``reproduce`` command: run the study with progress on stderr and write its files."""
-    robot = MedRUE()
-    start = time.perf_counter()
-    last: dict[str, float] = {}
-
-    def on_stage(name: str) -> None:
-        print(f"[{time.perf_counter() - start:7.1f} s] {name}", file=sys.stderr, flush=True)
-
-    def on_progress(label: str, done: int, total: int, note: str) -> None:
-        now = time.perf_counter()
-        if done == total or now - last.get(label, 0.0) > 2.0:
-            last[label] = now
-            count = f"{done}/{total}" if total else f"iteration {done}"
-            print(f"    {label}: {count} {note}".rstrip(), file=sys.stderr, flush=True)
-
-    study = run_study(robot, settings, on_stage, on_progress)
-    on_stage("writing report")
-    results = write_study(study, out_dir)
-    print("stage times (s):", file=sys.stderr)
-    for name, seconds in study.times.seconds.items():
-        print(f"    {name:28s} {seconds:8.2f}", file=sys.stderr)
-    print(f"total {time.perf_counter() - start:.1f} s; report in {out_dir / 'report.html'}", file=sys.stderr)
     return results
