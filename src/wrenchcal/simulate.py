@@ -139,6 +139,11 @@ class Measurements:
     true: Array
     sigma: Array
 
+    @property
+    def unit_noise(self) -> Array:
+        """The noise in units of σ per axis, shape (n, S, 6) (zero where σ = 0): reusable as ``standard_normal``."""
+        return (self.samples - self.true[:, None, :]) / np.where(self.sigma > 0, self.sigma, 1.0)
+
 
 def measure(
     robot: Robot, q: Array, p_actual: Array, noise: NoiseModel, rng: np.random.Generator, standard_normal: Array | None = None

@@ -44,7 +44,7 @@ from wrenchcal.jacobian import ScaledBlocks, identifiability_with_ties, pool_wre
 from wrenchcal.observability import INDEX_NAMES
 from wrenchcal.robots.base import Robot
 from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
-from wrenchcal.validate import Errors, errors_against, predicted_position_rms
+from wrenchcal.validate import Errors, errors_between, predicted_position_rms
 from wrenchcal.workspace import ConfigurationPool, target_workspace_pool, whole_workspace_pool
 
 Array = NDArray[np.float64]
@@ -278,15 +278,16 @@ def calibrate_simulated(
             est_cov, crb_cov = _covariances(robot, q_cal, result.p, free, sigma_mean, settings.weighted)
         for name, pool_q in (("whole", whole.q[rest]), ("target", target.q)):
             predicted[name] = predicted_position_rms(robot, pool_q, result.p, free, {"estimator": est_cov, "crb": crb_cov})
+    actual_whole, actual_target = robot.forward(whole.q[rest], p_actual), robot.forward(target.q, p_actual)
     return Calibration(
         chosen=np.asarray(chosen),
         p_actual=p_actual,
         measurements=measurements,
         result=result,
-        before_whole=errors_against(robot, whole.q[rest], nominal, p_actual),
-        after_whole=errors_against(robot, whole.q[rest], result.p, p_actual),
-        before_target=errors_against(robot, target.q, nominal, p_actual),
-        after_target=errors_against(robot, target.q, result.p, p_actual),
+        before_whole=errors_between(robot.forward(whole.q[rest], nominal), actual_whole),
+        after_whole=errors_between(robot.forward(whole.q[rest], result.p), actual_whole),
+        before_target=errors_between(robot.forward(target.q, nominal), actual_target),
+        after_target=errors_between(robot.forward(target.q, result.p), actual_target),
         estimator_covariance=est_cov,
         crb_covariance=crb_cov,
         predicted_whole=predicted["whole"],
@@ -367,7 +368,7 @@ def run_study(
     stage("noise levels")
     # common random numbers: every level scales the headline's noise pattern, so the
     # rows differ by the noise level only (and the ±1 N row is the headline)
-    pattern = (headline.measurements.samples - headline.measurements.true[:, None, :]) / np.where(headline.measurements.sigma > 0, headline.measurements.sigma, 1.0)
+    pattern = headline.measurements.unit_noise
     by_noise = {
         level: calibrate_simulated(robot, whole, target, head_chosen, free, p_actual, settings.noise.scaled(level), settings, streams["by_noise"], pattern)
         for level in settings.noise_levels
@@ -386,7 +387,7 @@ def run_study(
         cal = calibrate_simulated(robot, whole, target, head_chosen, free, p_k, settings.noise, settings, streams["monte_carlo"])
         monte_carlo.append(cal)
         # the same robot and noise pattern calibrated from every index's selection (paired comparison)
-        pattern = (cal.measurements.samples - cal.measurements.true[:, None, :]) / np.where(cal.measurements.sigma > 0, cal.measurements.sigma, 1.0)
+        pattern = cal.measurements.unit_noise
         for name, sel in selections.items():
             run = cal if name == settings.selection_index else calibrate_simulated(
                 robot, whole, target, sel.chosen, free, p_k, settings.noise, settings, streams["monte_carlo"], pattern, predict_errors=False

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.robots.base import Robot
+from wrenchcal.robots.base import ForwardResult, Robot
 
 Array = NDArray[np.float64]
 
@@ -57,7 +57,19 @@ def errors_against(robot: Robot, q: Array, p_believed: Array, p_actual: Array) -
     ValueError
         If a configuration cannot be assembled with either parameter set.
     """
-    believed, actual = robot.forward(q, p_believed), robot.forward(q, p_actual)
+    return errors_between(robot.forward(q, p_believed), robot.forward(q, p_actual))
+
+
+def errors_between(believed: ForwardResult, actual: ForwardResult) -> Errors:
+    """Errors of one forward evaluation against another at the same configurations.
+
+    Lets a caller evaluate the actual robot once for several believed parameter sets.
+
+    Raises
+    ------
+    ValueError
+        If a configuration is not assembled in either.
+    """
     bad = ~(believed.assembled & actual.assembled)
     if np.any(bad):
         raise ValueError(f"{int(np.count_nonzero(bad))} validation configuration(s) cannot be assembled")
