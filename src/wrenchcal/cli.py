@@ -121,21 +121,27 @@ class _Progress:
             click.echo(f"    {label}: {count} {note}".rstrip(), err=True)
 
 
-def _pool_and_identifiability(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None, progress: _Progress):
-    """Ω (sampled, or read from ``pool_path``) with its identifiability analysis and scaled blocks."""
-    from wrenchcal.study import analyse_pool, make_pools
+def _pool(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None, progress: _Progress):
+    """Ω: sampled from the robot's workspace data, or the configurations of ``pool_path`` (all valid at nominal)."""
+    from wrenchcal.study import make_pools
     from wrenchcal.workspace import ConfigurationPool
 
     if pool_path is None:
         click.echo(f"sampling the pool Ω (seed {seed})", err=True)
-        whole, _ = make_pools(robot, pool_size, np.random.default_rng(seed), lambda d, t: progress("pool", d, t))
-    else:
-        q, _ = read_joints(pool_path, robot.joints.columns, robot.joints.to_si, optional=POOL_EXTRA_COLUMNS)
-        result = robot.forward(q)
-        if not np.all(result.valid):
-            bad = np.flatnonzero(~result.valid)
-            raise InputError(f"{pool_path}: {bad.size} configuration(s) invalid at nominal parameters (first: data row {bad[0] + 1})")
-        whole = ConfigurationPool("whole", q, result.position, np.zeros((len(q), 3)), np.zeros(len(q), dtype=int), 0)
+        return make_pools(robot, pool_size, np.random.default_rng(seed), lambda d, t: progress("pool", d, t))[0]
+    q, _ = read_joints(pool_path, robot.joints.columns, robot.joints.to_si, optional=POOL_EXTRA_COLUMNS)
+    result = robot.forward(q)
+    if not np.all(result.valid):
+        bad = np.flatnonzero(~result.valid)
+        raise InputError(f"{pool_path}: {bad.size} configuration(s) invalid at nominal parameters (first: data row {bad[0] + 1})")
+    return ConfigurationPool("whole", q, result.position, np.zeros((len(q), 3)), np.zeros(len(q), dtype=int), 0)
+
+
+def _pool_and_identifiability(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None, progress: _Progress):
+    """Ω (see :func:`_pool`) with its identifiability analysis and scaled blocks."""
+    from wrenchcal.study import analyse_pool
+
+    whole = _pool(robot, pool_size, seed, pool_path, progress)
     click.echo(f"identification Jacobian and identifiability over {len(whole)} configurations", err=True)
     ident, blocks = analyse_pool(robot, whole, lambda d, t: progress("jacobian", d, t))
     return whole, ident, blocks
@@ -283,16 +289,10 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, identifiable_set
     from wrenchcal.jacobian import scaled_blocks
     from wrenchcal.plan import move_times, order_configurations, path_length, speeds_from_config
-    from wrenchcal.study import make_pools
 
     robot = get_robot(robot_name)
     progress = _Progress()
-    if pool_path is None:
-        whole_q = make_pools(robot, pool_size, np.random.default_rng(seed), lambda d, t: progress("pool", d, t))[0].q
-    else:
-        whole_q, _ = read_joints(pool_path, robot.joints.columns, robot.joints.to_si, optional=POOL_EXTRA_COLUMNS)
-        if not np.all(robot.forward(whole_q).valid):
-            raise InputError(f"{pool_path}: holds configurations that are invalid at nominal parameters")
+    whole_q = _pool(robot, pool_size, seed, pool_path, progress).q
     free = identifiable_set(robot, CalibrateSettings(seed=seed))
     if n_configs > len(whole_q):
         raise InputError(f"--n {n_configs} is larger than the pool ({len(whole_q)} configurations)")
