@@ -22,6 +22,15 @@ def move_times(q: Array, speeds: Array) -> Array:
     return np.max(np.abs(q[:, None, :] - q[None, :, :]) / speeds, axis=2)
 
 
+def consecutive_move_times(q: Array, speeds: Array) -> Array:
+    """Move times (n − 1,), s, from each configuration of ``q`` (n, n_joints) to the next: O(n) memory.
+
+    Equal to ``move_times(q, speeds)[k, k + 1]``, without the (n, n) table.
+    """
+    q = np.asarray(q, dtype=float)
+    return np.max(np.abs(np.diff(q, axis=0)) / speeds, axis=1) if len(q) > 1 else np.zeros(0)
+
+
 def path_length(order: NDArray[np.intp], times: Array) -> float:
     """Total move time of visiting ``order``, s."""
     return float(np.sum(times[order[:-1], order[1:]]))
@@ -82,15 +91,3 @@ def order_configurations(q: Array, speeds: Array, start: int | None = None, max_
         if not improved:
             break
     return path
-
-
-def speeds_from_config(config: dict, joint_columns: tuple[str, ...], to_si: Array) -> Array:
-    """Joint speeds (n_joints,) SI/s from a robot's ``[motion]`` table (``q1_mm_per_s`` …)."""
-    motion = config.get("motion", {})
-    missing = [f"{c}_per_s" for c in joint_columns if f"{c}_per_s" not in motion]
-    if missing:
-        raise ValueError(f"workspace data: [motion] lacks {', '.join(missing)}")
-    speeds = np.array([float(motion[f"{c}_per_s"]) for c in joint_columns]) * to_si
-    if np.any(speeds <= 0):
-        raise ValueError("workspace data: joint speeds must be positive")
-    return speeds

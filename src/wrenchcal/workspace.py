@@ -5,7 +5,17 @@ distributed in Cartesian position over the whole workspace on three layers, with
 several orientations per position; Ω_t holds 336 configurations uniformly
 distributed in the box where the patient's leg lies, none of them in Ω.
 
-Sampling (a wrenchcal decision, the paper gives none):
+Two samplers, chosen by the robot's typed workspace data:
+
+* :class:`CartesianWorkspace` — tool poses in Cartesian space through a
+  closed-form inverse kinematics (the MedRUE, whose valid configurations are a
+  thin set in joint space), described below;
+* :class:`JointBoxWorkspace` — joint vectors uniform in a box (serial arms):
+  Ω and Ω_t are two independent draws; a draw is kept when it is valid (joint
+  limits) and its tool centre is at least ``min_height`` above the base origin
+  along the vertical (a floor-mounted arm's tool stays above its mounting plane).
+
+Cartesian sampling (a wrenchcal decision, the paper gives none):
 
 * Ω: on each layer ``z``, positions are drawn uniformly in the rectangle
   ``x × y``; for each position, ``orientations_per_position`` tool orientations
@@ -32,7 +42,7 @@ from typing import Callable, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.rotations import euler_xyz
+from wrenchcal.rotations import euler_xyz, euler_xyz_angles
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
@@ -205,3 +215,101 @@ def disjoint(pool: ConfigurationPool, other: ConfigurationPool, atol: float = 1e
     b = np.round(other.q / atol).astype(np.int64)
     seen = {row.tobytes() for row in a}
     return not any(row.tobytes() in seen for row in b)
+
+
+@dataclass(frozen=True)
+class CartesianWorkspace:
+    """Pools sampled in Cartesian space through the robot's inverse kinematics.
+
+    Attributes
+    ----------
+    whole, target : dict
+        The ``[pools.whole]`` and ``[pools.target]`` tables of the robot's data
+        (file units), see :func:`whole_workspace_pool` and :func:`target_workspace_pool`.
+    """
+
+    whole: dict
+    target: dict
+
+    def pools(
+        self, robot: InverseKinematics, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None
+    ) -> tuple[ConfigurationPool, ConfigurationPool]:
+        """Ω (``pool_size`` configurations, default the data's) and Ω_t, from one generator."""
+        whole_config = dict(self.whole)
+        if pool_size is not None:
+            whole_config["configurations"] = pool_size
+        whole = whole_workspace_pool(robot, whole_config, rng, progress)
+        return whole, target_workspace_pool(robot, dict(self.target), rng)
+
+
+class ForwardModel(Protocol):
+    """What joint-box sampling needs of a robot: a batched forward model with validity."""
+
+    def forward(self, q: Array, p: Array | None = None): ...  # noqa: E704
+
+
+@dataclass(frozen=True)
+class JointBoxWorkspace:
+    """Pools of joint vectors drawn uniformly in a box (serial arms).
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (n_joints,)
+        The sampling box, SI (within the joint limits).
+    whole_size : int
+        Configurations of Ω.
+    target_size : int
+        Configurations of Ω_t, an independent draw used for validation.
+    min_height : float
+        Least height of the tool centre above the base origin along the
+        vertical (``−gravity``), m.
+    """
+
+    lower: Array
+    upper: Array
+    whole_size: int = 40000
+    target_size: int = 1000
+    min_height: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper)) and np.all(self.lower < self.upper)):
+            raise ValueError("workspace: joint sampling ranges must be finite with min < max")
+        if self.whole_size < 1 or self.target_size < 1:
+            raise ValueError("workspace: pool sizes must be positive")
+
+    def sample(self, robot: ForwardModel, count: int, rng: np.random.Generator, name: str, progress: Progress | None = None) -> ConfigurationPool:
+        """``count`` kept configurations by rejection, in batches.
+
+        Raises
+        ------
+        ValueError
+            If fewer than 1 in 1,000 draws is kept (limits or height unreachable).
+        """
+        parts: list[Array] = []
+        kept = 0
+        drawn = 0
+        while kept < count:
+            batch = min(max(2 * (count - kept), 256), 100_000)
+            q = rng.uniform(self.lower, self.upper, size=(batch, self.lower.size))
+            result = robot.forward(q)
+            up = -np.asarray(robot.core.frames(robot.params.nominal).gravity_base)  # type: ignore[attr-defined]
+            height = result.position @ (up / np.linalg.norm(up))
+            ok = result.valid & (height >= self.min_height)
+            parts.append(q[ok])
+            kept += int(np.count_nonzero(ok))
+            drawn += batch
+            if progress is not None:
+                progress(min(kept, count), count)
+            if drawn >= 1000 * count and kept < count:
+                raise ValueError(f"workspace: only {kept} of {drawn} joint-box draws are valid and {self.min_height * 1e3:g} mm high; widen the box")
+        q = np.concatenate(parts)[:count]
+        result = robot.forward(q)
+        alpha, beta, gamma = euler_xyz_angles(result.rotation)
+        return ConfigurationPool(name, q, result.position, np.column_stack([alpha, beta, gamma]), np.zeros(count, dtype=np.int_), 0)
+
+    def pools(
+        self, robot: ForwardModel, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None
+    ) -> tuple[ConfigurationPool, ConfigurationPool]:
+        """Ω (``pool_size`` configurations, default ``whole_size``) and Ω_t, from one generator."""
+        whole = self.sample(robot, self.whole_size if pool_size is None else pool_size, rng, "whole", progress)
+        return whole, self.sample(robot, self.target_size, rng, "target")

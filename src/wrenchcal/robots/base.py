@@ -11,12 +11,14 @@ N, torques in N·m.
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.params import FILE_UNIT, TO_SI, ParameterSpec
+from wrenchcal.robots.core import GravityCore
 
 Array = NDArray[np.float64]
 
@@ -38,10 +40,27 @@ class JointSpec:
     kinds : tuple of {"length", "angle"}
         ``"length"`` for prismatic joints (m inside, mm in files), ``"angle"`` for
         revolute joints (rad inside, deg in files).
+    source_names : tuple of str, optional
+        The joints' names in the controller's messages (ROS ``JointState``), e.g.
+        ``shoulder_pan_joint`` for joint ``q1`` of a DH-described UR5e.
     """
 
     names: tuple[str, ...]
     kinds: tuple[str, ...]
+    #: Names of the joints in ``sensor_msgs/JointState`` messages and other logs of
+    #: the robot's controller, in the same order; ``None`` means ``names``.
+    source_names: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.kinds) != len(self.names):
+            raise ValueError("joint names and kinds must have the same length")
+        if self.source_names is not None and len(self.source_names) != len(self.names):
+            raise ValueError("joint source names must have one entry per joint")
+
+    @property
+    def message_names(self) -> tuple[str, ...]:
+        """Names of the joints in the controller's messages (``source_names`` or ``names``)."""
+        return self.names if self.source_names is None else self.source_names
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -71,12 +90,15 @@ class ForwardResult:
         True where the mechanism closes, so that the model is defined.
     valid : ndarray of bool, shape (N,)
         True where the configuration is assembled and within the workspace limits.
+    rotation : ndarray, shape (N, 3, 3), optional
+        Tool orientation in the frame of ``position`` (robots on the generic core).
     """
 
     position: Array
     wrench: Array
     assembled: NDArray[np.bool_]
     valid: NDArray[np.bool_]
+    rotation: Array | None = None
 
 
 @dataclass(frozen=True)
@@ -149,3 +171,121 @@ class Robot(abc.ABC):
         if p is None:
             return np.array(self.params.nominal)
         return check_parameter_vector(p, len(self.params))
+
+
+@dataclass(frozen=True)
+class FlangeResult:
+    """A kinematic model's output: the flange pose in the base frame, batched.
+
+    Attributes
+    ----------
+    rotation : ndarray, shape (N, 3, 3)
+    translation : ndarray, shape (N, 3)
+        m.
+    assembled : ndarray of bool, shape (N,)
+        True where the mechanism closes (always, for a serial chain).
+    valid : ndarray of bool, shape (N,)
+        ``assembled`` and within the joint and mechanism limits.
+    omega, velocity : ndarray, shape (K, 3, N), or None
+        Twist-form Jacobian for the model's K parameters (see
+        :mod:`wrenchcal.robots.core`); None unless asked for.
+    """
+
+    rotation: Array
+    translation: Array
+    assembled: NDArray[np.bool_]
+    valid: NDArray[np.bool_]
+    omega: Array | None = None
+    velocity: Array | None = None
+
+
+class GravityRobot(Robot):
+    """A kinematic model on the generic gravity-wrench core (:mod:`wrenchcal.robots.core`).
+
+    Subclasses set ``name``, ``joints``, ``params`` (kinematic parameters first,
+    then the core's), ``core`` (a :class:`~wrenchcal.robots.core.GravityCore`
+    whose ``offset`` is the number of kinematic parameters), ``workspace`` and
+    ``joint_speeds``, and implement :meth:`flange`.
+    """
+
+    core: GravityCore
+    #: The sampler of the robot's configuration pools (:mod:`wrenchcal.workspace`).
+    workspace: object
+    #: Joint speeds used to order a plan, SI per s, shape ``(n_joints,)``.
+    joint_speeds: Array
+
+    @property
+    def n_kinematic(self) -> int:
+        """Number of kinematic parameters (the first entries of ``p``)."""
+        return self.core.offset
+
+    @abc.abstractmethod
+    def flange(self, q: Array, p_kinematic: Array, jacobian: bool = False) -> FlangeResult:
+        """The flange pose for joints ``q`` (N, n_joints) at kinematic parameters (K,)."""
+
+    def forward(self, q: Array, p: Array | None = None) -> ForwardResult:
+        """Tool position, gravity wrench (sensor frame) and tool orientation for joints ``q``.
+
+        Parameters
+        ----------
+        q : ndarray, shape (N, n_joints)
+            Joints, SI.
+        p : ndarray, shape (P,), optional
+            Parameters, SI; nominal if omitted.
+        """
+        q = self.check_joints(q)
+        p = self.check_params(p)
+        flange = self.flange(q, p[: self.n_kinematic])
+        frames = self.core.frames(p)
+        return ForwardResult(
+            self.core.position(flange.rotation, flange.translation, frames),
+            self.core.wrench(flange.rotation, frames),
+            flange.assembled,
+            flange.valid,
+            self.core.tool_rotation(flange.rotation, frames),
+        )
+
+    def jacobians(self, q: Array, p: Array | None = None) -> JacobianResult:
+        """The forward model with exact ∂position/∂p (N, 3, P) and ∂wrench/∂p (N, 6, P).
+
+        The derivatives are computed parameter-major and returned as views.
+        """
+        q = self.check_joints(q)
+        p = self.check_params(p)
+        flange = self.flange(q, p[: self.n_kinematic], jacobian=True)
+        assert flange.omega is not None and flange.velocity is not None
+        frames = self.core.frames(p)
+        rot, trans = flange.rotation, flange.translation
+        forward = ForwardResult(
+            self.core.position(rot, trans, frames), self.core.wrench(rot, frames), flange.assembled, flange.valid, self.core.tool_rotation(rot, frames)
+        )
+        n_params = len(self.params)
+        d_position = self.core.position_jacobian(p, rot, trans, flange.omega, flange.velocity, frames, n_params)
+        d_wrench = self.core.wrench_jacobian(p, rot, flange.omega, frames, n_params)
+        return JacobianResult(forward, d_position.transpose(2, 1, 0), d_wrench.transpose(2, 1, 0))
+
+    def tool_rotation(self, q: Array, p: Array | None = None) -> Array:
+        """Tool orientation (N, 3, 3) in the frame of the reported positions."""
+        result = self.forward(q, p)
+        assert result.rotation is not None
+        return result.rotation
+
+
+def speeds_from_table(motion: dict, joints: JointSpec) -> Array:
+    """Joint speeds (n_joints,) SI/s from a robot file's ``[motion]`` table.
+
+    Keys are the joint's file column plus ``_per_s``: ``q1_mm_per_s``,
+    ``shoulder_pan_joint_deg_per_s``.
+
+    Raises
+    ------
+    ValueError
+        Naming the missing keys, or for a speed that is not a positive number.
+    """
+    missing = [f"{c}_per_s" for c in joints.columns if f"{c}_per_s" not in motion]
+    if missing:
+        raise ValueError(f"[motion] lacks {', '.join(missing)}")
+    values = [motion[f"{c}_per_s"] for c in joints.columns]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in values):
+        raise ValueError("[motion]: joint speeds must be positive numbers")
+    return np.array([float(v) for v in values]) * joints.to_si

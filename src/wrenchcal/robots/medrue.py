@@ -33,7 +33,6 @@ import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
-from typing import Callable
 from importlib import resources
 
 import numpy as np
@@ -42,11 +41,10 @@ from numpy.typing import NDArray
 from wrenchcal import autodiff as ad
 from wrenchcal.autodiff import Dual
 from wrenchcal.params import Parameter, ParameterSpec
-from wrenchcal.robots.base import Array, ForwardResult, JacobianResult, JointSpec, Robot
-from wrenchcal.rotations import euler_xyz, euler_xyz_angles, euler_xyz_with_derivatives, skew
+from wrenchcal.robots.base import Array, FlangeResult, GravityRobot, JointSpec, speeds_from_table
+from wrenchcal.robots.core import GRAVITY as GRAVITY, WORLD_LAYOUT, GravityCore, core_parameters, rotation_vee
+from wrenchcal.rotations import euler_xyz_angles
 
-#: Gravitational acceleration, m/s² (DESIGN.md #1).
-GRAVITY = 9.81
 
 _MM = 1e-3
 _DEG = math.pi / 180.0
@@ -76,32 +74,17 @@ def _medrue_parameters() -> list[Parameter]:
         ("d42", "tool part", "length", 41.5),
         ("d5", "tool part", "length", 0.0),
     ]
-    table += [
-        ("x0", "base", "length", 109.0),
-        ("y0", "base", "length", 139.0),
-        ("z0", "base", "length", -31.0),
-        ("alpha0", "base", "angle", 0.0),
-        ("beta0", "base", "angle", 0.0),
-        ("gamma0", "base", "angle", 0.0),
-        ("xT", "tool frame", "length", 0.0),
-        ("yT", "tool frame", "length", 0.0),
-        ("zT", "tool frame", "length", 134.6),
-        ("alphaT", "tool frame", "angle", 67.512),
-        ("betaT", "tool frame", "angle", 0.0),
-        ("gammaT", "tool frame", "angle", 0.0),
-        ("xS", "sensor frame", "length", 41.5),
-        ("yS", "sensor frame", "length", 0.0),
-        ("zS", "sensor frame", "length", 41.7),
-        ("alphaS", "sensor frame", "angle", -67.512),
-        ("betaS", "sensor frame", "angle", 0.0),
-        ("gammaS", "sensor frame", "angle", 0.0),
-        ("xG", "gravity", "length", 0.0),
-        ("yG", "gravity", "length", 0.0),
-        ("zG", "gravity", "length", 152.4),
-        ("m", "gravity", "mass", 0.365),
-    ]
     to_si = {"length": _MM, "angle": _DEG, "mass": 1.0}
-    return [Parameter(name, group, kind, value * to_si[kind]) for name, group, kind, value in table]  # type: ignore[arg-type]
+    kinematic = [Parameter(name, group, kind, value * to_si[kind]) for name, group, kind, value in table]  # type: ignore[arg-type]
+    core_nominal = {
+        "x0": 109.0, "y0": 139.0, "z0": -31.0,
+        "zT": 134.6, "alphaT": 67.512,
+        "xS": 41.5, "zS": 41.7, "alphaS": -67.512,
+        "zG": 152.4,
+    }
+    kinds = {name: kind for name, _, kind in WORLD_LAYOUT.table()}
+    nominal = {name: value * to_si[kinds[name]] for name, value in core_nominal.items()} | {"m": 0.365}
+    return kinematic + core_parameters(WORLD_LAYOUT, nominal)
 
 
 MEDRUE_PARAMETERS = ParameterSpec(_medrue_parameters())
@@ -110,7 +93,8 @@ MEDRUE_JOINTS = JointSpec(
     kinds=("length", "angle", "angle", "angle", "angle", "angle"),
 )
 
-_P = len(MEDRUE_PARAMETERS)
+#: Number of kinematic parameters (five-bars, joint offsets, tool part); the core's follow.
+_K = 27
 _IDX = MEDRUE_PARAMETERS.index
 #: Parameters of each five-bar, in the order the five-bar function takes them.
 _FIVE_BAR_NAMES = {
@@ -303,23 +287,13 @@ def _wrist(
     return _Wrist(rotation, translation, tilt)
 
 
-def _frames(p: Array) -> dict[str, Array]:
-    """Constant frames of Eq. 1 and the gravity data of Eqs. 17–22, SI."""
-    g = {name: p[_IDX[name]] for name in MEDRUE_PARAMETERS.names}
-    return {
-        "R0": euler_xyz(g["alpha0"], g["beta0"], g["gamma0"]),
-        "T0": np.array([g["x0"], g["y0"], g["z0"]]),
-        "RS": euler_xyz(g["alphaS"], g["betaS"], g["gammaS"]),
-        "TS": np.array([g["xS"], g["yS"], g["zS"]]),
-        "RT": euler_xyz(g["alphaT"], g["betaT"], g["gammaT"]),
-        "TT": np.array([g["xT"], g["yT"], g["zT"]]),
-        "pG": np.array([g["xG"], g["yG"], g["zG"]]),
-        "gravity_world": np.array([0.0, 0.0, -g["m"] * GRAVITY]),
-    }
-
-
-class MedRUE(Robot):
+class MedRUE(GravityRobot):
     """The MedRUE robot model (paper §2) with its workspace limits.
+
+    The five-bars and the wrist are the kinematic model (:meth:`flange`, the wrist
+    frame F_wrist in F_base); the base frame, sensor frame, tool frame and the
+    gravity wrench (Eqs. 1, 17–22) are the generic core's, in its world-frame
+    layout (:data:`~wrenchcal.robots.core.WORLD_LAYOUT`).
 
     Parameters
     ----------
@@ -330,6 +304,7 @@ class MedRUE(Robot):
     name = "medrue"
     params = MEDRUE_PARAMETERS
     joints = MEDRUE_JOINTS
+    core = GravityCore(WORLD_LAYOUT, offset=_K)
     #: Exact ties (docs/model.md): the lever arm is p_G − p_S, so keep the sensor
     #: position (a drawing value that also places the tool) and identify the tool's
     #: centre of gravity; the bar length is d41 + d42 − d31 − d32, so identify d41
@@ -339,6 +314,10 @@ class MedRUE(Robot):
     def __init__(self, limits: MedRUELimits | None = None) -> None:
         self.config = load_medrue_config()
         self.limits = limits if limits is not None else _limits_from_config(self.config)
+        from wrenchcal.workspace import CartesianWorkspace
+
+        self.workspace = CartesianWorkspace(whole=self.config["pools"]["whole"], target=self.config["pools"]["target"])
+        self.joint_speeds = speeds_from_table(self.config.get("motion", {}), self.joints)
 
     def points(self, q: Array, p: Array | None = None) -> dict[str, Array]:
         """The mechanism's points in F_base, for checks and plots.
@@ -368,48 +347,13 @@ class MedRUE(Robot):
         """``R_base^world R_wrist^base`` (N, 3, 3): the wrist orientation in the world frame."""
         q = self.check_joints(q)
         p = self.check_params(p)
-        _, _, wrist = self._chain(q, [p[c] for c in _FIVE_BAR_COLS[1]], [p[c] for c in _FIVE_BAR_COLS[2]], [p[c] for c in _WRIST_COLS])
-        return _frames(p)["R0"] @ _stack33(wrist.rotation)
-
-    def tool_rotation(self, q: Array, p: Array | None = None) -> Array:
-        """Tool orientation in the world frame ``R_tool^world`` (N, 3, 3) (Eq. 1)."""
-        p = self.check_params(p)
-        frames = _frames(p)
-        return self.wrist_rotation(q, p) @ frames["RS"] @ frames["RT"]
+        return self.core.frames(p).r0 @ self.flange(q, p[:_K]).rotation
 
     def inverse(self, position: Array, rotation: Array, p: Array | None = None) -> "InverseResult":
         """Closed-form inverse kinematics; see :func:`medrue_inverse`."""
         return medrue_inverse(self, position, rotation, p)
 
-    # -- forward model ---------------------------------------------------------
-    def forward(self, q: Array, p: Array | None = None) -> ForwardResult:
-        """Tool position (world) and gravity wrench (sensor) for joints ``q``.
-
-        Parameters
-        ----------
-        q : ndarray, shape (N, 6)
-            Joints ``q1`` (m), ``q2 … q6`` (rad).
-        p : ndarray, shape (49,), optional
-            Parameters, SI; nominal if omitted.
-
-        Returns
-        -------
-        ForwardResult
-            Position (N, 3) m, wrench (N, 6) N and N·m, ``assembled`` and ``valid``
-            masks. Where a five-bar cannot close the position and wrench are NaN
-            and ``assembled`` is False.
-        """
-        q = self.check_joints(q)
-        p = self.check_params(p)
-        fb1, fb2, wrist = self._chain(q, [p[c] for c in _FIVE_BAR_COLS[1]], [p[c] for c in _FIVE_BAR_COLS[2]], [p[c] for c in _WRIST_COLS])
-        rotation = _stack33(wrist.rotation)
-        translation = np.stack(wrist.translation, axis=-1)
-        frames = _frames(p)
-        position = self._position(rotation, translation, frames)
-        wrench = self._wrench(rotation, frames)
-        assembled = fb1.closes & fb2.closes
-        return ForwardResult(position, wrench, assembled, assembled & self._within_limits(q, fb1, fb2, wrist))
-
+    # -- kinematic model -----------------------------------------------------------
     def _chain(self, q: Array, geom1: list, geom2: list, direct: list) -> tuple[_FiveBar, _FiveBar, _Wrist]:
         with np.errstate(invalid="ignore", divide="ignore"):
             fb1 = _five_bar(geom1, q[:, 1], q[:, 2])
@@ -417,50 +361,36 @@ class MedRUE(Robot):
             wrist = _wrist(fb1, fb2, direct, q[:, 0], q[:, 5])
         return fb1, fb2, wrist
 
-    @staticmethod
-    def _position(rotation: Array, translation: Array, frames: dict[str, Array]) -> Array:
-        tool_in_wrist = frames["TS"] + frames["RS"] @ frames["TT"]
-        wrist_point = translation + rotation @ tool_in_wrist
-        return wrist_point @ frames["R0"].T + frames["T0"]
+    def flange(self, q: Array, p_kinematic: Array, jacobian: bool = False) -> FlangeResult:
+        """The wrist frame in F_base (Eqs. 2–16) for joints ``q`` (N, 6).
 
-    @staticmethod
-    def _wrench(rotation: Array, frames: dict[str, Array]) -> Array:
-        gravity_base = frames["R0"].T @ frames["gravity_world"]
-        f_wrist = np.einsum("nij,i->nj", rotation, gravity_base)
-        arm = frames["pG"] - frames["TS"]
-        force = f_wrist @ frames["RS"]
-        torque = np.cross(arm, f_wrist) @ frames["RS"]
-        return np.concatenate([force, torque], axis=1)
+        Parameters
+        ----------
+        q : ndarray, shape (N, 6)
+            Joints ``q1`` (m), ``q2 … q6`` (rad).
+        p_kinematic : ndarray, shape (27,)
+            The five-bar, joint-offset and tool-part parameters, SI.
+        jacobian : bool
+            Also the twist-form Jacobian (27, 3, N): the five-bars and the wrist
+            run on forward-mode duals; the wrist sees the five-bars only through
+            ``E_1``, ``E_2`` and ``q_DE1``, so it is reseeded on those five values
+            and the seven direct parameters and chained.
 
-    def _within_limits(self, q: Array, fb1: _FiveBar, fb2: _FiveBar, wrist: _Wrist) -> NDArray[np.bool_]:
-        lim = self.limits
-        ok = np.all((q >= lim.joint_min) & (q <= lim.joint_max), axis=1)
-        with np.errstate(invalid="ignore"):
-            for fb in (fb1, fb2):
-                ok &= (fb.transmission >= lim.transmission_min) & (fb.transmission <= lim.transmission_max)
-                ok &= (fb.knee_b >= lim.knee_min) & (fb.knee_b <= lim.knee_max)
-                ok &= (fb.knee_d >= lim.knee_min) & (fb.knee_d <= lim.knee_max)
-            ok &= wrist.tilt <= lim.tilt_max
-        return ok
-
-    # -- Jacobians ---------------------------------------------------------------
-    def jacobians(self, q: Array, p: Array | None = None) -> JacobianResult:
-        """The forward model with exact ∂position/∂p (N, 3, 49) and ∂wrench/∂p (N, 6, 49).
-
-        The five-bars and the wrist are differentiated by forward-mode duals, the
-        constant frames of Eq. 1 and Eqs. 17–22 in closed form. Internally the
-        derivatives are assembled parameter-major, ``(49, k, N)``.
+        Where a five-bar cannot close the pose is NaN and ``assembled`` is False.
         """
-        q = self.check_joints(q)
-        p = self.check_params(p)
+        p = p_kinematic
+        if not jacobian:
+            fb1, fb2, wrist = self._chain(q, [p[c] for c in _FIVE_BAR_COLS[1]], [p[c] for c in _FIVE_BAR_COLS[2]], [p[c] for c in _WRIST_COLS])
+            assembled = fb1.closes & fb2.closes
+            return FlangeResult(
+                _stack33(wrist.rotation), np.stack(wrist.translation, axis=-1), assembled, assembled & self._within_limits(q, fb1, fb2, wrist)
+            )
         n = q.shape[0]
         geom1 = [Dual.seed(p[c], k, 10) for k, c in enumerate(_FIVE_BAR_COLS[1])]
         geom2 = [Dual.seed(p[c], k, 10) for k, c in enumerate(_FIVE_BAR_COLS[2])]
         with np.errstate(invalid="ignore", divide="ignore"):
             fb1 = _five_bar(geom1, q[:, 1], q[:, 2])
             fb2 = _five_bar(geom2, q[:, 3], q[:, 4])
-        # The wrist sees the five-bars only through E1, E2 and q_DE1: reseed on
-        # those five values and the seven direct parameters, then chain.
         width = 12
         inner1 = dataclasses.replace(fb1, e_y=Dual.seed(fb1.e_y.v, 0, width), e_z=Dual.seed(fb1.e_z.v, 1, width), q_de=Dual.seed(fb1.q_de.v, 4, width))
         inner2 = dataclasses.replace(fb2, e_y=Dual.seed(fb2.e_y.v, 2, width), e_z=Dual.seed(fb2.e_z.v, 3, width))
@@ -473,8 +403,8 @@ class MedRUE(Robot):
         ]
 
         def to_params(d_inner: Array) -> Array:
-            """Chain ∂/∂(wrist inputs) (k, 12, N) to ∂/∂p, parameter-major (49, k, N)."""
-            out = np.zeros((_P, d_inner.shape[0], n))
+            """Chain ∂/∂(wrist inputs) (k, 12, N) to ∂/∂p, parameter-major (27, k, N)."""
+            out = np.zeros((_K, d_inner.shape[0], n))
             for inner_rows, d_fb, cols in chain:
                 for j, col in enumerate(cols):
                     out[col] = sum(d_inner[:, e] * d_fb[k, j] for k, e in enumerate(inner_rows))
@@ -488,82 +418,20 @@ class MedRUE(Robot):
         translation = np.stack([ad.value(x) for x in wrist.translation], axis=-1)
         d_rotation = derivatives([x for row in wrist.rotation for x in row]).reshape(3, 3, width, n)
         d_translation = derivatives(wrist.translation)
-
-        frames = _frames(p)
-        position = self._position(rotation, translation, frames)
-        wrench = self._wrench(rotation, frames)
-        d_position = self._position_jacobian(p, rotation, translation, d_rotation, d_translation, frames, to_params)
-        d_wrench = self._wrench_jacobian(p, rotation, d_rotation, frames, to_params)
         assembled = fb1.closes & fb2.closes
         valid = assembled & self._within_limits(q, fb1, fb2, wrist)
-        # (N, k, 49) views of the parameter-major arrays: a copy here would cost more
-        # than the derivatives themselves; consumers that reshape copy what they need
-        return JacobianResult(ForwardResult(position, wrench, assembled, valid), d_position.transpose(2, 1, 0), d_wrench.transpose(2, 1, 0))
+        return FlangeResult(rotation, translation, assembled, valid, to_params(rotation_vee(d_rotation, rotation)), to_params(d_translation))
 
-    @staticmethod
-    def _position_jacobian(
-        p: Array,
-        rotation: Array,
-        translation: Array,
-        d_rotation: Array,
-        d_translation: Array,
-        frames: dict[str, Array],
-        to_params: Callable[[Array], Array],
-    ) -> Array:
-        """∂position/∂p (49, 3, N) from the wrist-pose derivatives (3, 3, k, N), (3, k, N)."""
-        r0, rs, tt = frames["R0"], frames["RS"], frames["TT"]
-        tool_in_wrist = frames["TS"] + rs @ tt
-        # through the wrist pose: R0 (dT_w + dR_w t)
-        d_wrist = d_translation + sum(d_rotation[:, j] * tool_in_wrist[j] for j in range(3))
-        out = to_params(np.tensordot(r0, d_wrist, axes=1))
-        wrist_point = translation + rotation @ tool_in_wrist  # (N, 3)
-        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alpha0", "beta0", "gamma0")))
-        for name, dr in zip(("alpha0", "beta0", "gamma0"), (da, db, dg)):
-            out[_IDX[name]] = dr @ wrist_point.T
-        for k, name in enumerate(("x0", "y0", "z0")):
-            out[_IDX[name], k] = 1.0
-        r0_rw = r0 @ rotation  # (N, 3, 3)
-        for k, name in enumerate(("xS", "yS", "zS")):
-            out[_IDX[name]] = r0_rw[:, :, k].T
-        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alphaS", "betaS", "gammaS")))
-        for name, dr in zip(("alphaS", "betaS", "gammaS"), (da, db, dg)):
-            out[_IDX[name]] = (r0_rw @ (dr @ tt)).T
-        r0_rw_rs = r0_rw @ rs
-        for k, name in enumerate(("xT", "yT", "zT")):
-            out[_IDX[name]] = r0_rw_rs[:, :, k].T
-        return out
-
-    @staticmethod
-    def _wrench_jacobian(
-        p: Array, rotation: Array, d_rotation: Array, frames: dict[str, Array], to_params: Callable[[Array], Array]
-    ) -> Array:
-        """∂wrench/∂p (49, 6, N) from the wrist-rotation derivatives (3, 3, k, N)."""
-        r0, rs = frames["R0"], frames["RS"]
-        gravity_base = r0.T @ frames["gravity_world"]
-        f_wrist = np.einsum("nij,i->nj", rotation, gravity_base)  # (N, 3)
-        arm = frames["pG"] - frames["TS"]
-        wrench_map = np.vstack([rs.T, rs.T @ skew(arm)])  # f_s = R_Sᵀ f_w, τ_s = R_Sᵀ [p_G − p_S]× f_w
-        # through the wrist rotation: f_w = R_wᵀ h, df_w = dR_wᵀ h
-        d_f_inner = sum(d_rotation[i] * gravity_base[i] for i in range(3))  # (3, k, N)
-        out = to_params(np.tensordot(wrench_map, d_f_inner, axes=1))
-        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alpha0", "beta0", "gamma0")))
-        for name, dr in zip(("alpha0", "beta0", "gamma0"), (da, db, dg)):
-            df = np.einsum("nij,i->jn", rotation, dr.T @ frames["gravity_world"])
-            out[_IDX[name]] = wrench_map @ df
-        df = np.einsum("nij,i->jn", rotation, r0.T @ np.array([0.0, 0.0, -GRAVITY]))
-        out[_IDX["m"]] = wrench_map @ df
-        # lever arm p_G − p_S: ∂(a × f)/∂a = −[f]×
-        lever = -(rs.T @ skew(f_wrist))  # (N, 3, 3)
-        for k, name in enumerate(("xG", "yG", "zG")):
-            out[_IDX[name], 3:] = lever[:, :, k].T
-        for k, name in enumerate(("xS", "yS", "zS")):
-            out[_IDX[name], 3:] = -lever[:, :, k].T
-        _, da, db, dg = euler_xyz_with_derivatives(*(p[_IDX[k]] for k in ("alphaS", "betaS", "gammaS")))
-        torque_wrist = np.cross(arm, f_wrist)
-        for name, dr in zip(("alphaS", "betaS", "gammaS"), (da, db, dg)):
-            out[_IDX[name], :3] = dr.T @ f_wrist.T
-            out[_IDX[name], 3:] = dr.T @ torque_wrist.T
-        return out
+    def _within_limits(self, q: Array, fb1: _FiveBar, fb2: _FiveBar, wrist: _Wrist) -> NDArray[np.bool_]:
+        lim = self.limits
+        ok = np.all((q >= lim.joint_min) & (q <= lim.joint_max), axis=1)
+        with np.errstate(invalid="ignore"):
+            for fb in (fb1, fb2):
+                ok &= (fb.transmission >= lim.transmission_min) & (fb.transmission <= lim.transmission_max)
+                ok &= (fb.knee_b >= lim.knee_min) & (fb.knee_b <= lim.knee_max)
+                ok &= (fb.knee_d >= lim.knee_min) & (fb.knee_d <= lim.knee_max)
+            ok &= wrist.tilt <= lim.tilt_max
+        return ok
 
 
 def _stack33(rows: list[list[ad.Scalar]]) -> Array:
@@ -646,13 +514,13 @@ def medrue_inverse(robot: MedRUE, position: Array, rotation: Array, p: Array | N
         raise ValueError("position and rotation must be finite")
     p = robot.check_params(p)
     g = {name: p[_IDX[name]] for name in MEDRUE_PARAMETERS.names}
-    frames = _frames(p)
+    frames = robot.core.frames(p)
     # wrist pose in F_base: A_wrist^0 = (A_base^world)⁻¹ A_tool^world (A_sensor^wrist A_tool^sensor)⁻¹
-    r0 = frames["R0"]
-    r_sensor_tool = frames["RS"] @ frames["RT"]
+    r0 = frames.r0
+    r_sensor_tool = frames.rs @ frames.rt
     r_wrist = np.einsum("ji,njk,lk->nil", r0, rotation, r_sensor_tool)
-    tool_in_wrist = frames["TS"] + frames["RS"] @ frames["TT"]
-    t_wrist = (position - frames["T0"]) @ r0 - r_wrist @ tool_in_wrist
+    tool_in_wrist = frames.tool_in_flange
+    t_wrist = (position - frames.t0) @ r0 - r_wrist @ tool_in_wrist
     u = r_wrist[:, :, 0]
     _, _, gamma = euler_xyz_angles(r_wrist)
     bar_x = g["d41"] + g["d42"] - g["d31"] - g["d32"]
