@@ -28,7 +28,6 @@ independent streams per purpose, so a seed gives the same study.
 
 from __future__ import annotations
 
-import copy
 import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
@@ -45,7 +44,7 @@ from wrenchcal.observability import INDEX_NAMES
 from wrenchcal.robots.base import Robot
 from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
 from wrenchcal.validate import Errors, errors_between, predicted_position_rms
-from wrenchcal.workspace import ConfigurationPool, target_workspace_pool, whole_workspace_pool
+from wrenchcal.workspace import ConfigurationPool
 
 Array = NDArray[np.float64]
 
@@ -299,12 +298,7 @@ def make_pools(
     robot: Robot, pool_size: int | None, rng: np.random.Generator, progress: Callable[[int, int], None] | None = None
 ) -> tuple[ConfigurationPool, ConfigurationPool]:
     """Ω (``pool_size`` configurations, or the robot's workspace data) and Ω_t, from one generator."""
-    pools_config = copy.deepcopy(robot.config["pools"])  # type: ignore[attr-defined]
-    if pool_size is not None:
-        pools_config["whole"]["configurations"] = pool_size
-    whole = whole_workspace_pool(robot, pools_config["whole"], rng, progress)  # type: ignore[arg-type]
-    target = target_workspace_pool(robot, pools_config["target"], rng)  # type: ignore[arg-type]
-    return whole, target
+    return robot.workspace.pools(robot, pool_size, rng, progress)  # type: ignore[attr-defined]
 
 
 def analyse_pool(
