@@ -149,12 +149,15 @@ class ChainPose:
         (or per m for a translation parameter, where it is zero).
     velocity : ndarray, shape (N, 3, K) or None
         ``∂t/∂p_k``, m per SI unit of ``p_k``.
+    joint_origins : ndarray, shape (N, n_joints, 3) or None
+        Origin of the frame each joint moves, in the base frame, m.
     """
 
     rotation: Array
     translation: Array
     omega: Array | None = None
     velocity: Array | None = None
+    joint_origins: Array | None = None
 
 
 def axis_rotation(axis: Sequence[float] | Array, angle: float | Array) -> Array:
@@ -206,6 +209,7 @@ def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> 
     run_t: Array = np.zeros((n, 3))
     pend_r, pend_t = np.eye(3), np.zeros(3)
     records: list[tuple[int, MotionKind, Array, Array]] = []  # parameter, kind, axis (N, 3), origin (N, 3)
+    origins: list[Array] = [run_t] * len(chain.joints)
     for step in chain.steps:
         if isinstance(step, FixedTransform):
             pend_t = pend_t + pend_r @ step.translation
@@ -213,7 +217,7 @@ def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> 
             continue
         axis = np.asarray(step.axis, dtype=float)
         if jacobian and step.parameter is not None:
-            records.append((step.parameter, step.kind, run_r @ (pend_r @ axis), run_t + run_r @ pend_t))
+            records.append((step.parameter, step.kind, _apply(run_r, pend_r @ axis), run_t + _apply(run_r, pend_t)))
         amount = step.offset + (p[step.parameter] if step.parameter is not None else 0.0)
         if step.joint is None:
             if step.kind == "rotation":
@@ -221,28 +225,51 @@ def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> 
             else:
                 pend_t = pend_t + pend_r @ (axis * amount)
             continue
-        run_t = run_t + run_r @ pend_t
-        run_r = run_r @ pend_r
+        run_t = run_t + _apply(run_r, pend_t)
+        run_r = _compose_constant(run_r, pend_r)
         pend_r, pend_t = np.eye(3), np.zeros(3)
+        origins[step.joint] = run_t
         values = amount + q[:, step.joint]
         if step.kind == "rotation":
-            run_r = run_r @ axis_rotation(axis, values)
+            run_r = _compose(run_r, axis_rotation(axis, values))
         else:
-            run_t = run_t + (run_r @ axis) * values[:, None]
-    rotation = run_r @ pend_r
-    translation = run_t + run_r @ pend_t
+            run_t = run_t + _apply(run_r, axis) * values[:, None]
+    rotation = _compose_constant(run_r, pend_r)
+    translation = run_t + _apply(run_r, pend_t)
+    joint_origins = np.stack(origins, axis=1)
     if not jacobian:
-        return ChainPose(np.ascontiguousarray(rotation), translation)
+        return ChainPose(rotation, translation, joint_origins=joint_origins)
     k = len(chain.parameters)
-    omega = np.zeros((n, 3, k))
-    velocity = np.zeros((n, 3, k))
+    # parameter-major storage (K, 3, N): what the gravity core consumes
+    omega = np.zeros((k, 3, n))
+    velocity = np.zeros((k, 3, n))
     for index, kind, axis_base, origin in records:
         if kind == "rotation":
-            omega[:, :, index] = axis_base
-            velocity[:, :, index] = np.cross(axis_base, translation - origin)
+            omega[index] = axis_base.T
+            velocity[index] = _cross(axis_base, translation - origin).T
         else:
-            velocity[:, :, index] = axis_base
-    return ChainPose(np.ascontiguousarray(rotation), translation, omega, velocity)
+            velocity[index] = axis_base.T
+    return ChainPose(rotation, translation, omega.transpose(2, 1, 0), velocity.transpose(2, 1, 0), joint_origins)
+
+
+def _apply(rotations: Array, vector: Array) -> Array:
+    """``R_n v`` for rotations (N, 3, 3) and one vector (3,): (N, 3)."""
+    return rotations[:, :, 0] * vector[0] + rotations[:, :, 1] * vector[1] + rotations[:, :, 2] * vector[2]
+
+
+def _compose_constant(rotations: Array, constant: Array) -> Array:
+    """``R_n C`` for rotations (N, 3, 3) and one matrix (3, 3)."""
+    return rotations[:, :, 0, None] * constant[0] + rotations[:, :, 1, None] * constant[1] + rotations[:, :, 2, None] * constant[2]
+
+
+def _compose(a: Array, b: Array) -> Array:
+    """``A_n B_n`` for two stacks (N, 3, 3): three broadcast multiply-adds (numpy's stacked matmul is slow here)."""
+    return a[:, :, 0, None] * b[:, None, 0, :] + a[:, :, 1, None] * b[:, None, 1, :] + a[:, :, 2, None] * b[:, None, 2, :]
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """Row-wise cross product of two (N, 3) arrays."""
+    return np.column_stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
 
 
 def joint_limits(chain: Chain) -> tuple[Array, Array]:

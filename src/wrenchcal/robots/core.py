@@ -222,9 +222,9 @@ class GravityCore:
         n = rotation.shape[0]
         out = np.zeros((n_params, 3, n))
         lever = rotation @ frames.tool_in_flange  # (N, 3)
-        d_flange = velocity + np.cross(omega, lever.T[None], axis=1)  # (K, 3, N)
+        d_flange = velocity + _cross_axis1(omega, lever.T)  # (K, 3, N)
         k = omega.shape[0]
-        out[:k] = np.tensordot(frames.r0, d_flange, axes=([1], [1])).transpose(1, 0, 2) if self.layout.world_frame else d_flange
+        out[:k] = np.matmul(frames.r0, d_flange) if self.layout.world_frame else d_flange
         idx = self.index
         outer = frames.r0 @ rotation if self.layout.world_frame else rotation  # (N, 3, 3)
         if self.layout.world_frame:
@@ -257,9 +257,10 @@ class GravityCore:
         wrench_map = np.vstack([rs.T, rs.T @ skew(arm)])  # f_s = R_Sᵀ f_f, τ_s = R_Sᵀ [p_G − p_S]× f_f
         # flange rotation: dR = [ω]× R, so df_f = dRᵀ h = R_fᵀ (h × ω)
         k = omega.shape[0]
-        h_cross_omega = np.cross(gravity_base[None, :, None], omega, axis=1)  # (K, 3, N)
-        d_f = np.einsum("nji,kjn->kin", rotation, h_cross_omega)
-        out[:k] = np.einsum("ij,kjn->kin", wrench_map, d_f)
+        h_cross_omega = _cross_axis1(np.broadcast_to(gravity_base[:, None], (3, n)), omega)  # (K, 3, N)
+        rt = np.ascontiguousarray(rotation.transpose(1, 2, 0))  # rt[j, i, n] = R[n, j, i]
+        d_f = rt[0] * h_cross_omega[:, 0:1] + rt[1] * h_cross_omega[:, 1:2] + rt[2] * h_cross_omega[:, 2:3]
+        out[:k] = np.matmul(wrench_map, d_f)
         _, da, db, dg = euler_xyz_with_derivatives(*(p[idx[n_]] for n_ in MOUNTING_ROTATION))
         for name, dr in zip(MOUNTING_ROTATION, (da, db, dg)):
             df = np.einsum("nij,i->jn", rotation, dr.T @ frames.gravity_world)
@@ -278,6 +279,19 @@ class GravityCore:
             out[idx[name], :3] = dr.T @ f_flange.T
             out[idx[name], 3:] = dr.T @ torque_flange.T
         return out
+
+
+def _cross_axis1(a: Array, b: Array) -> Array:
+    """``a × b`` along axis 1 of (K, 3, N) stacks (or ``a`` (K, 3, N) × ``b`` (3, N) in either order by broadcasting)."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    if a.ndim == 2:
+        a = a[None]
+    if b.ndim == 2:
+        b = b[None]
+    return np.stack(
+        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1
+    )
 
 
 def rotation_vee(d_rotation: Array, rotation: Array) -> Array:
