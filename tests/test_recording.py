@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -636,3 +636,36 @@ def test_damaged_bags_raise_only_input_error(tmp_path, ros, storage, suffix) -> 
             errors += 1
             assert _one_line(exc)
     assert errors >= 4
+
+
+class _NamedMedRUE(MedRUE):
+    """A MedRUE whose controller publishes its joints as ROS_NAMES (``JointSpec.message_names``)."""
+
+    joints = replace(MEDRUE_JOINTS, source_names=tuple(ROS_NAMES))
+
+
+def test_joint_states_are_matched_by_name_in_any_order(tmp_path, trajectory) -> None:
+    """Shuffled JointState names plus a gripper (and gripper-only messages) give the recording of a plain bag."""
+    shuffled, _ = make_bag(trajectory, np.random.default_rng(6), ROS_NAMES, with_velocity=False)
+    plain = Bag(wrenches=shuffled.wrenches)
+    for stamp, names, position, velocity in shuffled.joints:
+        if set(ROS_NAMES) <= set(names):
+            by_name = dict(zip(names, position))
+            plain.joints.append((stamp, list(ROS_NAMES), np.array([by_name[n] for n in ROS_NAMES]), velocity))
+    assert len(plain.joints) < len(shuffled.joints) and shuffled.joints[0][1][0] != ROS_NAMES[0]
+    robot = _NamedMedRUE()
+    assert robot.joints.message_names == tuple(ROS_NAMES) and robot.joints.columns == MEDRUE_JOINTS.columns
+    topics = dict(joint_topic=shuffled.joint_topic, wrench_topic=shuffled.wrench_topic)
+    a = bag_to_recording(write_bag(tmp_path / "shuffled.bag", shuffled, ros=1), robot, **topics)  # default: message_names
+    b = bag_to_recording(write_bag(tmp_path / "plain.bag", plain, ros=1), robot, **topics)
+    c = bag_to_recording(tmp_path / "shuffled.bag", ROBOT, joint_names=ROS_NAMES, **topics)
+    for other in (b, c):
+        assert other.config_ids == a.config_ids
+        np.testing.assert_array_equal(other.q, a.q)
+        np.testing.assert_array_equal(other.sample_config, a.sample_config)
+        np.testing.assert_array_equal(other.wrench, a.wrench)
+        np.testing.assert_array_equal(other.t, a.t)
+    np.testing.assert_allclose(a.q, trajectory.poses, atol=1e-12)
+    assert any(f"names {', '.join(ROS_NAMES)};" in line for line in a.comments)
+    with pytest.raises(InputError, match=r"joint name\(s\) q1, q2, q3, q4, q5, q6 not in the JointState messages"):
+        bag_to_recording(tmp_path / "shuffled.bag", ROBOT, **topics)  # the MedRUE's own message names are q1 … q6

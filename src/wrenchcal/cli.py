@@ -495,7 +495,7 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
 @click.option("--bag", "bag_path", required=True, type=click.Path(), help="ROS 1 .bag file or ROS 2 bag folder.")
 @click.option("--joint-topic", required=True, help="sensor_msgs/JointState topic, e.g. /joint_states.")
 @click.option("--wrench-topic", required=True, help="geometry_msgs/WrenchStamped topic (sensor frame), e.g. /ft_sensor/wrench.")
-@click.option("--joint-names", help="Comma-separated JointState names of the robot's joints, in robot order (default: the robot's joint names q1,…).")
+@click.option("--joint-names", help="Comma-separated JointState names of the robot's joints, in robot order (default: the robot's controller names, robot.joints.message_names).")
 @click.option("--settle-s", type=float, default=0.5, show_default=True, help="Time skipped at the start of each still window, s.")
 @click.option("--min-still-s", type=float, default=1.0, show_default=True, help="Shortest still window, s.")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV to write.")
@@ -509,10 +509,53 @@ def bag2csv(bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str
     names = None if joint_names is None else tuple(name.strip() for name in joint_names.split(","))
     recording = bag_to_recording(
         bag_path, robot, joint_topic=joint_topic, wrench_topic=wrench_topic, joint_names=names,
-        settings=StillnessSettings(min_still_s=min_still_s, settle_s=settle_s),
+        settings=_stillness_settings(min_still_s=min_still_s, settle_s=settle_s),
     )
     write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from ROS bag {Path(bag_path).name}: {joint_topic}, {wrench_topic}"])
     click.echo(f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples", err=True)
+
+
+def _stillness_settings(**options: float):
+    """:class:`~wrenchcal.recording.StillnessSettings` from command-line options; a bad value is an :class:`InputError`."""
+    from wrenchcal.recording import StillnessSettings
+
+    try:
+        return StillnessSettings(**options)
+    except ValueError as exc:
+        names = ", ".join("--" + name.replace("_", "-") for name in options)
+        raise InputError(f"{names}: {exc}") from None
+
+
+@main.command()
+@click.option("--joints", "joints_path", required=True, type=click.Path(dir_okay=False), help="Joint log CSV: t (or t_s) in s and the robot's joint columns (q1_mm, q2_deg, ...), or the --joint-columns in rad/m.")
+@click.option("--wrench", "wrench_path", required=True, type=click.Path(dir_okay=False), help="Wrench log CSV on the same time base: t (or t_s) in s and Fx_N, Fy_N, Fz_N, Tx_Nm, Ty_Nm, Tz_Nm.")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV to write.")
+@click.option("--joint-columns", help="Comma-separated joint columns of the joint log in robot joint order, values in rad (m for prismatic joints); other columns are ignored.")
+@click.option("--settle-s", type=float, default=0.5, show_default=True, help="Time skipped at the start of each still window, s.")
+@click.option("--min-still-s", type=float, default=1.0, show_default=True, help="Shortest still window, s.")
+@click.option("--max-gap-s", type=float, default=0.5, show_default=True, help="Longest gap between joint samples inside a still window, s.")
+@click.option("--speed-span-s", type=float, default=0.1, show_default=True, help="Time span over which joint speed is measured, s.")
+@robot_option
+@reports_input_errors
+def still(
+    joints_path: str, wrench_path: str, out_path: str, joint_columns: str | None, settle_s: float, min_still_s: float,
+    max_gap_s: float, speed_span_s: float, robot_name: str,
+) -> None:
+    """Cut a joint log and a wrench log (CSV, own clocks, one time base) into the recorded-data CSV: one configuration per still window."""
+    from wrenchcal.recording import write_recording
+    from wrenchcal.timeseries import logs_to_recording
+
+    robot = get_robot(robot_name)
+    columns = None if joint_columns is None else tuple(name.strip() for name in joint_columns.split(","))
+    settings = _stillness_settings(min_still_s=min_still_s, settle_s=settle_s, max_gap_s=max_gap_s, speed_span_s=speed_span_s)
+    recording = logs_to_recording(joints_path, wrench_path, robot, joint_columns=columns, settings=settings)
+    write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from logs {Path(joints_path).name}, {Path(wrench_path).name}"])
+    left_out = sum(c.startswith("left out: still window") for c in recording.comments)
+    click.echo(
+        f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples"
+        + (f" ({left_out} window(s) with fewer than {settings.min_samples} wrench samples left out)" if left_out else ""),
+        err=True,
+    )
 
 
 @main.command()

@@ -13,19 +13,24 @@ The recording CSV (``docs/recording.md``) has one row per sample::
 A configuration's joints are the mean of its rows, taken in file units; rows of
 one ``config_id`` must agree within ``joint_tolerance`` (mm or deg).
 
-A ROS bag becomes a recording by finding the windows where the robot stands
-still (:func:`still_windows`). On the joint-state samples ``(t_k, q_k)`` sorted
-by header stamp, joint ``j`` moves on the interval ``[t_k, t_{k+1}]`` at
+A ROS bag (or two time-series logs, :mod:`wrenchcal.timeseries`) becomes a
+recording by finding the windows where the robot stands still
+(:func:`still_windows`). On the joint samples ``(t_k, q_k)`` sorted by time, a
+*span* runs from sample ``a`` to the first sample ``b`` with
+``t_b − t_a >= speed_span_s`` (0.1 s), and moves joint ``j`` at
 
-    v_kj = |q_{k+1,j} − q_kj| / (t_{k+1} − t_k)
+    v_aj = (max_{a<=i<=b} q_ij − min_{a<=i<=b} q_ij) / (t_b − t_a)
 
-(and, where every message carries velocities, the larger of that and the
-reported ``|v|`` at both ends). An interval is *still* when ``v_kj`` is below
-the joint's limit for every joint; a maximal run of still intervals spanning
+The interval ``[t_k, t_{k+1}]`` takes the speeds of the stillest span that
+contains it (and, where every message carries velocities, the larger of that
+and the reported ``|v|`` at both ends; an interval longer than ``max_gap_s`` is
+moving). Measured over 0.1 s, one encoder count of flicker does not read as
+motion, as it would between successive 10 ms samples. An interval is *still*
+when every joint is below its limit; a maximal run of still intervals spanning
 ``[t_a, t_b]`` with ``t_b − t_a >= min_still_s`` is a still window, used from
 ``t_a + settle_s`` to ``t_b``. Each window is one configuration: its joints are
-the mean joint-state position inside it, its samples the wrench messages whose
-header stamp lies inside it.
+the mean joint position inside it, its samples the wrench samples whose time
+lies inside it.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -369,12 +375,24 @@ class StillnessSettings:
     min_samples : int
         Fewest wrench samples a window needs to become a configuration (>= 1);
         a window with fewer is left out and named in the recording's comments.
+    speed_span_s : float
+        Time span over which a joint's speed is measured, s (>= 0): the spread
+        (largest minus smallest position) over the span divided by its
+        duration. Over 0.1 s, a reading flickering by one encoder count of
+        1e-4 rad reads 1e-3 rad/s, not the 1e-2 rad/s of 10 ms differences.
+        0 gives the difference between successive samples.
+    max_gap_s : float
+        Longest time between two joint samples that can lie inside a still
+        window, s (> 0; default ``inf``: no limit). A longer gap is moving:
+        nothing says what the robot did meanwhile.
     """
 
     max_joint_speed: Mapping[str, float] = field(default_factory=_default_speeds)
     min_still_s: float = 1.0
     settle_s: float = 0.5
     min_samples: int = 10
+    speed_span_s: float = 0.1
+    max_gap_s: float = math.inf
 
     def __post_init__(self) -> None:
         speeds = dict(self.max_joint_speed)
@@ -388,6 +406,10 @@ class StillnessSettings:
             raise ValueError(f"min_still_s must be finite and > settle_s ({self.settle_s!r}), got {self.min_still_s!r}")
         if isinstance(self.min_samples, bool) or not isinstance(self.min_samples, (int, np.integer)) or self.min_samples < 1:
             raise ValueError(f"min_samples must be an integer >= 1, got {self.min_samples!r}")
+        if not (math.isfinite(self.speed_span_s) and self.speed_span_s >= 0.0):
+            raise ValueError(f"speed_span_s must be finite and >= 0, got {self.speed_span_s!r}")
+        if not self.max_gap_s > 0.0:
+            raise ValueError(f"max_gap_s must be > 0 (inf for no limit), got {self.max_gap_s!r}")
 
     def speed_limits(self, joints: JointSpec) -> Array:
         """Speed limit of each joint, shape ``(n_joints,)``, m/s or rad/s.
@@ -403,6 +425,58 @@ class StillnessSettings:
         return np.array([self.max_joint_speed[kind] for kind in joints.kinds])
 
 
+def _speeds_on_intervals(t: Array, q: Array, limits: Array, settings: StillnessSettings, velocity: Array | None) -> Array:
+    """Speed of every joint on every interval ``[t_k, t_{k+1}]``, shape ``(K - 1, n_joints)``, m/s or rad/s.
+
+    The span starting at sample ``a`` ends at the first sample ``b > a`` with
+    ``t_b - t_a >= speed_span_s``; a span reaching past the last sample does
+    not count. A span's speed of joint ``j`` is the spread (largest minus
+    smallest ``q_j`` over samples ``a..b``) divided by ``t_b - t_a``; a
+    non-finite position inside makes it ``inf``. An interval takes the speeds
+    of the stillest span containing it (smallest largest ratio speed/limit);
+    an interval no span contains is ``inf``. Reported velocities raise the
+    speed to the larger ``|v|`` at the interval's two ends; an interval longer
+    than ``max_gap_s`` is ``inf``.
+    """
+    k_samples, n_joints = q.shape
+    if k_samples < 2:
+        return np.empty((0, n_joints))
+    tt = t - t[0]
+    intervals = np.arange(k_samples - 1)
+    ends = np.maximum(np.searchsorted(tt, tt[:-1] + settings.speed_span_s * (1.0 - 1e-6), side="left"), intervals + 1)
+    full = ends < k_samples
+    ends_c = np.minimum(ends, k_samples - 1)
+    hi = q[:-1].copy()
+    lo = q[:-1].copy()
+    longest = int(np.max(ends_c - intervals))
+    for d in range(1, longest + 1):
+        inside = (intervals + d <= ends_c)[:, None]
+        rows = q[np.minimum(intervals + d, k_samples - 1)]
+        hi = np.where(inside, np.maximum(hi, rows), hi)  # np.maximum keeps a NaN
+        lo = np.where(inside, np.minimum(lo, rows), lo)
+    with np.errstate(invalid="ignore"):
+        span_speed = (hi - lo) / (tt[ends_c] - tt[:-1])[:, None]
+    span_speed[~np.isfinite(span_speed) | ~full[:, None]] = np.inf
+    span_ratio = np.max(span_speed / limits, axis=1)
+    best = np.full(k_samples - 1, np.inf)
+    choice = intervals.copy()
+    for d in range(longest):  # the spans containing interval k start at k, k - 1, ..., k - longest + 1
+        start = intervals - d
+        start_c = np.maximum(start, 0)
+        ratio = np.where((start >= 0) & (ends[start_c] >= intervals + 1), span_ratio[start_c], np.inf)
+        better = ratio < best
+        best = np.where(better, ratio, best)
+        choice = np.where(better, start_c, choice)
+    speed = span_speed[choice]
+    if velocity is not None:
+        reported = np.abs(velocity)
+        with np.errstate(invalid="ignore"):
+            speed = np.maximum(speed, np.maximum(reported[:-1], reported[1:]))
+    speed[np.isnan(speed)] = np.inf
+    speed[np.diff(t) > settings.max_gap_s] = np.inf
+    return speed
+
+
 def still_windows(t: Array, q: Array, joints: JointSpec, settings: StillnessSettings = StillnessSettings(), velocity: Array | None = None) -> Array:
     """Windows of a joint trajectory where every joint stands still (module docstring).
 
@@ -411,12 +485,12 @@ def still_windows(t: Array, q: Array, joints: JointSpec, settings: StillnessSett
     t : ndarray, shape (K,)
         Sample times, s, strictly increasing.
     q : ndarray, shape (K, n_joints)
-        Joint positions, SI (m, rad). A non-finite value makes the intervals on
-        either side of its sample moving.
+        Joint positions, SI (m, rad). A non-finite value makes every interval
+        whose speed span holds its sample moving.
     joints : JointSpec
         Kinds of the joints, for the speed limits.
     settings : StillnessSettings
-        Speed limits, shortest window and settle time.
+        Speed limits, speed span, largest gap, shortest window and settle time.
     velocity : ndarray, shape (K, n_joints), optional
         Reported joint velocities, m/s or rad/s; an interval is still only if
         they are below the limit at both of its ends too.
@@ -432,6 +506,15 @@ def still_windows(t: Array, q: Array, joints: JointSpec, settings: StillnessSett
     ValueError
         On shapes that do not match, or times that are not finite and increasing.
     """
+    t, q, velocity = _check_trajectory(t, q, joints, velocity)
+    limits = settings.speed_limits(joints)
+    still = np.all(_speeds_on_intervals(t, q, limits, settings, velocity) < limits, axis=1)
+    first, last = _runs(t, still)
+    keep = last - first >= settings.min_still_s
+    return np.column_stack([first[keep] + settings.settle_s, last[keep]])
+
+
+def _check_trajectory(t: Array, q: Array, joints: JointSpec, velocity: Array | None) -> tuple[Array, Array, Array | None]:
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
     n_joints = len(joints)
@@ -439,20 +522,61 @@ def still_windows(t: Array, q: Array, joints: JointSpec, settings: StillnessSett
         raise ValueError(f"t must have shape (K,) and q shape (K, {n_joints}), got {t.shape} and {q.shape}")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
         raise ValueError("t must be finite and strictly increasing")
-    limits = settings.speed_limits(joints)
-    with np.errstate(invalid="ignore"):
-        speed = np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None]
-        if velocity is not None:
-            reported = np.abs(np.asarray(velocity, dtype=float))
-            if reported.shape != q.shape:
-                raise ValueError(f"velocity must have the shape of q {q.shape}, got {reported.shape}")
-            speed = np.maximum(speed, np.maximum(reported[:-1], reported[1:]))
-        still = np.all(speed < limits, axis=1)
+    if velocity is not None:
+        velocity = np.asarray(velocity, dtype=float)
+        if velocity.shape != q.shape:
+            raise ValueError(f"velocity must have the shape of q {q.shape}, got {velocity.shape}")
+    return t, q, velocity
+
+
+def _runs(t: Array, still: NDArray[np.bool_]) -> tuple[Array, Array]:
+    """First and last sample time of each maximal run of still intervals."""
     edges = np.diff(np.concatenate(([0], still.astype(np.int8), [0])))
-    first = t[np.flatnonzero(edges == 1)]
-    last = t[np.flatnonzero(edges == -1)]
-    keep = last - first >= settings.min_still_s
-    return np.column_stack([first[keep] + settings.settle_s, last[keep]])
+    return t[np.flatnonzero(edges == 1)], t[np.flatnonzero(edges == -1)]
+
+
+def _why_not_still(t: Array, q: Array, joints: JointSpec, settings: StillnessSettings, velocity: Array | None) -> str:
+    """Why :func:`still_windows` found nothing: the longest still run, and the fastest joint of the stillest stretch.
+
+    The stillest stretch is the run of intervals lasting at least
+    ``min_still_s`` whose largest speed/limit ratio is smallest.
+    """
+    t, q, velocity = _check_trajectory(t, q, joints, velocity)
+    limits = settings.speed_limits(joints)
+    speed = _speeds_on_intervals(t, q, limits, settings, velocity)
+    if t.size < 2 or t[-1] - t[0] < settings.min_still_s:
+        return f"; the joint samples last only {t[-1] - t[0]:.3g} s" if t.size else ""
+    ratio = np.max(speed / limits, axis=1)
+    first, last = _runs(t, ratio < 1.0)
+    text = f"; longest still stretch {float(np.max(last - first)):.3g} s" if first.size else "; never still"
+    # sliding maximum of ratio over the intervals i..e_i - 1, e_i the first sample >= t_i + min_still_s
+    stops = np.searchsorted(t, t[:-1] + settings.min_still_s * (1.0 - 1e-9), side="left")
+    best_value, best_start, best_at = math.inf, -1, -1
+    window: deque[int] = deque()  # indices of intervals, ratio decreasing
+    right = 0
+    for i in range(t.size - 1):
+        if stops[i] >= t.size:
+            break
+        while right < stops[i]:
+            while window and ratio[window[-1]] <= ratio[right]:
+                window.pop()
+            window.append(right)
+            right += 1
+        while window[0] < i:
+            window.popleft()
+        if ratio[window[0]] < best_value or best_start < 0:
+            best_value, best_start, best_at = float(ratio[window[0]]), i, window[0]
+    if best_start < 0:
+        return text
+    gap = t[best_at + 1] - t[best_at]
+    if gap > settings.max_gap_s:
+        worst = f"a {gap:.3g} s gap between joint samples (max_gap_s {settings.max_gap_s!r} s)"
+    else:
+        j = int(np.argmax(speed[best_at] / limits))
+        value = speed[best_at, j]
+        kind = joints.kinds[j]
+        worst = f"{joints.names[j]} " + ("position missing" if not math.isfinite(value) else f"at {value:.3g} {_SPEED_UNITS.get(kind, '/s')}")
+    return f"{text}; stillest {settings.min_still_s!r} s (from t = {t[best_start]:.3f} s): {worst}"
 
 
 @dataclass(frozen=True)
@@ -596,8 +720,9 @@ def bag_to_recording(
         frame, N and N·m.
     joint_names : sequence of str, optional
         JointState names of the robot's joints, in the robot's order
-        (default: ``robot.joints.names``). Messages without all of them are
-        skipped.
+        (default: ``robot.joints.message_names``, the controller's names).
+        Messages may list other joints, in any order; messages without all
+        of the robot's are skipped.
     settings : StillnessSettings
         How still windows are found (:func:`still_windows`).
 
@@ -617,25 +742,17 @@ def bag_to_recording(
         topics), of the wrong type or empty; a joint name absent from the
         JointState messages; unstamped messages; no still window with at least
         ``min_samples`` wrench samples.
+        Also (an ``InputError`` is a ``ValueError``) if ``joint_names`` does not
+        name each of the robot's joints once.
     ValueError
-        If ``joint_names`` does not name each of the robot's joints once, or
-        ``settings`` has no speed limit for one of their kinds.
+        If ``settings`` has no speed limit for one of the robot's joint kinds.
     """
     name = os.fspath(bag_path)
-    names = tuple(robot.joints.names if joint_names is None else joint_names)
+    names = tuple(robot.joints.message_names if joint_names is None else joint_names)
     if len(names) != len(robot.joints) or len(set(names)) != len(names) or not all(isinstance(n, str) for n in names):
-        raise ValueError(f"joint_names must be {len(robot.joints)} distinct strings, got {names!r}")
+        raise InputError(f"joint_names must be {len(robot.joints)} distinct strings, got {names!r}")
     settings.speed_limits(robot.joints)  # a missing limit fails before the bag is read
     streams = _read_bag(name, joint_topic, wrench_topic, names)
-    t_joint = (streams.joint_stamps - streams.origin) * 1e-9
-    t_wrench = (streams.wrench_stamps - streams.origin) * 1e-9
-    windows = still_windows(t_joint, streams.positions, robot.joints, settings, streams.velocity)
-    limits = ", ".join(f"{kind} {speed!r} {_SPEED_UNITS.get(kind, '/s')}" for kind, speed in settings.max_joint_speed.items())
-    if not len(windows):
-        raise InputError(
-            f"{name}: no still window: on topic {joint_topic} the joints never stay below max_joint_speed "
-            f"({limits}) for min_still_s {settings.min_still_s!r} s"
-        )
     comments = [
         f"recorded from ROS bag {_one_line(name)}",
         f"joints: topic {joint_topic}, names {', '.join(names)}; {streams.positions.shape[0]} of {streams.joint_messages} messages used"
@@ -643,32 +760,114 @@ def bag_to_recording(
         f"wrench: topic {wrench_topic}, frame_id {', '.join(map(repr, streams.wrench_frames))}; {streams.wrench.shape[0]} messages used"
         + (f", {streams.nonfinite_wrenches} with non-finite values left out" if streams.nonfinite_wrenches else ""),
         f"t_s: header stamp minus {streams.origin} ns (the earliest of any message on the two topics)",
-        f"stillness: max_joint_speed {limits}; min_still_s {settings.min_still_s!r} s; settle_s {settings.settle_s!r} s; min_samples {settings.min_samples}",
     ]
-    q: list[Array] = []
+    return recording_from_still_windows(
+        (streams.joint_stamps - streams.origin) * 1e-9,
+        streams.positions,
+        (streams.wrench_stamps - streams.origin) * 1e-9,
+        streams.wrench,
+        robot.joints,
+        settings,
+        velocity=streams.velocity,
+        comments=comments,
+        joint_source=(name, f"on topic {joint_topic}"),
+        wrench_source=(name, f"on topic {wrench_topic}"),
+    )
+
+
+def recording_from_still_windows(
+    t_joint: Array,
+    q: Array,
+    t_wrench: Array,
+    wrench: Array,
+    joints: JointSpec,
+    settings: StillnessSettings = StillnessSettings(),
+    *,
+    velocity: Array | None = None,
+    comments: Sequence[str] = (),
+    joint_source: tuple[str, str] = ("joints", "in the joint samples"),
+    wrench_source: tuple[str, str] = ("wrench", "in the wrench samples"),
+) -> Recording:
+    """Cut a joint trajectory and a wrench stream on the same clock into configurations.
+
+    The common end of :func:`bag_to_recording` and
+    :func:`wrenchcal.timeseries.logs_to_recording`: each window of
+    :func:`still_windows` becomes a configuration ``"w000"``, ``"w001"``, ...
+    whose joints are the mean of the joint samples inside it and whose samples
+    are the wrench samples with ``start <= t <= end``. A window with fewer than
+    ``min_samples`` of them is left out (and named in the comments).
+
+    Parameters
+    ----------
+    t_joint : ndarray, shape (K,)
+        Joint sample times, s, strictly increasing.
+    q : ndarray, shape (K, n_joints)
+        Joint positions, SI.
+    t_wrench : ndarray, shape (M,)
+        Wrench sample times on the same clock, s, non-decreasing.
+    wrench : ndarray, shape (M, 6)
+        Wrench samples, N and N·m, finite.
+    joints : JointSpec
+    settings : StillnessSettings
+    velocity : ndarray, shape (K, n_joints), optional
+        Reported joint velocities.
+    comments : sequence of str
+        Provenance lines; the settings and every window are appended.
+    joint_source, wrench_source : (str, str)
+        ``(name, where)`` of the two streams for error messages, e.g.
+        ``("run.bag", "on topic /joint_states")``.
+
+    Returns
+    -------
+    Recording
+        With ``t`` = the wrench sample times.
+
+    Raises
+    ------
+    InputError
+        No still window (the message says how close the stillest stretch came),
+        or none with ``min_samples`` wrench samples.
+    """
+    t_joint = np.asarray(t_joint, dtype=float)
+    t_wrench = np.asarray(t_wrench, dtype=float)
+    wrench = np.asarray(wrench, dtype=float)
+    windows = still_windows(t_joint, q, joints, settings, velocity)
+    limits = ", ".join(f"{kind} {speed!r} {_SPEED_UNITS.get(kind, '/s')}" for kind, speed in settings.max_joint_speed.items())
+    if not len(windows):
+        raise InputError(
+            f"{joint_source[0]}: no still window: {joint_source[1] + ' ' if joint_source[1] else ''}the joints never stay below max_joint_speed "
+            f"({limits}) for min_still_s {settings.min_still_s!r} s{_why_not_still(t_joint, q, joints, settings, velocity)}"
+        )
+    lines = list(comments)
+    lines.append(
+        f"stillness: max_joint_speed {limits}; min_still_s {settings.min_still_s!r} s; settle_s {settings.settle_s!r} s; min_samples {settings.min_samples}; "
+        f"speed_span_s {settings.speed_span_s!r} s; max_gap_s {settings.max_gap_s!r} s"
+    )
+    positions = np.asarray(q, dtype=float)
+    config_q: list[Array] = []
     sample_config: list[NDArray[np.intp]] = []
     samples: list[NDArray[np.intp]] = []
     for start, end in windows:
         inside = np.flatnonzero((t_wrench >= start) & (t_wrench <= end))
         if inside.size < settings.min_samples:
-            comments.append(f"left out: still window {start:.3f} s to {end:.3f} s has {inside.size} wrench samples (min_samples {settings.min_samples})")
+            lines.append(f"left out: still window {start:.3f} s to {end:.3f} s has {inside.size} wrench samples (min_samples {settings.min_samples})")
             continue
-        label = f"w{len(q):03d}"
-        comments.append(f"{label}: {start:.3f} s to {end:.3f} s, {inside.size} wrench samples")
-        sample_config.append(np.full(inside.size, len(q), dtype=np.intp))
-        q.append(streams.positions[(t_joint >= start) & (t_joint <= end)].mean(axis=0))
+        label = f"w{len(config_q):03d}"
+        lines.append(f"{label}: {start:.3f} s to {end:.3f} s, {inside.size} wrench samples")
+        sample_config.append(np.full(inside.size, len(config_q), dtype=np.intp))
+        config_q.append(positions[(t_joint >= start) & (t_joint <= end)].mean(axis=0))
         samples.append(inside)
-    if not q:
+    if not config_q:
         raise InputError(
-            f"{name}: no still window with at least min_samples {settings.min_samples} wrench samples on topic "
-            f"{wrench_topic} ({len(windows)} still window(s) found)"
+            f"{wrench_source[0]}: no still window with at least min_samples {settings.min_samples} wrench samples {wrench_source[1]} "
+            f"({len(windows)} still window(s) found)"
         )
     chosen = np.concatenate(samples)
     return Recording(
-        config_ids=tuple(f"w{k:03d}" for k in range(len(q))),
-        q=np.array(q),
+        config_ids=tuple(f"w{k:03d}" for k in range(len(config_q))),
+        q=np.array(config_q),
         sample_config=np.concatenate(sample_config),
-        wrench=streams.wrench[chosen],
+        wrench=wrench[chosen],
         t=t_wrench[chosen],
-        comments=tuple(comments),
+        comments=tuple(lines),
     )
