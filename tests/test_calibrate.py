@@ -40,6 +40,7 @@ def test_identified_set_keeps_the_centre_of_gravity(medrue: MedRUE, plan_setup) 
     assert len(free) == 27 + 6
 
 
+@pytest.mark.slow
 def test_loop_recovers_truth_within_intervals_and_flags_planted_outliers(medrue: MedRUE, plan_setup) -> None:
     """Over seeded trials the 95% intervals cover the truth (parameters and mean bias) ≥ 90% of the time."""
     free, q, ids = plan_setup
@@ -135,7 +136,6 @@ def _recording_text(loop_files: Path) -> list[str]:
         (lambda lines: [lines[2].replace("q6_deg", "q7_deg")] + lines[3:], "q7_deg"),
         (lambda lines: [], "empty"),
         (lambda lines: lines[:3] + [lines[3].replace(lines[3].split(",")[1], "99999", 1)] + lines[4:], "differs from line"),
-        (lambda lines: [lines[2]] + [line for line in lines[3:] if line.split(",")[0] in ("c001", "c002", "c003")], "cannot identify"),
         (lambda lines: [lines[2]] + [",".join([r.split(",")[0], "0", "0", "0", "0", "0", "0"] + r.split(",")[7:]) for r in lines[3:]], "invalid configuration"),
     ],
 )
@@ -161,3 +161,15 @@ def test_rank_deficient_recording_exits_3_and_writes_nothing(loop_files, tmp_pat
     result = CliRunner().invoke(main, ["calibrate", "--data", str(tmp_path / "same.csv"), "--out", str(tmp_path / "cal.json")])
     assert result.exit_code == 3 and "rank-deficient" in result.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["same.csv"]
+
+
+@pytest.mark.parametrize("poses", [3, 8])
+def test_too_few_poses_get_the_same_answer_as_too_similar_ones(loop_files, tmp_path, poses) -> None:
+    """1–5 poses (fewer rows than parameters) and 6–12 (rank-deficient) both exit 3, one line, nothing written."""
+    lines = _recording_text(loop_files)
+    keep = [f"c{k:03d}" for k in range(1, poses + 1)]
+    (tmp_path / "few.csv").write_text("\n".join([lines[2]] + [line for line in lines[3:] if line.split(",")[0] in keep]) + "\n")
+    result = CliRunner().invoke(main, ["calibrate", "--data", str(tmp_path / "few.csv"), "--out", str(tmp_path / "cal.json")])
+    failures = [line for line in result.output.splitlines() if line.startswith("wrenchcal: calibration failed:")]
+    assert result.exit_code == 3 and len(failures) == 1 and "rank-deficient" in failures[0], result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["few.csv"]

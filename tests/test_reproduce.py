@@ -14,6 +14,8 @@ from wrenchcal.cli import main
 from wrenchcal.io import read_parameters, read_table
 from wrenchcal.robots.medrue import MEDRUE_PARAMETERS
 
+pytestmark = pytest.mark.slow  # two quick studies: about a minute
+
 SCHEMA = Path(__file__).resolve().parents[1] / "docs" / "results_schema.json"
 
 

@@ -56,6 +56,7 @@ def test_noise_free_identification_recovers_the_actual_parameters(medrue: MedRUE
     np.testing.assert_array_equal(np.delete(result.p, free), np.delete(p_actual, free))
 
 
+@pytest.mark.slow
 def test_estimator_errors_agree_with_its_covariance(medrue: MedRUE, small_setup) -> None:
     """Over seeded noise draws, (p̂ − p)ᵀ Σ⁻¹ (p̂ − p) averages the number of parameters (chi-square)."""
     from scipy import stats as sps
@@ -162,6 +163,7 @@ def test_quick_settings_are_small() -> None:
         replace(QUICK, pool_size=50)
 
 
+@pytest.mark.slow
 def test_study_covariances_match_the_spread_of_the_estimator(medrue: MedRUE, small_setup) -> None:
     """The sandwich covariance of the unweighted estimator predicts its Monte Carlo spread; the CRB is smaller."""
     from scipy import stats as sps

@@ -38,8 +38,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats as sps
 
+from wrenchcal.errors import CalibrationFailed, InputError
 from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
-from wrenchcal.io import InputError
 from wrenchcal.jacobian import identifiability_with_ties
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
@@ -220,8 +220,7 @@ class CalibrationOutcome:
         return self.free[self.free < len(self.p)]
 
 
-class CalibrationFailed(RuntimeError):
-    """The data cannot calibrate the robot (rank deficiency, no convergence); the message says why."""
+# CalibrationFailed (exit status 3) lives in wrenchcal.errors; it stays importable from here.
 
 
 def augmented_predictor(robot: Robot, q: Array):
@@ -276,7 +275,8 @@ def calibrate(
     free = identifiable_set(robot, settings) if free is None else np.asarray(free, dtype=np.intp)
     n = data.q.shape[0]
     if n * 6 <= len(free):
-        raise InputError(f"{n} configurations cannot identify {len(free)} parameters (kinematics, bias, mass, centre of gravity): record at least {len(free) // 6 + 1}, better {len(free)}")
+        # too few configurations is a rank deficiency like any other: exit status 3, as for 6–12 poses that do not identify
+        raise CalibrationFailed(f"rank-deficient: {n} configurations cannot identify {len(free)} parameters (kinematics, bias, mass, centre of gravity): record at least {len(free) // 6 + 1}, better {len(free)}")
     start = np.concatenate([robot.params.nominal if p_start is None else p_start, np.zeros(6)])
     predict = augmented_predictor(robot, data.q)
     check = predict(start)

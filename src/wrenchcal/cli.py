@@ -3,47 +3,184 @@
 Every command reports bad input as one line on stderr (``wrenchcal: error: ...``)
 and exits with status 2, leaving no output file behind; ``calibrate`` exits with
 status 3 when the data cannot calibrate the robot (rank-deficient, no convergence).
+
+The mapping of errors to exit statuses lives in one place, :class:`WrenchcalGroup`
+(see :mod:`wrenchcal.errors`): :class:`~wrenchcal.errors.WrenchcalError` gives its
+``exit_code``, click's usage errors and OS errors give 2, Ctrl-C gives 130; every
+message is one line. Any other exception is a bug and is not caught. Every
+command runs in an :func:`~wrenchcal.io.output_transaction` (no new file unless it
+succeeds) and, before it starts, :func:`check_command_paths` refuses outputs that
+collide with an input or with each other.
 """
 
 from __future__ import annotations
 
-import functools
+import errno
 import json
+import os
+import re
 import sys
 import time
 from pathlib import Path
-from typing import Callable, NoReturn, TypeVar
+from typing import Any, Callable, Mapping, NoReturn, TypeVar
 
 import click
 import numpy as np
 
 from wrenchcal import __version__
-from wrenchcal.io import InputError, atomic_write, read_joints, read_parameters, read_sensor_bias, read_table, write_json, write_parameters, write_table
+from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, InputError, WrenchcalError, one_line
+from wrenchcal.io import (
+    atomic_write,
+    check_paths,
+    output_transaction,
+    parameter_document,
+    read_joints,
+    read_parameters,
+    read_sensor_bias,
+    read_start_bias,
+    read_table,
+    staged_folder,
+    write_json,
+    write_parameters,
+    write_table,
+)
 from wrenchcal.robots import get_robot
 from wrenchcal.robots.base import POSITION_COLUMNS, WRENCH_COLUMNS, Robot
 
 F = TypeVar("F", bound=Callable[..., object])
 
-EXIT_INPUT = 2
-
-
 def fail(message: str) -> NoReturn:
-    """Print one error line to stderr and exit with status 2."""
-    click.echo(f"wrenchcal: error: {message}", err=True)
-    sys.exit(EXIT_INPUT)
+    """Stop the command with one error line and exit status 2 (raises :class:`InputError`)."""
+    raise InputError(message)
 
 
 def reports_input_errors(command: F) -> F:
-    """Turn :class:`InputError` and ``ValueError`` raised by a command into ``fail``."""
+    """Kept for older commands: errors are now mapped to exit statuses by :class:`WrenchcalGroup` alone."""
+    return command
 
-    @functools.wraps(command)
-    def wrapper(*args: object, **kwargs: object) -> object:
+
+# -- paths: every command's inputs and outputs, checked before it runs -------------
+class OutputFile(click.Path):
+    """A file option the command writes; ``side_files(path)`` names the files written beside it."""
+
+    wrenchcal_role = "output"
+
+    def __init__(self, side_files: Callable[[str], Mapping[str, Path]] | None = None, **kwargs: Any) -> None:
+        super().__init__(dir_okay=False, **kwargs)
+        self.side_files = side_files
+
+
+class InputFile(click.Path):
+    """A file option the command reads."""
+
+    wrenchcal_role = "input"
+
+
+#: Options whose click.Path is an output when not typed OutputFile/InputFile: --out, --json, --*-out.
+_OUTPUT_OPTION = re.compile(r"^--(out|json)$|-out$")
+
+
+def command_paths(command: click.Command, params: Mapping[str, object]) -> tuple[list[tuple[str, str]], list[tuple[str, str]], list[tuple[str, str]]]:
+    """The inputs, output files (side files included) and output folders of one invocation, by option.
+
+    A ``click.Path`` option is an output if typed :class:`OutputFile`, or named
+    ``--out``, ``--json`` or ``--…-out``; an output folder if it is an output that
+    takes no file (``file_okay=False``); otherwise an input. A plain text option
+    whose value names an existing file (a robot file) counts as an input.
+    """
+    inputs: list[tuple[str, str]] = []
+    outputs: list[tuple[str, str]] = []
+    folders: list[tuple[str, str]] = []
+    for param in command.params:
+        if not isinstance(param, click.Option) or param.name is None:
+            continue
+        value = params.get(param.name)
+        if not isinstance(value, (str, os.PathLike)) or not os.fspath(value):
+            continue
+        value = os.fspath(value)
+        label = max(param.opts, key=len)
+        kind = param.type
+        if isinstance(kind, click.Path):
+            role = getattr(kind, "wrenchcal_role", None) or ("output" if any(_OUTPUT_OPTION.search(o) for o in param.opts) else "input")
+            if role == "input":
+                inputs.append((label, value))
+            elif not kind.file_okay:
+                folders.append((label, value))
+            else:
+                outputs.append((label, value))
+                side_files = getattr(kind, "side_files", None)
+                if side_files is not None:
+                    outputs.extend((f"{label}'s side file", os.fspath(side)) for side in side_files(value).values())
+        elif os.path.isfile(value):
+            inputs.append((label, value))
+    return inputs, outputs, folders
+
+
+def check_command_paths(command: click.Command, params: Mapping[str, object]) -> None:
+    """Refuse, before any work, outputs that are inputs or each other, folders, or unwritable (:func:`wrenchcal.io.check_paths`)."""
+    inputs, outputs, folders = command_paths(command, params)
+    check_paths(inputs, outputs, folders)
+
+
+class WrenchcalCommand(click.Command):
+    """A command whose paths are checked (:func:`check_command_paths`) before its callback runs."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        check_command_paths(self, ctx.params)
+        return super().invoke(ctx)
+
+
+def _echo_error(label: str, message: str) -> None:
+    click.echo(f"wrenchcal: {label}: {one_line(message) or 'failed'}", err=True)
+
+
+class WrenchcalGroup(click.Group):
+    """The ``wrenchcal`` group: the one place where errors become exit statuses and one-line messages.
+
+    ========================================  ======  ==========================================
+    raised                                    status  printed
+    ========================================  ======  ==========================================
+    :class:`~wrenchcal.errors.WrenchcalError`  its      ``wrenchcal: <label>: <message>``
+    click usage errors (bad value, missing,   2       ``wrenchcal: error: <click's message>``
+    unknown option)
+    OSError (disk full, permission)           2       ``wrenchcal: error: <file>: <reason>``
+    Ctrl-C                                    130     ``wrenchcal: interrupted``
+    ========================================  ======  ==========================================
+    """
+
+    command_class = WrenchcalCommand
+
+    def invoke(self, ctx: click.Context) -> Any:
         try:
-            return command(*args, **kwargs)
-        except (InputError, ValueError) as exc:
-            fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            with output_transaction():
+                return super().invoke(ctx)
+        except KeyboardInterrupt:
+            raise click.Abort() from None  # before click's own handler prints a blank line
 
-    return wrapper  # type: ignore[return-value]
+    def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None, standalone_mode: bool = True, **extra: Any) -> Any:
+        code = 0
+        try:
+            result = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            code = result if isinstance(result, int) else 0  # click.exceptions.Exit's code (--help, --version)
+        except click.Abort:
+            click.echo("wrenchcal: interrupted", err=True)
+            code = EXIT_INTERRUPTED
+        except click.ClickException as exc:  # usage errors: bad choice, bad int, range, missing or unknown option
+            _echo_error("error", exc.format_message())
+            code = EXIT_INPUT
+        except WrenchcalError as exc:
+            _echo_error(exc.label, str(exc) or type(exc).__name__)
+            code = exc.exit_code
+        except OSError as exc:
+            if exc.errno == errno.EPIPE:  # output piped into `head`: nothing to say
+                code = 1
+            else:
+                where = f"{exc.filename}: " if exc.filename else ""
+                _echo_error("error", f"{where}{exc.strerror or exc}")
+                code = EXIT_INPUT
+        if not standalone_mode:
+            return code
+        sys.exit(code)
 
 
 def load_robot_and_params(robot_name: str, params_path: str | None) -> tuple[Robot, np.ndarray]:
@@ -54,10 +191,10 @@ def load_robot_and_params(robot_name: str, params_path: str | None) -> tuple[Rob
 
 
 robot_option = click.option("--robot", "robot_name", default="medrue", show_default=True, help="Robot model.")
-seed_option = click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random generator; the same seed gives the same files.")
+seed_option = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random generator; the same seed gives the same files.")
 
 
-@click.group(invoke_without_command=True, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=WrenchcalGroup, invoke_without_command=True, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="wrenchcal")
 @click.pass_context
 def main(ctx: click.Context) -> None:
@@ -66,7 +203,8 @@ def main(ctx: click.Context) -> None:
     Without a command, runs `wrenchcal reproduce` on the built-in MedRUE default.
     """
     if ctx.invoked_subcommand is None:
-        ctx.invoke(reproduce)
+        with reproduce.make_context("reproduce", [], parent=ctx) as sub:
+            reproduce.invoke(sub)
 
 
 @main.command()
@@ -130,6 +268,13 @@ def _pool(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None,
         click.echo(f"sampling the pool Ω (seed {seed})", err=True)
         return make_pools(robot, pool_size, np.random.default_rng(seed), lambda d, t: progress("pool", d, t))[0]
     q, _ = read_joints(pool_path, robot.joints.columns, robot.joints.to_si, optional=POOL_EXTRA_COLUMNS)
+    _, first, counts = np.unique(q, axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):  # a repeated configuration adds no information and DETMAX would pick it again
+        repeated = np.sort(first[counts > 1])
+        raise InputError(
+            f"--pool {pool_path}: {int(np.sum(counts - 1))} row(s) repeat an earlier configuration (data rows {', '.join(str(k + 1) for k in repeated[:5])}"
+            f"{', …' if repeated.size > 5 else ''} appear more than once); remove the duplicates"
+        )
     result = robot.forward(q)
     if not np.all(result.valid):
         bad = np.flatnonzero(~result.valid)
@@ -213,7 +358,7 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 
 @main.command()
 @click.option("--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5"]), help="Observability index to maximise.")
-@click.option("--n", "n_configs", default=100, show_default=True, type=int, help="Calibration configurations to choose.")
+@click.option("--n", "n_configs", default=100, show_default=True, type=click.IntRange(min=1), help="Calibration configurations to choose.")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CSV of the chosen configurations (pool_row and joints).")
 @click.option("--pool-out", "pool_out", type=click.Path(dir_okay=False), help="Also write the pool Ω as CSV.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the index history, identifiable set and final O1–O5 as JSON.")
@@ -265,13 +410,12 @@ def select(
     click.echo(f"{index_name} = {value:.6g} after {result.iterations} DETMAX iterations (start {result.start_value:.6g}); wrote {out_path}", err=True)
 
 
-EXIT_CALIBRATION_FAILED = 3
 
 plan_index_option = click.option("--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5"]), help="Observability index to maximise.")
 
 
 @main.command()
-@click.option("--n", "n_configs", default=100, show_default=True, type=int, help="Configurations to visit.")
+@click.option("--n", "n_configs", default=100, show_default=True, type=click.IntRange(min=1), help="Configurations to visit.")
 @plan_index_option
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Plan CSV: config_id and joint targets, in visiting order.")
 @click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Choose from the configurations of this joint CSV instead of sampling Ω.")
@@ -288,7 +432,7 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     """
     from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, identifiable_set
     from wrenchcal.jacobian import scaled_blocks
-    from wrenchcal.plan import move_times, order_configurations, path_length, speeds_from_config
+    from wrenchcal.plan import move_times, order_configurations, path_length
 
     robot = get_robot(robot_name)
     progress = _Progress()
@@ -304,7 +448,7 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     click.echo(f"DETMAX on {index_name}: {n_configs} of {len(whole_q)} configurations, {len(free)} parameters", err=True)
     result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress)
     chosen_q = whole_q[np.asarray(result.indices)]
-    speeds = speeds_from_config(robot.config, robot.joints.columns, robot.joints.to_si)  # type: ignore[attr-defined]
+    speeds = robot.joint_speeds  # type: ignore[attr-defined]
     order = order_configurations(chosen_q, speeds)
     times = move_times(chosen_q, speeds)
     q_plan = chosen_q[order]
@@ -319,6 +463,10 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
         ],
     )
     click.echo(f"wrote {out_path}: {n_configs} configurations, total move time {path_length(order, times):.1f} s", err=True)
+
+
+#: Most samples `simulate-recording` writes (configurations × --samples): a CSV of about 150 MB.
+MAX_SIMULATED_SAMPLES = 1_000_000
 
 
 @main.command("simulate-recording")
@@ -340,7 +488,9 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     from dataclasses import replace
 
     from wrenchcal.calibrate import CalibrateSettings, identifiable_set
-    from wrenchcal.plan import move_times, speeds_from_config
+    from wrenchcal.checks import MAX_WRENCH
+    from wrenchcal.errors import format_items
+    from wrenchcal.plan import consecutive_move_times
     from wrenchcal.recording import write_recording
     from wrenchcal.simulate import RecordingModel, simulate_recording
 
@@ -352,19 +502,29 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
         raise InputError(f"{plan_path}: duplicate config_id")
     if not np.all(robot.forward(q).valid):
         raise InputError(f"{plan_path}: holds configurations that are invalid at nominal parameters")
-    speeds = speeds_from_config(robot.config, robot.joints.columns, robot.joints.to_si)  # type: ignore[attr-defined]
-    times = move_times(q, speeds)
-    moves = np.concatenate([[0.0], times[np.arange(len(q) - 1), np.arange(1, len(q))]])
+    if len(q) * samples > MAX_SIMULATED_SAMPLES:
+        raise InputError(f"--samples {samples} x {len(q)} configurations of {plan_path} is over {MAX_SIMULATED_SAMPLES:,} samples; simulate fewer")
+    speeds = robot.joint_speeds  # type: ignore[attr-defined]
+    moves = np.concatenate([[0.0], consecutive_move_times(q, speeds)])  # O(n): not the (n, n) table of move_times
     n_params = len(robot.params)
     free = identifiable_set(robot, CalibrateSettings())
     model = replace(RecordingModel(), samples=samples)
     actual = None
     if actual_path is not None:
+        p_actual = read_parameters(actual_path, robot.params, robot.name)
         bias = read_sensor_bias(actual_path, WRENCH_COLUMNS)
-        start_bias = json.loads(Path(actual_path).read_text(encoding="utf-8")).get("calibration", {}).get("bias_at_start")
-        if isinstance(start_bias, list) and len(start_bias) == 6 and all(isinstance(v, (int, float)) for v in start_bias):
-            bias = np.array(start_bias, dtype=float)  # a --truth-out file: its sensor_bias is the mean over its own recording
-        actual = (read_parameters(actual_path, robot.params, robot.name), bias)
+        start_bias = read_start_bias(actual_path)
+        if start_bias is not None:
+            bias = start_bias  # a --truth-out file: its sensor_bias is the mean over its own recording
+        seen = robot.forward(q, p_actual)
+        if not np.all(seen.assembled):
+            bad = [ids[k] for k in np.flatnonzero(~seen.assembled)]
+            raise InputError(f"--actual {actual_path}: this robot cannot assemble {len(bad)} of the {len(q)} configurations of {plan_path}: {format_items(bad, 5)}")
+        if not np.any(seen.valid):
+            raise InputError(f"--actual {actual_path}: this robot is outside its workspace limits in every configuration of {plan_path}")
+        if not np.all(np.abs(seen.wrench) <= MAX_WRENCH):
+            raise InputError(f"--actual {actual_path}: this robot's gravity wrench exceeds ±{MAX_WRENCH:g} N (check m_kg and the centre of gravity)")
+        actual = (p_actual, bias)
     sim = simulate_recording(robot, q, ids, free[free < n_params], model, np.random.default_rng(seed), moves, actual)
     mean_bias = sim.bias + sim.drift * float(np.mean(sim.recording.t))
     if truth_path is not None:
@@ -389,9 +549,19 @@ def _predicted_accuracy(robot: Robot, p: np.ndarray, free: np.ndarray, covarianc
     return {name: predicted_position_rms(robot, pool.q, p, free[kin], cov) for name, pool in (("whole", whole), ("target", target))}
 
 
+def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
+    """The files `calibrate --out OUT` writes beside OUT: OUT's stem + ``_residuals.csv``, ``_report.md``, ``_report.html``."""
+    out = Path(out_path)
+    return {
+        "residuals": out.with_name(out.stem + "_residuals.csv"),
+        "report_md": out.with_name(out.stem + "_report.md"),
+        "report_html": out.with_name(out.stem + "_report.html"),
+    }
+
+
 @main.command()
 @click.option("--data", "data_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV (config_id, joints, Fx_N … Tz_Nm, optional t_s).")
-@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Calibrated parameter file (JSON).")
+@click.option("--out", "out_path", required=True, type=OutputFile(side_files=lambda out: calibration_side_files(out)), help="Calibrated parameter file (JSON).")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), help="Start parameters (default: nominal).")
 @click.option("--keep-outliers", is_flag=True, help="Keep flagged configurations in the final fit.")
 @robot_option
@@ -405,7 +575,7 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     `_report.md` / `_report.html`. A fit that is rank-deficient or does not
     converge writes nothing and exits with status 3.
     """
-    from wrenchcal.calibrate import CalibrateSettings, CalibrationFailed, calibrate as run_calibration, outcome_document, prepare
+    from wrenchcal.calibrate import CalibrateSettings, calibrate as run_calibration, outcome_document, prepare
     from wrenchcal.recording import read_recording
     from wrenchcal.report.calibration_report import build_calibration_document
 
@@ -414,25 +584,23 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     settings = CalibrateSettings(exclude_flagged=not keep_outliers, seed=seed)
     data = prepare(recording, robot, settings)
     click.echo(f"{len(data.config_ids)} configurations, {int(data.counts.sum())} samples kept, {int(data.dropped.sum())} dropped as spikes", err=True)
-    try:
-        outcome = run_calibration(robot, data, p_start, settings)
-    except CalibrationFailed as exc:
-        click.echo(f"wrenchcal: calibration failed: {exc}", err=True)
-        sys.exit(EXIT_CALIBRATION_FAILED)
+    outcome = run_calibration(robot, data, p_start, settings)  # CalibrationFailed: exit status 3, nothing written
     predicted = _predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed)
     extra = outcome_document(robot, outcome, data, Path(data_path).name, predicted)
     out = Path(out_path)
-    residual_path = out.with_name(out.stem + "_residuals.csv")
+    sides = calibration_side_files(out_path)
+    residual_path = sides["residuals"]
     residual_columns: dict = {"config_id": list(data.config_ids), "samples": data.counts.tolist(), "dropped": data.dropped.tolist()}
     residual_columns |= {f"residual_{c}": outcome.residuals[:, k] for k, c in enumerate(WRENCH_COLUMNS)}
     residual_columns |= {"chi2": outcome.standardised, "flagged": outcome.flagged, "used": outcome.used}
     write_table(residual_path, residual_columns, comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
     se = np.where(np.isin(np.arange(len(robot.params)), outcome.kinematic_free), outcome.standard_errors[: len(robot.params)], np.nan)
-    write_parameters(out, robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {Path(data_path).name}", extra=extra)
-    document = build_calibration_document(json.loads(out.read_text(encoding="utf-8")), residual_path.name)
-    with atomic_write(out.with_name(out.stem + "_report.md")) as stream:
+    parameters = parameter_document(robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {Path(data_path).name}", extra=extra)
+    write_json(out, parameters)
+    document = build_calibration_document(json.loads(json.dumps(parameters)), residual_path.name)
+    with atomic_write(sides["report_md"]) as stream:
         stream.write(document.to_markdown())
-    with atomic_write(out.with_name(out.stem + "_report.html")) as stream:
+    with atomic_write(sides["report_html"]) as stream:
         stream.write(document.to_html())
     cal = extra["calibration"]
     click.echo(
@@ -503,7 +671,7 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
 @reports_input_errors
 def bag2csv(bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str | None, settle_s: float, min_still_s: float, out_path: str, robot_name: str) -> None:
     """Convert a ROS bag to the recorded-data CSV: one configuration per window where the robot stands still."""
-    from wrenchcal.recording import StillnessSettings, bag_to_recording, write_recording
+    from wrenchcal.recording import bag_to_recording, write_recording
 
     robot = get_robot(robot_name)
     names = None if joint_names is None else tuple(name.strip() for name in joint_names.split(","))
@@ -605,7 +773,8 @@ def reproduce(
 
     study = run_study(MedRUE(), settings, on_stage, _Progress())
     on_stage("writing report")
-    write_study(study, Path(out_dir))
+    with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
+        write_study(study, staging)
     click.echo("stage times (s):", err=True)
     for name, seconds in study.times.seconds.items():
         click.echo(f"    {name:28s} {seconds:8.2f}", err=True)

@@ -105,6 +105,8 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
+from wrenchcal.errors import format_items
+
 __all__ = [
     "IdentificationResult",
     "IdentifySettings",
@@ -505,7 +507,7 @@ def _check_vector(
         raise ValueError(f"{name} must have shape {expected}, got {array.shape}")
     bad = np.flatnonzero(~np.isfinite(array))
     if bad.size:
-        raise ValueError(f"{name} has non-finite values at indices {bad.tolist()}")
+        raise ValueError(f"{name} has non-finite values at indices [{format_items(bad.tolist())}]")
     return array
 
 
@@ -528,11 +530,11 @@ def _check_free(free: ArrayLike, n_params: int) -> NDArray[np.intp]:
     out_of_range = array[(array < 0) | (array >= n_params)]
     if out_of_range.size:
         raise ValueError(
-            f"free indices must lie in [0, {n_params}), got {out_of_range.tolist()}"
+            f"free indices must lie in [0, {n_params}), got [{format_items(out_of_range.tolist())}]"
         )
     values, counts = np.unique(array, return_counts=True)
     if np.any(counts > 1):
-        raise ValueError(f"free indices must be unique, repeated: {values[counts > 1].tolist()}")
+        raise ValueError(f"free indices must be unique, repeated: [{format_items(values[counts > 1].tolist())}]")
     return values.astype(np.intp)
 
 
@@ -597,7 +599,7 @@ class _Problem:
             if np.any(w <= 0):
                 raise ValueError(
                     f"weights must be > 0 (1/sigma), got non-positive values at "
-                    f"indices {np.flatnonzero(w <= 0).tolist()}"
+                    f"indices [{format_items(np.flatnonzero(w <= 0).tolist())}]"
                 )
         k = free_idx.shape[0]
         needed = k + 1 if settings.covariance == "estimated" else k
@@ -675,7 +677,7 @@ class _Linearisation:
             return cls(
                 scales,
                 jac,
-                f"zero Jacobian columns for parameters {free[zero].tolist()} "
+                f"zero Jacobian columns for parameters [{format_items(free[zero].tolist())}] "
                 "(they do not affect the measurements)",
             )
         scaled = jac / scales

@@ -18,17 +18,35 @@ Conventions (DESIGN.md "Conventions"):
   ``"sensor_bias_standard_errors"``, ``"intervals_95"`` (``{key: [low, high]}``)
   and ``"calibration"`` (how the fit went); :func:`read_sensor_bias` reads the bias.
 * Every writer writes to a temporary file beside the target and renames it into
-  place, so a failed command never leaves a partial file.
+  place, so a failed command never leaves a partial file. Inside
+  :func:`output_transaction` (every CLI command runs in one) the renames wait
+  until the command succeeds: a failed command leaves no new file at all. A
+  symlink given as a target is written through (its target file is replaced,
+  the link stays); new files get the permissions the umask allows (0666 & ~umask),
+  a replaced file keeps its permissions.
+* Inputs are read whole, bounded: a file must be a regular file of at most
+  :data:`MAX_INPUT_BYTES` (256 MiB); a device, pipe or folder is refused. Numbers
+  are ASCII decimal (``1_2`` and full-width digits are not numbers); JSON with a
+  repeated key or nesting deeper than Python's recursion limit is refused; JSON
+  integers of more than 18 digits are read as floats (so ``1e400`` and a
+  400-digit integer both become infinite and are refused as non-finite).
+* :func:`check_paths` refuses, before any work, an output that is a folder, lies
+  in a folder that cannot be written, or is the same file (after symlinks, ``..``
+  and hard links) as an input or another output.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import csv
 import io
 import json
 import math
 import os
+import re
+import shutil
+import stat
 import tempfile
 from pathlib import Path
 from typing import Iterator, Mapping, Sequence
@@ -36,6 +54,8 @@ from typing import Iterator, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from wrenchcal.checks import MAX_WRENCH, check_finite_number, check_wrench_values
+from wrenchcal.errors import InputError, format_items
 from wrenchcal.params import ParameterSpec
 
 Array = NDArray[np.float64]
@@ -47,24 +67,369 @@ _PARAMETER_FILE_KEYS = {
 }
 
 
-class InputError(ValueError):
-    """A file or argument that wrenchcal cannot use; the message is one line for the user."""
+# InputError lives in wrenchcal.errors; ``from wrenchcal.io import InputError`` keeps working.
+
+#: Largest input file wrenchcal reads, bytes (256 MiB): a CSV of about two million
+#: samples. Larger files, and files that are not regular files (devices such as
+#: ``/dev/zero``, pipes), are refused with one line.
+MAX_INPUT_BYTES = 256 * 2**20
+
+
+# -- outputs: temporaries committed at the end ---------------------------------------
+class OutputTransaction:
+    """Outputs written so far by one command: temporaries waiting to be renamed into place.
+
+    :meth:`commit` renames every pending file (then every staged folder) into
+    place; :meth:`rollback` removes them and the folders made for them. Nothing
+    the command meant to write is visible before :meth:`commit`.
+    """
+
+    def __init__(self) -> None:
+        self.files: list[tuple[str, str]] = []  # (temporary, target)
+        self.folders: list[tuple[str, str]] = []  # (temporary folder, target folder)
+        self.made: list[str] = []  # parent folders created for outputs, outermost first
+
+    def commit(self) -> None:
+        for tmp, target in self.files:
+            os.replace(tmp, target)
+        self.files.clear()
+        for tmp, target in self.folders:
+            _replace_folder(tmp, target)
+        self.folders.clear()
+        self.made.clear()
+
+    def rollback(self) -> None:
+        for tmp, _ in self.files:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        for tmp, _ in self.folders:
+            shutil.rmtree(tmp, ignore_errors=True)
+        for folder in reversed(self.made):
+            with contextlib.suppress(OSError):
+                os.rmdir(folder)  # only if still empty
+        self.files.clear()
+        self.folders.clear()
+        self.made.clear()
+
+
+_TRANSACTION: contextvars.ContextVar[OutputTransaction | None] = contextvars.ContextVar("wrenchcal_output_transaction", default=None)
+
+
+@contextlib.contextmanager
+def output_transaction() -> Iterator[OutputTransaction]:
+    """Hold every :func:`atomic_write` and :func:`staged_folder` until the block ends without an exception.
+
+    On success the outputs are renamed into place; on any exception (Ctrl-C
+    included) the temporaries are removed and no output appears. Nested blocks
+    join the outer one.
+    """
+    current = _TRANSACTION.get()
+    if current is not None:
+        yield current
+        return
+    transaction = OutputTransaction()
+    token = _TRANSACTION.set(transaction)
+    try:
+        yield transaction
+    except BaseException:
+        transaction.rollback()
+        raise
+    else:
+        try:
+            transaction.commit()
+        except OSError as exc:
+            transaction.rollback()
+            raise InputError(f"cannot put the outputs in place: {_os_reason(exc)}") from None
+    finally:
+        _TRANSACTION.reset(token)
+
+
+def _os_reason(exc: OSError) -> str:
+    """The short reason of an OS error, with the file it names."""
+    where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+    return f"{where}{exc.strerror or type(exc).__name__}"
+
+
+def file_mode(target: str | os.PathLike[str]) -> int:
+    """Permissions for a new output at ``target``: those of the file it replaces, else 0666 & ~umask."""
+    with contextlib.suppress(OSError):
+        return stat.S_IMODE(os.stat(target).st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _make_parents(folder: Path, transaction: OutputTransaction | None) -> None:
+    """Create ``folder`` and missing parents, remembering them so that a rollback can remove them."""
+    missing = []
+    here = folder
+    while not here.exists() and here != here.parent:
+        missing.append(here)
+        here = here.parent
+    for made in reversed(missing):
+        try:
+            made.mkdir()
+        except FileExistsError:
+            if not made.is_dir():
+                raise InputError(f"{made}: exists and is not a folder") from None
+            continue
+        except OSError as exc:
+            raise InputError(f"{made}: cannot create the folder: {exc.strerror}") from None
+        if transaction is not None:
+            transaction.made.append(os.fspath(made))
 
 
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[io.TextIOBase]:
-    """Open a temporary file beside ``path``; rename it to ``path`` only on success."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    """Open a temporary file beside ``path``; rename it to ``path`` only on success.
+
+    A symlink at ``path`` is written through: its target is replaced and the link
+    kept. Inside :func:`output_transaction` the rename waits for the end of the
+    transaction. OS errors (a read-only folder, ``/proc``, a folder at ``path``)
+    become one-line :class:`InputError`.
+    """
+    name = os.fspath(path)
+    target = Path(os.path.realpath(name))
+    if target.is_dir():
+        raise InputError(f"{name}: is a folder, expected a file to write")
+    transaction = _TRANSACTION.get()
+    _make_parents(target.parent, transaction)
+    permissions = file_mode(target)
     try:
+        handle, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as exc:
+        raise InputError(f"{name}: cannot write: {exc.strerror}") from None
+    try:
+        os.fchmod(handle, permissions)
         with os.fdopen(handle, mode, encoding=None if "b" in mode else "utf-8", newline=None if "b" in mode else "") as stream:
             yield stream
-        os.replace(tmp, target)
+        if transaction is None:
+            os.replace(tmp, target)
+        else:
+            transaction.files.append((tmp, os.fspath(target)))
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def staged_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A new temporary folder beside ``path`` to fill; it replaces ``path`` as a whole on success.
+
+    An older folder at ``path`` is renamed away, the new one renamed in, and the
+    old one removed, so ``path`` always holds one complete run (or is untouched
+    when the command fails). Inside :func:`output_transaction` the swap waits for
+    the end of the transaction.
+    """
+    name = os.fspath(path)
+    target = Path(os.path.realpath(name))
+    if target.exists() and not target.is_dir():
+        raise InputError(f"{name}: exists and is not a folder")
+    transaction = _TRANSACTION.get()
+    _make_parents(target.parent, transaction)
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    except OSError as exc:
+        raise InputError(f"{name}: cannot write: {exc.strerror}") from None
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)
+        yield tmp
+        if transaction is None:
+            _replace_folder(os.fspath(tmp), os.fspath(target))
+        else:
+            transaction.folders.append((os.fspath(tmp), os.fspath(target)))
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _replace_folder(tmp: str, target: str) -> None:
+    """Rename ``tmp`` to ``target``; an older ``target`` is renamed away first and removed after."""
+    old = None
+    if os.path.lexists(target):
+        old = tempfile.mkdtemp(prefix=f".{os.path.basename(target)}.old.", dir=os.path.dirname(target))
+        os.rmdir(old)
+        os.rename(target, old)
+    try:
+        os.rename(tmp, target)
+    except BaseException:
+        if old is not None:
+            os.rename(old, target)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _same_file(a: str, b: str) -> bool:
+    """Whether two paths name one file: ``os.path.samefile`` where both exist, else equal real paths."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
+
+
+def _inside(path: str, folder: str) -> bool:
+    real, top = os.path.realpath(path), os.path.realpath(folder)
+    return real == top or real.startswith(top.rstrip(os.sep) + os.sep)
+
+
+def _check_writable(label: str, name: str, folder: str) -> None:
+    """Refuse when files cannot be created in ``folder`` or in the nearest existing folder above it."""
+    here = os.path.abspath(folder)
+    while not os.path.exists(here):
+        parent = os.path.dirname(here)
+        if parent == here:
+            break
+        here = parent
+    if not os.path.isdir(here):
+        raise InputError(f"{label} {name}: {here} is a file, not a folder")
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".wrenchcal-probe.", dir=here)
+    except OSError as exc:
+        raise InputError(f"{label} {name}: cannot write in {here}: {exc.strerror}") from None
+    os.close(handle)
+    os.unlink(probe)
+
+
+PathLabels = Mapping[str, "str | os.PathLike[str]"] | Sequence[tuple[str, "str | os.PathLike[str]"]]
+
+
+def _labelled(paths: PathLabels | None) -> list[tuple[str, str]]:
+    items = paths.items() if isinstance(paths, Mapping) else (paths or [])
+    return [(label, os.fspath(path)) for label, path in items]
+
+
+def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | None = None) -> None:
+    """Refuse outputs that would destroy an input, collide, or cannot be written — before any work.
+
+    Parameters
+    ----------
+    inputs, outputs, folders : mapping of label to path, or sequence of (label, path)
+        Files read, files written (side files included) and folders written as a
+        whole; the label (``"--out"``) names the path in messages.
+
+    Raises
+    ------
+    InputError
+        An output (or a file inside an output folder) is the same file as an
+        input or another output, after symlinks, ``..`` and hard links; an
+        output file is an existing folder, or an output folder an existing file;
+        or nothing can be created where an output goes.
+    """
+    sources = _labelled(inputs)
+    seen: list[tuple[str, str]] = []
+    for label, name, is_folder in [(k, v, False) for k, v in _labelled(outputs)] + [(k, v, True) for k, v in _labelled(folders)]:
+        real = os.path.realpath(name)
+        if is_folder and os.path.exists(real) and not os.path.isdir(real):
+            raise InputError(f"{label} {name}: exists and is not a folder")
+        if not is_folder and os.path.isdir(real):
+            raise InputError(f"{label} {name}: is a folder, expected a file to write")
+        for in_label, in_name in sources:
+            if _same_file(name, in_name) or (is_folder and _inside(in_name, name)):
+                what = "holds" if is_folder and not _same_file(name, in_name) else "is the same file as"
+                raise InputError(f"{label} {name} {what} the input {in_label} {in_name}; refusing to overwrite an input")
+        for other_label, other in seen:
+            if _same_file(name, other) or (is_folder and _inside(other, name)):
+                raise InputError(f"{label} {name} and {other_label} {other} are the same file; give each output its own path")
+        seen.append((label, name))
+        _check_writable(label, name, real if is_folder else os.path.dirname(real))
+
+
+# -- inputs: bounded, strict -------------------------------------------------------
+def read_text(path: str | os.PathLike[str], encoding: str = "utf-8", limit: int | None = None) -> str:
+    """The text of a regular file of at most ``limit`` bytes (default :data:`MAX_INPUT_BYTES`).
+
+    Line endings are kept as in the file (as ``open(..., newline="")``).
+
+    Raises
+    ------
+    InputError
+        Missing file, a folder, a device or pipe, a file over the limit, or
+        bytes that are not ``encoding`` text.
+    """
+    name = os.fspath(path)
+    limit = MAX_INPUT_BYTES if limit is None else limit
+    try:
+        info = os.stat(name)
+    except FileNotFoundError:
+        raise InputError(f"{name}: no such file") from None
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read: {exc.strerror}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(f"{name}: cannot read: is a folder, expected a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(f"{name}: cannot read: not a regular file (a device, pipe or socket)")
+    if info.st_size > limit:
+        raise InputError(f"{name}: {info.st_size} bytes is over wrenchcal's input limit of {limit} bytes ({limit / 2**20:g} MiB)")
+    try:
+        with open(name, "rb") as stream:
+            data = stream.read(limit + 1)
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read: {exc.strerror}") from None
+    if len(data) > limit:
+        raise InputError(f"{name}: over wrenchcal's input limit of {limit} bytes ({limit / 2**20:g} MiB)")
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{name}: cannot read: {exc}") from None
+
+
+#: A number cell: ASCII decimal with optional sign, point and exponent (or nan/inf, refused later as non-finite).
+_NUMBER = re.compile(r"[+-]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infinity)", re.ASCII | re.IGNORECASE)
+
+
+def parse_number(text: str) -> float:
+    """A CSV cell as a float: ASCII decimal only (``float`` also takes ``1_2`` and full-width digits; this does not).
+
+    Raises
+    ------
+    ValueError
+        If ``text`` (stripped) is not such a number.
+    """
+    cell = text.strip()
+    if not _NUMBER.fullmatch(cell):
+        raise ValueError(f"not a number: {cell!r}")
+    return float(cell)
+
+
+class _JSONRefused(Exception):
+    """A JSON construct wrenchcal refuses (raised from the decoder hooks)."""
+
+
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict[str, object]:
+    keys = [k for k, _ in pairs]
+    if len(set(keys)) != len(keys):
+        repeated = sorted({k for k in keys if keys.count(k) > 1})
+        raise _JSONRefused(f"repeated key(s) {format_items(repr(k) for k in repeated)} in one object")
+    return dict(pairs)
+
+
+def _parse_int(text: str) -> int | float:
+    # past 18 digits an integer is read as a float: 1e308 and beyond become inf, refused as non-finite by the readers
+    return int(text) if len(text) <= 18 else float(text)
+
+
+def load_json(path: str | os.PathLike[str], what: str = "JSON file") -> object:
+    """Parse a JSON file strictly: bounded size, no repeated keys, no stack overflow, huge integers as floats.
+
+    Raises
+    ------
+    InputError
+        Unreadable or oversized file, invalid JSON (the message says "not a ``what``").
+    """
+    name = os.fspath(path)
+    text = read_text(name)
+    try:
+        return json.loads(text, object_pairs_hook=_unique_keys, parse_int=_parse_int)  # NaN/Infinity parse, and the readers refuse them naming the key
+    except _JSONRefused as exc:
+        raise InputError(f"{name}: not a {what}: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{name}: not a {what}: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{name}: not a {what}: nested too deeply") from None
 
 
 def format_number(value: float) -> str:
@@ -110,13 +475,7 @@ def read_table(
         ragged row, or a cell that is not a finite number.
     """
     name = os.fspath(path)
-    try:
-        with open(name, encoding="utf-8-sig", newline="") as stream:  # -sig: a spreadsheet's byte-order mark is not a column name
-            text = stream.read()
-    except FileNotFoundError:
-        raise InputError(f"{name}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{name}: cannot read: {exc}") from None
+    text = read_text(name, encoding="utf-8-sig")  # -sig: a spreadsheet's byte-order mark is not a column name
     lines = text.splitlines()
     comments = []
     start = 0
@@ -164,7 +523,7 @@ def read_table(
                 texts[column].append(cell.strip())
                 continue
             try:
-                value = float(cell)
+                value = parse_number(cell)
             except ValueError:
                 raise InputError(f"{name}: line {line}: column {column}: not a number: {cell.strip()!r}") from None
             if not math.isfinite(value):
@@ -190,6 +549,12 @@ def write_table(
     cells = []
     for name in names:
         values = columns[name]
+        if isinstance(values, np.ndarray) and values.dtype.kind == "f":
+            bad = np.flatnonzero(~np.isfinite(values)).tolist()
+        else:
+            bad = [k for k, v in enumerate(values) if isinstance(v, (float, np.floating)) and not math.isfinite(v)]
+        if bad:
+            raise InputError(f"{os.fspath(path)}: column {name}: cannot write non-finite value(s) in data row(s) {format_items(k + 1 for k in bad)}")
         if isinstance(values, np.ndarray) and values.dtype.kind == "f":
             cells.append([format_number(v) for v in values.tolist()])
         elif isinstance(values, np.ndarray) and values.dtype.kind == "b":
@@ -230,15 +595,11 @@ def read_parameters(path: str | os.PathLike[str], spec: ParameterSpec, robot: st
         Unreadable JSON, another robot's file, unknown, missing or non-finite keys.
     """
     name = os.fspath(path)
-    try:
-        with open(name, encoding="utf-8") as stream:
-            data = json.load(stream)
-    except FileNotFoundError:
-        raise InputError(f"{name}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{name}: not a JSON parameter file: {exc}") from None
+    data = load_json(name, "JSON parameter file")
     if not isinstance(data, dict):
         raise InputError(f"{name}: expected a JSON object of parameters")
+    if "format" in data and data["format"] != PARAMETER_FORMAT:
+        raise InputError(f"{name}: format {str(data['format'])[:40]!r} is not {PARAMETER_FORMAT!r}")
     if "parameters" in data:
         unknown = sorted(set(data) - _PARAMETER_FILE_KEYS)
         if unknown:
@@ -265,20 +626,39 @@ def read_sensor_bias(path: str | os.PathLike[str], columns: Sequence[str]) -> Ar
         Unreadable file, or a bias with unknown, missing or non-finite entries.
     """
     name = os.fspath(path)
-    try:
-        with open(name, encoding="utf-8") as stream:
-            data = json.load(stream)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{name}: not a JSON parameter file: {exc}") from None
+    data = load_json(name, "JSON parameter file")
     bias = data.get("sensor_bias") if isinstance(data, dict) else None
     if bias is None:
         return np.zeros(len(columns))
     if not isinstance(bias, dict) or set(bias) != set(columns):
         raise InputError(f"{name}: sensor_bias must have exactly the keys {', '.join(columns)}")
-    values = [bias[c] for c in columns]
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
-        raise InputError(f"{name}: sensor_bias values must be finite numbers")
-    return np.array(values, dtype=float)
+    return np.array([check_finite_number(bias[c], f"{name}: sensor_bias.{c}", MAX_WRENCH) for c in columns], dtype=float)
+
+
+def read_start_bias(path: str | os.PathLike[str]) -> Array | None:
+    """``calibration.bias_at_start`` of a ``--truth-out`` file, shape (6,), N and N·m; None when absent.
+
+    Raises
+    ------
+    InputError
+        A ``calibration`` that is not an object, or a ``bias_at_start`` that is
+        not a list of 6 finite numbers within :data:`wrenchcal.checks.MAX_WRENCH`.
+    """
+    name = os.fspath(path)
+    data = load_json(name, "JSON parameter file")
+    if not isinstance(data, dict):
+        raise InputError(f"{name}: expected a JSON object of parameters")
+    calibration = data.get("calibration")
+    if calibration is None:
+        return None
+    if not isinstance(calibration, dict):
+        raise InputError(f"{name}: calibration must be an object, got {type(calibration).__name__}")
+    start = calibration.get("bias_at_start")
+    if start is None:
+        return None
+    if not isinstance(start, list) or len(start) != 6:
+        raise InputError(f"{name}: calibration.bias_at_start must be a list of 6 numbers (N, N·m)")
+    return check_wrench_values(start, f"{name}: calibration.bias_at_start")
 
 
 def write_parameters(
@@ -291,6 +671,21 @@ def write_parameters(
     extra: Mapping[str, object] | None = None,
 ) -> None:
     """Write an SI parameter vector ``(P,)`` (and optional standard errors) as a parameter file.
+
+    The document is :func:`parameter_document` of the same arguments.
+    """
+    write_json(path, parameter_document(spec, robot, p, standard_errors, description, extra))
+
+
+def parameter_document(
+    spec: ParameterSpec,
+    robot: str,
+    p: Array,
+    standard_errors: Array | None = None,
+    description: str = "",
+    extra: Mapping[str, object] | None = None,
+) -> dict[str, object]:
+    """The JSON document of a parameter file for an SI parameter vector ``(P,)``.
 
     ``standard_errors`` (P,) lists only its finite entries: NaN marks a parameter
     held at its value (not identified), which has no standard error.
@@ -310,7 +705,7 @@ def write_parameters(
         if key not in _PARAMETER_FILE_KEYS:
             raise ValueError(f"not a parameter-file key: {key!r}")
         document[key] = value
-    write_json(path, document)
+    return document
 
 
 def write_json(path: str | os.PathLike[str], document: object) -> None:

@@ -16,6 +16,8 @@ from typing import Literal, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from wrenchcal.checks import check_parameter_vector, is_finite_number  # noqa: F401  (check_parameter_vector: old import path)
+
 Kind = Literal["length", "angle", "mass"]
 
 #: Unit suffix used in files for each kind of parameter.
@@ -114,26 +116,10 @@ class ParameterSpec:
         out = np.empty(len(self))
         for i, key in enumerate(self.file_keys):
             value = values[key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not is_finite_number(value):
                 bad.append(key)
                 continue
             out[i] = float(value) * self._to_si[i]
         if bad:
             raise ValueError(f"{source}: non-finite or non-numeric value for key(s): {', '.join(bad)}")
         return out
-
-
-def check_parameter_vector(p: object, n_params: int, name: str = "p") -> NDArray[np.float64]:
-    """Convert ``p`` to a finite float array of shape ``(n_params,)``.
-
-    Raises
-    ------
-    ValueError
-        If the shape differs or a value is not finite.
-    """
-    arr = np.asarray(p, dtype=float)
-    if arr.shape != (n_params,):
-        raise ValueError(f"{name} must have shape ({n_params},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    return arr

@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.io import InputError, format_number, read_table, write_table
+from wrenchcal.io import InputError, format_number, read_table, read_text, write_table
 from wrenchcal.robots.base import WRENCH_COLUMNS, Array, JointSpec, Robot
 
 if TYPE_CHECKING:
@@ -207,13 +207,7 @@ def _layout(name: str) -> tuple[list[str], list[int]]:
         Missing or unreadable file, or a line the ``csv`` module refuses (such
         as a field over its size limit).
     """
-    try:
-        with open(name, encoding="utf-8", newline="") as stream:
-            lines = stream.read().splitlines()
-    except FileNotFoundError:
-        raise InputError(f"{name}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{name}: cannot read: {_one_line(str(exc))}") from None
+    lines = read_text(name).splitlines()  # bounded: a regular file within MAX_INPUT_BYTES
     start = 0
     while start < len(lines) and (lines[start].startswith("#") or not lines[start].strip()):
         start += 1

@@ -1,0 +1,492 @@
+"""Safety of files and a one-line answer to every mistake (issue 9).
+
+Every case runs the real command through click's CliRunner and checks the three
+promises of the README: exit status, one line on stderr, and the files — inputs
+unchanged, no output (or partial output) left behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from conftest import sample_valid_q
+from wrenchcal.calibrate import CalibrationFailed as OldCalibrationFailed
+from wrenchcal.cli import main
+from wrenchcal.errors import CalibrationFailed, InputError, VerdictError, WrenchcalError, format_items, one_line
+from wrenchcal.io import InputError as OldInputError
+from wrenchcal.io import atomic_write, check_paths, output_transaction, read_parameters, read_table, staged_folder
+from wrenchcal.robots.medrue import MEDRUE_PARAMETERS, MedRUE
+
+JOINTS = ["q1_mm", "q2_deg", "q3_deg", "q4_deg", "q5_deg", "q6_deg"]
+
+
+# -- fixtures: small valid files --------------------------------------------------------
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> Path:
+    """joints.csv, plan.csv (12 valid configurations), rec.csv, truth.json, nominal.json."""
+    robot = MedRUE()
+    folder = tmp_path_factory.mktemp("files")
+    q = sample_valid_q(robot, 12, seed=3) / robot.joints.to_si
+    header = ",".join(JOINTS)
+    rows = [",".join(repr(float(v)) for v in row) for row in q]
+    (folder / "joints.csv").write_text(header + "\n" + "\n".join(rows) + "\n")
+    (folder / "plan.csv").write_text("config_id," + header + "\n" + "\n".join(f"c{k + 1:03d},{r}" for k, r in enumerate(rows)) + "\n")
+    result = CliRunner().invoke(main, ["simulate-recording", "--plan", str(folder / "plan.csv"), "--out", str(folder / "rec.csv"), "--truth-out", str(folder / "truth.json"), "--samples", "5"])
+    assert result.exit_code == 0, result.output
+    (folder / "nominal.json").write_text(json.dumps({"format": "wrenchcal-parameters/1", "robot": "medrue", "parameters": MEDRUE_PARAMETERS.to_file_units(MEDRUE_PARAMETERS.nominal)}))
+    return folder
+
+
+@pytest.fixture()
+def work(files, tmp_path, monkeypatch) -> Path:
+    """A fresh copy of the files in the current directory."""
+    for path in files.iterdir():
+        (tmp_path / path.name).write_bytes(path.read_bytes())
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden temporaries included) with its bytes."""
+    return {os.fspath(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file() and not p.is_symlink()}
+
+
+def run(args: list[str]) -> SimpleNamespace:
+    """Invoke wrenchcal; stderr separately."""
+    result = CliRunner().invoke(main, args)
+    stderr = result.stderr if hasattr(result, "stderr") else result.output
+    return SimpleNamespace(code=result.exit_code, stderr=stderr, output=result.output, exception=result.exception)
+
+
+def assert_refused(work: Path, args: list[str], message: str, code: int = 2) -> str:
+    """Exit ``code``, exactly one `wrenchcal: ...` line naming ``message``, files untouched."""
+    before = snapshot(work)
+    result = run(args)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.code == code, result.output
+    errors = [line for line in lines if line.startswith("wrenchcal: ")]
+    assert len(errors) == 1 and lines[-1] == errors[0], result.stderr  # progress lines may come before
+    assert message in errors[0], errors[0]
+    assert len(errors[0]) < 220, errors[0]
+    assert "Traceback" not in result.output
+    assert snapshot(work) == before, "files changed"
+    return errors[0]
+
+
+# -- 1. an output that is an input, or another output -------------------------------------
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["calibrate", "--data", "rec.csv", "--out", "rec.csv"], "same file as the input --data"),
+        (["calibrate", "--data", "x_residuals.csv", "--out", "x.json"], "--out's side file x_residuals.csv is the same file as the input --data"),
+        (["calibrate", "--data", "x_report.md", "--out", "x.json"], "--out's side file x_report.md"),
+        (["calibrate", "--data", "x_report.html", "--out", "x.json"], "x_report.html"),
+        (["calibrate", "--data", "rec.csv", "--params", "nominal.json", "--out", "nominal.json"], "the input --params"),
+        (["bag2csv", "--bag", "g.bag", "--joint-topic", "/j", "--wrench-topic", "/w", "--out", "g.bag"], "the input --bag"),
+        (["validate", "--params", "truth.json", "--data", "rec.csv", "--json", "rec.csv"], "the input --data"),
+        (["simulate-recording", "--plan", "plan.csv", "--out", "plan.csv"], "the input --plan"),
+        (["simulate-recording", "--plan", "plan.csv", "--out", "r.csv", "--truth-out", "r.csv"], "are the same file"),
+        (["simulate-recording", "--plan", "plan.csv", "--out", "r.csv", "--actual", "truth.json", "--truth-out", "truth.json"], "the input --actual"),
+        (["forward", "--joints", "joints.csv", "--out", "joints.csv"], "the input --joints"),
+        (["forward", "--joints", "joints.csv", "--out", "./sub/../joints.csv"], "the input --joints"),
+        (["forward", "--joints", "joints.csv", "--params", "nominal.json", "--out", "nominal.json"], "the input --params"),
+        (["select", "--n", "12", "--out", "s.csv", "--pool-out", "s.csv"], "are the same file"),
+        (["select", "--n", "12", "--pool", "joints.csv", "--out", "joints.csv"], "the input --pool"),
+        (["select", "--n", "12", "--out", "s.json", "--json", "s.json"], "are the same file"),
+        (["plan", "--n", "12", "--pool", "joints.csv", "--out", "joints.csv"], "the input --pool"),
+        (["identifiability", "--pool", "joints.csv", "--json", "joints.csv"], "the input --pool"),
+    ],
+)
+def test_an_output_that_is_an_input_or_another_output_is_refused(work, args, message) -> None:
+    (work / "sub").mkdir()
+    for side in ("x_residuals.csv", "x_report.md", "x_report.html", "g.bag"):
+        (work / side).write_text("precious\n")
+    assert_refused(work, args, message)
+
+
+def test_symlinks_and_hard_links_to_an_input_are_the_input(work) -> None:
+    (work / "link.csv").symlink_to(work / "joints.csv")
+    os.link(work / "joints.csv", work / "hard.csv")
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--out", "link.csv"], "same file as the input --joints")
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--out", "hard.csv"], "same file as the input --joints")
+    assert_refused(work, ["forward", "--joints", "link.csv", "--out", "joints.csv"], "same file as the input --joints")
+
+
+def test_reproduce_refuses_a_folder_that_holds_an_input_or_cannot_be_made(work) -> None:
+    assert_refused(work, ["reproduce", "--quick", "--out", "plan.csv/rep"], "is a file, not a folder")
+    assert_refused(work, ["reproduce", "--quick", "--out", "plan.csv"], "'--out'")
+
+
+def test_check_paths_refuses_an_input_inside_an_output_folder(tmp_path) -> None:
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "robot.toml").write_text("x")
+    with pytest.raises(InputError, match="holds the input --robot"):
+        check_paths({"--robot": tmp_path / "rep" / "robot.toml"}, {}, {"--out": tmp_path / "rep"})
+
+
+# -- 2. reproduce: one complete run or nothing -------------------------------------------
+def _fake_study(monkeypatch, write) -> None:
+    import wrenchcal.report.study_report as study_report
+    import wrenchcal.study as study
+
+    monkeypatch.setattr(study, "run_study", lambda *a, **k: SimpleNamespace(times=SimpleNamespace(seconds={"all": 0.0})))
+    monkeypatch.setattr(study_report, "write_study", write)
+
+
+def test_a_failed_reproduce_leaves_the_older_report_untouched(work, monkeypatch) -> None:
+    (work / "rep").mkdir()
+    (work / "rep" / "results.json").write_text('{"seed": 5}')
+
+    def write(study, out: Path) -> None:
+        (out / "pool_whole.csv").write_text("seed 6")
+        with atomic_write(out / "results.json") as stream:
+            stream.write('{"seed": 6}')
+        raise InputError("Singular matrix while writing the report")
+
+    _fake_study(monkeypatch, write)
+    assert_refused(work, ["reproduce", "--out", "rep"], "Singular matrix")
+    assert sorted(p.name for p in work.iterdir() if p.name.startswith(".")) == []
+
+
+def test_an_interrupted_reproduce_leaves_the_older_report_untouched(work, monkeypatch) -> None:
+    (work / "rep").mkdir()
+    (work / "rep" / "results.json").write_text('{"seed": 5}')
+
+    def write(study, out: Path) -> None:
+        (out / "results.json").write_text('{"seed": 6}')
+        raise KeyboardInterrupt
+
+    _fake_study(monkeypatch, write)
+    assert_refused(work, ["reproduce", "--out", "rep"], "wrenchcal: interrupted", code=130)
+
+
+def test_a_finished_reproduce_replaces_the_whole_folder(work, monkeypatch) -> None:
+    (work / "rep").mkdir()
+    (work / "rep" / "results.json").write_text('{"seed": 5}')
+    (work / "rep" / "stale.csv").write_text("from an older run")
+
+    def write(study, out: Path) -> None:
+        (out / "results.json").write_text('{"seed": 6}')
+
+    _fake_study(monkeypatch, write)
+    result = run(["reproduce", "--out", "rep"])
+    assert result.code == 0, result.output
+    assert sorted(p.name for p in (work / "rep").iterdir()) == ["results.json"]
+    assert (work / "rep" / "results.json").read_text() == '{"seed": 6}'
+    assert not [p for p in work.iterdir() if p.name.startswith(".")]
+
+
+def test_staged_folder_swaps_whole_folders(tmp_path) -> None:
+    target = tmp_path / "out"
+    with staged_folder(target) as staging:
+        (staging / "a.txt").write_text("1")
+    assert sorted(p.name for p in target.iterdir()) == ["a.txt"]
+    with pytest.raises(RuntimeError):
+        with staged_folder(target) as staging:
+            (staging / "b.txt").write_text("2")
+            raise RuntimeError("boom")
+    assert sorted(p.name for p in target.iterdir()) == ["a.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+# -- 3. what used to be tracebacks ---------------------------------------------------------
+def _parameter_file(work: Path, name: str, edit) -> str:
+    document = json.loads((work / "truth.json").read_text())
+    edit(document)
+    (work / name).write_text(json.dumps(document))
+    return name
+
+
+def test_huge_json_integers_are_refused(work) -> None:
+    huge = "1" + "0" * 400
+    text = (work / "truth.json").read_text()
+    document = json.loads(text)
+    document["parameters"]["m_kg"] = 0
+    (work / "m.json").write_text(json.dumps(document).replace('"m_kg": 0', f'"m_kg": {huge}'))
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--params", "m.json", "--out", "o.csv"], "m_kg")
+    document = json.loads(text)
+    document["sensor_bias"]["Fx_N"] = 0
+    (work / "b.json").write_text(json.dumps(document).replace('"Fx_N": 0', f'"Fx_N": {huge}'))
+    assert_refused(work, ["validate", "--params", "b.json", "--data", "rec.csv"], "sensor_bias.Fx_N")
+
+
+def test_deeply_nested_json_is_refused(work) -> None:
+    (work / "deep.json").write_text("[" * 100_000)
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--params", "deep.json", "--out", "o.csv"], "nested too deeply")
+    (work / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--params", "deep.json", "--out", "o.csv"], "deep.json")
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("[1, 2]", "expected a JSON object"),
+        (None, "calibration must be an object"),
+    ],
+)
+def test_malformed_actual_files_are_refused(work, content, message) -> None:
+    if content is None:
+        _parameter_file(work, "a.json", lambda d: d.update(calibration="oops"))
+    else:
+        (work / "a.json").write_text(content)
+    assert_refused(work, ["simulate-recording", "--plan", "plan.csv", "--out", "r.csv", "--actual", "a.json"], message)
+
+
+@pytest.mark.parametrize(
+    ("out", "message"),
+    [
+        ("/proc/f.csv", "cannot write in /proc"),
+        ("/sys/f.csv", "cannot write in /sys"),
+        ("joints.csv/x.csv", "is a file, not a folder"),
+    ],
+)
+def test_outputs_that_cannot_be_written_are_refused_before_any_work(work, out, message) -> None:
+    if out.startswith("/sys") and os.access("/sys", os.W_OK) and os.getuid() != 0:
+        pytest.skip("a writable /sys")
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--out", out], message)
+    assert_refused(work, ["identifiability", "--pool", "joints.csv", "--json", out[: -len(".csv")] + ".json"], "--json")
+
+
+def test_a_side_file_that_is_a_folder_is_refused_and_nothing_is_written(work) -> None:
+    (work / "c_report.md").mkdir()
+    assert_refused(work, ["calibrate", "--data", "rec.csv", "--out", "c.json"], "c_report.md: is a folder")
+    assert not (work / "c.json").exists() and not (work / "c_residuals.csv").exists()
+
+
+def test_a_command_that_fails_after_writing_leaves_no_new_file(work, monkeypatch) -> None:
+    import wrenchcal.recording as recording
+
+    real = recording.write_recording
+
+    def then_fail(*args, **kwargs):
+        real(*args, **kwargs)
+        raise InputError("failed after writing")
+
+    monkeypatch.setattr(recording, "write_recording", then_fail)
+    assert_refused(work, ["simulate-recording", "--plan", "plan.csv", "--out", "new/r.csv", "--truth-out", "t.json"], "failed after writing")
+    assert not (work / "new").exists()
+
+
+def test_output_transaction_commits_only_on_success(tmp_path) -> None:
+    with pytest.raises(ValueError):
+        with output_transaction():
+            with atomic_write(tmp_path / "a.txt") as stream:
+                stream.write("a")
+            assert not (tmp_path / "a.txt").exists()  # pending until the end
+            raise ValueError("later failure")
+    assert list(tmp_path.iterdir()) == []
+    with output_transaction():
+        with atomic_write(tmp_path / "a.txt") as stream:
+            stream.write("a")
+    assert (tmp_path / "a.txt").read_text() == "a"
+
+
+def test_non_regular_and_oversized_inputs_are_refused(work, monkeypatch) -> None:
+    assert_refused(work, ["forward", "--joints", "/dev/zero", "--out", "o.csv"], "not a regular file")
+    import wrenchcal.io as io
+
+    monkeypatch.setattr(io, "MAX_INPUT_BYTES", 100)
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--out", "o.csv"], "over wrenchcal's input limit")
+
+
+def test_a_20000_row_plan_is_simulated_without_an_n_by_n_table(work) -> None:
+    robot = MedRUE()
+    q = np.tile(sample_valid_q(robot, 40, seed=4), (500, 1)) / robot.joints.to_si
+    (work / "big.csv").write_text("config_id," + ",".join(JOINTS) + "\n" + "\n".join(f"p{k},{','.join(repr(float(v)) for v in row)}" for k, row in enumerate(q)) + "\n")
+    result = run(["simulate-recording", "--plan", "big.csv", "--out", "big_rec.csv", "--samples", "1"])
+    assert result.code == 0, result.output
+    assert sum(1 for _ in open(work / "big_rec.csv")) > 20_000
+
+
+def test_consecutive_move_times_equal_the_table() -> None:
+    from wrenchcal.plan import consecutive_move_times, move_times
+
+    q = np.random.default_rng(0).normal(size=(30, 6))
+    speeds = np.linspace(1, 2, 6)
+    np.testing.assert_array_equal(consecutive_move_times(q, speeds), move_times(q, speeds)[np.arange(29), np.arange(1, 30)])
+
+
+# -- 4. degenerate inputs ---------------------------------------------------------------------
+def test_a_pool_with_duplicate_rows_is_refused(work) -> None:
+    lines = (work / "joints.csv").read_text().splitlines()
+    (work / "dup.csv").write_text("\n".join([lines[0]] + [lines[1]] * 40) + "\n")
+    assert_refused(work, ["select", "--n", "6", "--pool", "dup.csv", "--out", "s.csv"], "repeat an earlier configuration")
+    assert_refused(work, ["plan", "--n", "6", "--pool", "dup.csv", "--out", "s.csv"], "repeat an earlier configuration")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d["parameters"].update(L11_mm=5000.0), "cannot assemble"),
+        (lambda d: d["parameters"].update(dq2_deg=90.0), "outside its workspace limits"),
+        (lambda d: d["parameters"].update(m_kg=1e300), "gravity wrench exceeds"),
+        (lambda d: d["calibration"].update(bias_at_start=[True] * 6), "bias_at_start[0] must be a number"),
+        (lambda d: d["calibration"].update(bias_at_start=[1e308] * 6), "beyond"),
+        (lambda d: d["calibration"].update(bias_at_start=["1"] * 6), "must be a number"),
+        (lambda d: d["calibration"].update(bias_at_start=[1.0] * 5), "6 numbers"),
+        (lambda d: d.update(format="wrenchcal-parameters/2"), "is not 'wrenchcal-parameters/1'"),
+    ],
+)
+def test_degenerate_actual_robots_are_refused(work, edit, message) -> None:
+    _parameter_file(work, "a.json", edit)
+    assert_refused(work, ["simulate-recording", "--plan", "plan.csv", "--out", "r.csv", "--actual", "a.json"], message)
+
+
+def test_repeated_json_keys_are_refused(work) -> None:
+    text = (work / "nominal.json").read_text().replace('"m_kg": ', '"m_kg": 1.0, "m_kg": ', 1)
+    (work / "dup.json").write_text(text)
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--params", "dup.json", "--out", "o.csv"], "repeated key(s) 'm_kg'")
+    (work / "nan.json").write_text((work / "nominal.json").read_text().replace('"m_kg": 0.365', '"m_kg": NaN'))
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--params", "nan.json", "--out", "o.csv"], "non-finite or non-numeric value for key(s): m_kg")
+
+
+def test_the_format_tag_is_checked_when_present(work) -> None:
+    document = json.loads((work / "nominal.json").read_text())
+    document["format"] = "something-else"
+    (work / "f.json").write_text(json.dumps(document))
+    with pytest.raises(InputError, match="format 'something-else'"):
+        read_parameters(work / "f.json", MEDRUE_PARAMETERS, "medrue")
+    del document["format"]
+    (work / "f.json").write_text(json.dumps(document))
+    read_parameters(work / "f.json", MEDRUE_PARAMETERS, "medrue")
+
+
+# -- 5. messages ------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["select", "--index", "o1", "--out", "s.csv"], "'--index'"),
+        (["select", "--n", "1.5", "--out", "s.csv"], "'--n'"),
+        (["select", "--n", "0", "--out", "s.csv"], "'--n'"),
+        (["identifiability", "--pool-size", "0"], "'--pool-size'"),
+        (["forward", "--joints", ".", "--out", "o.csv"], "'--joints'"),
+        (["forward", "--joints", "joints.csv", "--out", "o.csv", "--frobnicate"], "--frobnicate"),
+        (["forward", "--joints", "joints.csv"], "'--out'"),
+        (["plan", "--seed", "-1", "--out", "p.csv"], "'--seed'"),
+        (["frobnicate"], "frobnicate"),
+        (["reproduce", "--samples", "0"], "'--samples'"),
+    ],
+)
+def test_usage_errors_are_one_line_naming_the_option(work, args, message) -> None:
+    line = assert_refused(work, args, message)
+    assert line.startswith("wrenchcal: error: ")
+
+
+def test_messages_name_the_culprit_in_under_200_characters() -> None:
+    assert len(one_line("x" * 1000)) == 200
+    assert format_items(range(100)) == "0, 1, 2, 3, 4, 5, 6, 7, … (100 in all)"
+    from wrenchcal.identify import _check_vector
+
+    with pytest.raises(ValueError) as info:
+        _check_vector("weights", np.full(5000, np.nan), "(M,)")
+    assert "weights" in str(info.value) and len(str(info.value)) < 200
+
+
+def test_non_finite_output_names_the_file_and_column(tmp_path) -> None:
+    from wrenchcal.io import write_table
+
+    with pytest.raises(InputError, match=r"o.csv: column x_mm: cannot write non-finite value\(s\) in data row\(s\) 2"):
+        write_table(tmp_path / "o.csv", {"x_mm": np.array([1.0, np.nan])})
+
+
+# -- 6. manners -------------------------------------------------------------------------------
+def test_outputs_honour_the_umask(work) -> None:
+    old = os.umask(0o027)
+    try:
+        assert run(["forward", "--joints", "joints.csv", "--out", "o.csv"]).code == 0
+    finally:
+        os.umask(old)
+    assert (work / "o.csv").stat().st_mode & 0o777 == 0o640
+    os.chmod(work / "o.csv", 0o604)
+    assert run(["forward", "--joints", "joints.csv", "--out", "o.csv"]).code == 0
+    assert (work / "o.csv").stat().st_mode & 0o777 == 0o604  # a replaced file keeps its permissions
+
+
+def test_a_symlink_out_is_written_through(work) -> None:
+    (work / "real").mkdir()
+    (work / "real" / "o.csv").write_text("old")
+    (work / "o.csv").symlink_to(work / "real" / "o.csv")
+    assert run(["forward", "--joints", "joints.csv", "--out", "o.csv"]).code == 0
+    assert (work / "o.csv").is_symlink()
+    assert (work / "real" / "o.csv").read_text().startswith("q1_mm,")
+
+
+@pytest.mark.parametrize("cell", ["1_2", "１２", "٣", "0x10", "1e", "--1", "1,5"])
+def test_only_ascii_decimals_are_numbers(tmp_path, cell) -> None:
+    (tmp_path / "t.csv").write_text(f'a\n"{cell}"\n')
+    with pytest.raises(InputError, match="not a number"):
+        read_table(tmp_path / "t.csv", ["a"])
+
+
+@pytest.mark.parametrize("cell", ["12", "-1.5", "+.5", "1e-3", "2.", " 7 "])
+def test_ascii_decimals_are_numbers(tmp_path, cell) -> None:
+    (tmp_path / "t.csv").write_text(f"a\n{cell}\n")
+    assert read_table(tmp_path / "t.csv", ["a"])[0]["a"][0] == float(cell)
+
+
+def test_ctrl_c_exits_130_with_one_line(work, monkeypatch) -> None:
+    import wrenchcal.recording as recording
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(recording, "write_recording", interrupted)
+    line = assert_refused(work, ["simulate-recording", "--plan", "plan.csv", "--out", "r.csv", "--truth-out", "t.json"], "interrupted", code=130)
+    assert line == "wrenchcal: interrupted"
+
+
+@pytest.mark.slow
+def test_sigint_in_a_real_process_exits_130(tmp_path) -> None:
+    process = subprocess.Popen([sys.executable, "-m", "wrenchcal.cli", "reproduce", "--quick", "--out", str(tmp_path / "rep")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    time.sleep(4.0)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert stderr.strip().splitlines()[-1] == "wrenchcal: interrupted"
+    assert "Aborted" not in stderr and "Traceback" not in stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- 7. the error hierarchy -----------------------------------------------------------------------
+def test_one_error_hierarchy_with_old_import_paths() -> None:
+    assert OldInputError is InputError and OldCalibrationFailed is CalibrationFailed
+    assert issubclass(InputError, ValueError) and issubclass(CalibrationFailed, RuntimeError)
+    assert all(issubclass(e, WrenchcalError) for e in (InputError, CalibrationFailed, VerdictError))
+    assert (InputError.exit_code, CalibrationFailed.exit_code, VerdictError.exit_code) == (2, 3, 4)
+    from wrenchcal.checks import check_parameter_vector
+    from wrenchcal.params import check_parameter_vector as old
+
+    assert old is check_parameter_vector
+
+
+def test_a_verdict_error_exits_4(work, monkeypatch) -> None:
+    import wrenchcal.cli as cli
+
+    def verdict(*args, **kwargs):
+        raise VerdictError("accuracy worse than the limit")
+
+    monkeypatch.setattr(cli, "read_joints", verdict)
+    assert_refused(work, ["forward", "--joints", "joints.csv", "--out", "o.csv"], "wrenchcal: verdict: accuracy worse", code=4)
+
+
+def test_a_bug_is_not_disguised_as_bad_input(work, monkeypatch) -> None:
+    import wrenchcal.cli as cli
+
+    def bug(*args, **kwargs):
+        raise ValueError("a bug")
+
+    monkeypatch.setattr(cli, "read_joints", bug)
+    result = CliRunner().invoke(main, ["forward", "--joints", "joints.csv", "--out", "o.csv"])
+    assert isinstance(result.exception, ValueError) and not isinstance(result.exception, InputError)
+    assert not (work / "o.csv").exists()
