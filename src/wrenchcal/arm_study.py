@@ -1,0 +1,577 @@
+"""The simulation study for a serial arm (``wrenchcal reproduce --robot ur5e``).
+
+What gravity-only calibration can do for an arm that leaves the factory within
+its tolerances and carries a payload nobody has weighed. Stages, each a function
+of arrays and frozen dataclasses (no files, no terminal):
+
+1. **pools** — Ω (``pool_size`` configurations) and Ω_t (the robot's target
+   pool) from the robot's workspace sampler;
+2. **identifiability** — the augmented model ``x = (p, b)`` (kinematic and core
+   parameters, 6 sensor biases) over Ω: the wrench Jacobian at nominal, its
+   identifiable set with the robot's tie preference
+   (:func:`~wrenchcal.jacobian.identifiability_with_ties`) and the physical reason
+   of every eliminated parameter;
+3. **selection** — DETMAX on O1 of ``n_poses`` configurations of Ω on the scaled
+   Jacobian blocks of the identifiable set;
+4. **Monte Carlo** — ``robots`` simulated arms: kinematic, mounting and sensor
+   rotation parameters nominal + normal errors (σ 0.1 mm on lengths, 0.02° on
+   angles, factory tolerances), tool mass nominal ±10 % and centre of gravity
+   ±10 mm (uniform: the payload is unknown), bias ±2 N / ±0.1 N·m (uniform); a
+   simulated recording at the chosen poses (``samples`` per pose, normal noise
+   σ_F, σ_T per axis per sample, no spikes or pulls by default) through
+   :func:`wrenchcal.simulate.simulate_recording`, calibrated by the users' path
+   (:func:`wrenchcal.calibrate.prepare`, :func:`wrenchcal.calibrate.calibrate`);
+5. **errors on Ω_t** per robot, before (nominal model) and after (calibrated):
+   TCP orientation error ``∠(R_model R_actualᵀ)``, the same with the rotation
+   about the vertical removed (swing–twist, :func:`swing_angle`), TCP position
+   error, payload and bias errors; the **floor** is the error that stays with
+   infinitely many noise-free readings (:func:`floor_parameters`); predicted RMS
+   errors from the calibration's covariance and from the Cramér–Rao bound;
+6. **sensor calibration matrix** — one robot recorded through ``(I + E)`` with
+   ``E`` of relative size ε (:func:`sensor_matrix_error`).
+
+Randomness: one :class:`numpy.random.SeedSequence` from the seed, spawned into
+independent streams per purpose (pools, selection, robots, recordings, sensor
+matrix); every robot has its own child stream for its parameters and its own for
+its recording, so robot ``k`` is the same whatever the number of robots.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wrenchcal.calibrate import BIAS_NAMES, CalibrationOutcome, PreparedData, calibrate, prepare
+from wrenchcal.design import select_configurations
+from wrenchcal.identifiability import IdentifiabilityResult
+from wrenchcal.identify import Prediction, identify
+from wrenchcal.jacobian import ScaledBlocks, identifiability_with_ties, scaled_blocks
+from wrenchcal.robots.base import GravityRobot
+from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_POSITION, SENSOR_ROTATION
+from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives, quaternion_from_rotation
+from wrenchcal.simulate import RecordingModel, simulate_recording
+from wrenchcal.study import StageTimes, make_pools
+from wrenchcal.validate import predicted_position_rms
+from wrenchcal.workspace import ConfigurationPool
+
+Array = NDArray[np.float64]
+
+#: Rank of the augmented model found by an independent study (minimal DH models).
+INDEPENDENT_RANK: dict[str, tuple[int, int]] = {"ur5e": (24, 45), "panda": (26, 47)}
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """How a simulated arm and its payload differ from the drawing.
+
+    Attributes
+    ----------
+    length_sigma : float
+        Standard deviation of the normal error of every kinematic length, m (0.1 mm).
+    angle_sigma : float
+        Standard deviation on every kinematic angle and on the mounting and
+        sensor-rotation angles, rad (0.02°).
+    mass_relative : float
+        Half-width of the uniform relative error of the tool mass (±10 %).
+    cog_half_width : float
+        Half-width of the uniform error of each centre-of-gravity coordinate, m (±10 mm).
+    bias_force, bias_torque : float
+        Half-widths of the uniform sensor bias, N and N·m (±2 N, ±0.1 N·m).
+
+    The sensor's position on the flange keeps its drawing value: the wrench sees
+    it only through ``p_G − p_S`` (the centre of gravity carries it) and it also
+    places the tool centre, which no wrench can check.
+    """
+
+    length_sigma: float = 1e-4
+    angle_sigma: float = math.radians(0.02)
+    mass_relative: float = 0.10
+    cog_half_width: float = 0.010
+    bias_force: float = 2.0
+    bias_torque: float = 0.1
+
+
+@dataclass(frozen=True)
+class ArmStudySettings:
+    """Settings of the arm study.
+
+    Attributes
+    ----------
+    seed : int
+        Seed of every random stream.
+    pool_size : int
+        Configurations of Ω.
+    n_poses : int
+        Calibration poses chosen by DETMAX (O1).
+    robots : int
+        Simulated robots K of the Monte Carlo (≥ 1).
+    samples : int
+        Samples per pose.
+    sigma_force, sigma_torque : float
+        Noise per axis per sample, N and N·m (ATI Mini45-like: 0.05 N, 0.0025 N·m).
+    spike_fraction, pulled_configurations : float, int
+        Spikes and cable pulls of the simulated recording (none by default).
+    tolerances : Tolerances
+    sensor_matrix_levels : tuple of float
+        Relative sizes ε of the sensor calibration-matrix error (0, 0.1 %, 0.3 %, 1 %).
+    quick : bool
+        Marks the reduced ``--quick`` study in its outputs.
+    """
+
+    seed: int = 0
+    pool_size: int = 40000
+    n_poses: int = 60
+    robots: int = 20
+    samples: int = 30
+    sigma_force: float = 0.05
+    sigma_torque: float = 0.0025
+    spike_fraction: float = 0.0
+    pulled_configurations: int = 0
+    tolerances: Tolerances = field(default_factory=Tolerances)
+    sensor_matrix_levels: tuple[float, ...] = (0.0, 1e-3, 3e-3, 1e-2)
+    quick: bool = False
+
+    def __post_init__(self) -> None:
+        if self.n_poses < 1 or self.robots < 1 or self.samples < 1:
+            raise ValueError("n_poses, robots and samples must be >= 1")
+        if self.pool_size <= self.n_poses:
+            raise ValueError(f"pool_size ({self.pool_size}) must exceed n_poses ({self.n_poses})")
+        if not (self.sigma_force >= 0 and self.sigma_torque >= 0):
+            raise ValueError("noise sigmas must be >= 0")
+        if any(not (level >= 0 and math.isfinite(level)) for level in self.sensor_matrix_levels):
+            raise ValueError("sensor_matrix_levels must be finite and >= 0")
+
+    @property
+    def sigma(self) -> Array:
+        """Noise per axis of one sample ``[Fx … Tz]``, N and N·m."""
+        return np.repeat([self.sigma_force, self.sigma_torque], 3)
+
+    def recording_model(self) -> RecordingModel:
+        """The :class:`~wrenchcal.simulate.RecordingModel` of one calibration recording (no drift)."""
+        return RecordingModel(
+            samples=self.samples,
+            sigma=tuple(float(s) for s in self.sigma),
+            drift_force=0.0,
+            drift_torque=0.0,
+            spike_fraction=self.spike_fraction,
+            pulled_configurations=self.pulled_configurations,
+        )
+
+
+#: The ``--quick`` study: a 4,000-configuration pool and 5 robots.
+ARM_QUICK = ArmStudySettings(pool_size=4000, robots=5, quick=True)
+
+
+# -- stage 2: identifiability ---------------------------------------------------------
+@dataclass(frozen=True)
+class Analysis:
+    """The augmented model's identifiability over Ω.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Names of ``x = (p, b)``.
+    identifiability : IdentifiabilityResult
+    free : ndarray of int
+        Identifiable entries of ``x``.
+    blocks : ScaledBlocks
+        Scaled Jacobian blocks of Ω on ``free`` (for DETMAX).
+    reasons : dict of str to str
+        Physical reason of every eliminated parameter.
+    """
+
+    names: tuple[str, ...]
+    identifiability: IdentifiabilityResult
+    free: NDArray[np.intp]
+    blocks: ScaledBlocks
+    reasons: dict[str, str]
+
+
+def augmented_jacobian(robot: GravityRobot, q: Array, p: Array, chunk: int = 10000) -> Array:
+    """``∂(wrench + b)/∂(p, b)`` over ``q`` (N, n_joints), shape ``(N, 6, P + 6)``."""
+    n_params = len(robot.params)
+    out = np.empty((q.shape[0], 6, n_params + 6))
+    for start in range(0, q.shape[0], chunk):
+        out[start : start + chunk, :, :n_params] = robot.jacobians(q[start : start + chunk], p).d_wrench
+    out[:, :, n_params:] = np.eye(6)
+    return out
+
+
+def explain(robot: GravityRobot, q: Array, ident: IdentifiabilityResult, names: tuple[str, ...], jacobian: Array, count: int = 500) -> dict[str, str]:
+    """A physical reason for every eliminated parameter (:func:`wrenchcal.explain.explain_eliminated`).
+
+    ``jacobian`` (N, 6, P + 6) is the augmented Jacobian over ``q`` (N, n_joints);
+    the reasons are computed on its first ``count`` configurations.
+    """
+    from wrenchcal.explain import explain_eliminated
+
+    sub = jacobian[:count]
+    reasons = dict(explain_eliminated(robot, q[:count], ident, names, sub.reshape(-1, sub.shape[2])))
+    return {e.name: reasons.get(e.name, e.reason) for e in ident.eliminated}
+
+
+def analyse(robot: GravityRobot, whole: ConfigurationPool) -> Analysis:
+    """Identifiable set of ``(p, b)`` over Ω at nominal, its scaled blocks and the reasons."""
+    names = robot.params.names + BIAS_NAMES
+    jac = augmented_jacobian(robot, whole.q, robot.params.nominal)
+    ident = identifiability_with_ties(jac.reshape(-1, jac.shape[2]), names, robot.tie_preference)
+    free = np.asarray(ident.identifiable, dtype=np.intp)
+    blocks = scaled_blocks(jac, free)
+    return Analysis(names, ident, free, blocks, explain(robot, whole.q, ident, names, jac))
+
+
+# -- stage 4: simulated robots ---------------------------------------------------------
+def perturbed_indices(robot: GravityRobot) -> NDArray[np.intp]:
+    """Parameters with factory tolerances: every kinematic one, the mounting and the sensor rotation."""
+    index = robot.params.index
+    core = [index[name] for name in MOUNTING_ROTATION + SENSOR_ROTATION]
+    return np.array(list(range(robot.n_kinematic)) + core, dtype=np.intp)
+
+
+def draw_robot(robot: GravityRobot, tolerances: Tolerances, rng: np.random.Generator) -> tuple[Array, Array]:
+    """A simulated arm ``p_actual`` (P,) and its sensor bias (6,), SI (see :class:`Tolerances`)."""
+    spec = robot.params
+    p = np.array(spec.nominal, dtype=float)
+    which = perturbed_indices(robot)
+    sigma = np.array([tolerances.length_sigma if spec.kinds[j] == "length" else tolerances.angle_sigma for j in which])
+    p[which] += rng.standard_normal(which.size) * sigma
+    m = spec.index[MASS]
+    p[m] *= 1.0 + rng.uniform(-1.0, 1.0) * tolerances.mass_relative
+    cog = [spec.index[name] for name in CENTRE_OF_GRAVITY]
+    p[cog] += rng.uniform(-1.0, 1.0, 3) * tolerances.cog_half_width
+    bias = rng.uniform(-1.0, 1.0, 6) * np.repeat([tolerances.bias_force, tolerances.bias_torque], 3)
+    return p, bias
+
+
+def sensor_matrix_error(epsilon: float, unit_draw: Array, scale: Array) -> Array:
+    """The error ``E`` (6, 6) of a sensor calibration matrix of relative size ``epsilon``.
+
+    ``E_ij = ε Z_ij s_i / s_j`` with ``Z`` standard normal (``unit_draw``) and ``s``
+    (6,) the typical size of each axis (the tool's weight for forces, weight × lever
+    arm for torques), so that every entry changes a reading by about ε of a
+    full-size signal whatever the units; the sensor reads ``(I + E) w``.
+    """
+    return epsilon * unit_draw * np.outer(scale, 1.0 / scale)
+
+
+@dataclass(frozen=True)
+class RobotCalibration:
+    """One simulated recording of one robot and its calibration.
+
+    Attributes
+    ----------
+    p_actual, bias_actual : ndarray
+        The simulated robot and its bias.
+    data : PreparedData
+    outcome : CalibrationOutcome
+    seconds : float
+        Wall time of prepare + calibrate (not written to files).
+    """
+
+    p_actual: Array
+    bias_actual: Array
+    data: PreparedData
+    outcome: CalibrationOutcome
+    seconds: float
+
+
+def calibrate_robot(
+    robot: GravityRobot,
+    q_cal: Array,
+    free: NDArray[np.intp],
+    p_actual: Array,
+    bias: Array,
+    model: RecordingModel,
+    rng: np.random.Generator,
+    sensor_matrix: Array | None = None,
+) -> RobotCalibration:
+    """Record the robot at ``q_cal`` (n, n_joints), optionally through ``I + sensor_matrix``, and calibrate it."""
+    ids = tuple(f"pose{k + 1:03d}" for k in range(q_cal.shape[0]))
+    sim = simulate_recording(robot, q_cal, ids, free, model, rng, actual=(p_actual, bias))
+    recording = sim.recording
+    if sensor_matrix is not None:
+        recording = replace(recording, wrench=recording.wrench @ (np.eye(6) + sensor_matrix).T)
+    start = time.perf_counter()
+    data = prepare(recording, robot)
+    outcome = calibrate(robot, data, free=free)
+    return RobotCalibration(p_actual, bias, data, outcome, time.perf_counter() - start)
+
+
+def floor_parameters(robot: GravityRobot, q_cal: Array, free: NDArray[np.intp], p_actual: Array) -> Array:
+    """The limit of calibration: the model a noise-free, bias-free recording at ``q_cal`` calibrates to, (P,).
+
+    The start is the actual robot with every eliminated parameter at its nominal
+    value; a Gauss–Newton fit of the identifiable set to the actual robot's exact
+    wrench then moves the identifiable parameters onto the combination the
+    wrench sees (where two parameters are tied, e.g. the offsets of parallel
+    joints, the kept one carries their sum). The residual is zero to round-off:
+    this model predicts every wrench of the actual robot exactly, and its
+    position and orientation errors are what no gravity calibration can remove.
+    """
+    n_params = len(robot.params)
+    start = np.concatenate([robot.params.nominal, np.zeros(6)])
+    start[free] = np.concatenate([p_actual, np.zeros(6)])[free]
+    measured = robot.forward(q_cal, p_actual).wrench.reshape(-1)
+
+    def predict(x: Array) -> Prediction:
+        result = robot.jacobians(q_cal, x[:n_params])
+        jac = np.concatenate([result.d_wrench, np.broadcast_to(np.eye(6), (q_cal.shape[0], 6, 6))], axis=2).reshape(-1, n_params + 6)
+        return Prediction((result.forward.wrench + x[n_params:]).reshape(-1), jac, True)
+
+    return identify(predict, measured, start, free).p[:n_params]
+
+
+# -- stage 5: errors ---------------------------------------------------------------------
+def rotation_angle(rotation: Array) -> Array:
+    """Angle of each rotation (N, 3, 3), rad, accurate for small angles."""
+    quat = quaternion_from_rotation(rotation)
+    return 2.0 * np.arctan2(np.linalg.norm(quat[:, 1:], axis=1), np.abs(quat[:, 0]))
+
+
+def swing_angle(rotation: Array, axis: Array) -> Array:
+    """Angle of each rotation (N, 3, 3) with its twist about the unit ``axis`` (3,) removed, rad.
+
+    Swing–twist: ``q = q_swing ⊗ q_twist`` with ``q_twist`` a rotation about
+    ``axis`` and ``q_swing`` about an axis perpendicular to it. For
+    ``q = (w, v)``, ``|q_twist|`` before normalisation is ``√(w² + (v·a)²) =
+    cos(θ_swing/2)``, so ``θ_swing = 2 atan2(√(|v|² − (v·a)²), √(w² + (v·a)²))``.
+    """
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    quat = quaternion_from_rotation(rotation)
+    w, v = quat[:, 0], quat[:, 1:]
+    along = v @ a
+    across = np.sqrt(np.maximum(np.sum(v * v, axis=1) - along**2, 0.0))
+    return 2.0 * np.arctan2(across, np.sqrt(w**2 + along**2))
+
+
+def tool_angular_jacobian(robot: GravityRobot, q: Array, p: Array) -> Array:
+    """``ω`` (N, 3, P) with ``∂R_tool/∂p_k = [ω_k]× R_tool`` (base frame): the tool-rotation derivative.
+
+    Kinematic parameters turn the flange (their twist), the sensor-rotation
+    angles turn the sensor on it; nothing else turns the tool of an arm (the
+    mounting only turns gravity).
+    """
+    if robot.core.layout.world_frame or robot.core.layout.tool_frame:
+        raise ValueError("tool_angular_jacobian: only for arms (orientations in the base frame, fixed tool centre)")
+    q = robot.check_joints(q)
+    p = robot.check_params(p)
+    flange = robot.flange(q, p[: robot.n_kinematic], jacobian=True)
+    assert flange.omega is not None
+    out = np.zeros((q.shape[0], 3, len(robot.params)))
+    out[:, :, : robot.n_kinematic] = flange.omega.transpose(2, 1, 0)
+    index = robot.params.index
+    angles = [p[index[name]] for name in SENSOR_ROTATION]
+    rs, da, db, dg = euler_xyz_with_derivatives(*angles)
+    for name, dr in zip(SENSOR_ROTATION, (da, db, dg)):
+        m = dr @ rs.T
+        local = 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+        out[:, :, index[name]] = flange.rotation @ local
+    return out
+
+
+def predicted_orientation_rms(robot: GravityRobot, q: Array, p: Array, free: NDArray[np.intp], covariance: Array) -> Array:
+    """First-order RMS orientation error at each configuration, ``sqrt(trace(J_ω Σ J_ωᵀ))``, rad, (N,)."""
+    jw = tool_angular_jacobian(robot, q, p)[:, :, free]
+    return np.sqrt(np.sum((jw @ covariance) * jw, axis=(1, 2)))
+
+
+def cog_in_sensor_frame(robot: GravityRobot, p: Array) -> Array:
+    """The tool's centre of gravity in the sensor frame, ``R_Sᵀ (p_G − p_S)``, m, (3,)."""
+    index = robot.params.index
+    rs = euler_xyz(*(p[index[name]] for name in SENSOR_ROTATION))
+    lever = np.array([p[index[g]] - p[index[s]] for g, s in zip(CENTRE_OF_GRAVITY, SENSOR_POSITION)])
+    return rs.T @ lever
+
+
+@dataclass(frozen=True)
+class PoseErrors:
+    """Errors of one model against the actual robot on Ω_t.
+
+    Attributes
+    ----------
+    orientation : ndarray, shape (N,)
+        ``∠(R_model R_actualᵀ)``, rad.
+    orientation_no_heading : ndarray, shape (N,)
+        The same with the twist about the vertical removed, rad.
+    position : ndarray, shape (N,)
+        ``‖t_model − t_actual‖``, m.
+    """
+
+    orientation: Array
+    orientation_no_heading: Array
+    position: Array
+
+
+def pose_errors(model_rotation: Array, model_position: Array, actual_rotation: Array, actual_position: Array, up: Array) -> PoseErrors:
+    """Orientation, heading-free orientation and position errors of a model (see :class:`PoseErrors`)."""
+    relative = model_rotation @ np.swapaxes(actual_rotation, 1, 2)
+    return PoseErrors(rotation_angle(relative), swing_angle(relative, up), np.linalg.norm(model_position - actual_position, axis=1))
+
+
+@dataclass(frozen=True)
+class RobotResult:
+    """Everything kept of one Monte Carlo robot.
+
+    Attributes
+    ----------
+    calibration : RobotCalibration
+    p_floor : ndarray, shape (P,)
+        The limit of calibration (:func:`floor_parameters`).
+    before, after, floor : PoseErrors
+        Nominal, calibrated and floor models against the actual robot.
+    correctable : PoseErrors
+        The nominal model against the floor model: the part of the error before
+        that a perfect calibration removes.
+    estimation : PoseErrors
+        The calibrated model against the floor model: the part the noise leaves.
+    predicted : dict of str to ndarray, shape (N,)
+        First-order RMS errors per configuration of Ω_t: ``position_estimator``,
+        ``position_crb`` (m), ``orientation_estimator``, ``orientation_crb`` (rad).
+    crb_covariance : ndarray, shape (k, k)
+        Cramér–Rao bound of the identified entries with the known noise, SI.
+    """
+
+    calibration: RobotCalibration
+    p_floor: Array
+    before: PoseErrors
+    after: PoseErrors
+    floor: PoseErrors
+    correctable: PoseErrors
+    estimation: PoseErrors
+    predicted: dict[str, Array]
+    crb_covariance: Array
+
+
+def crb_covariance(robot: GravityRobot, q_cal: Array, p: Array, free: NDArray[np.intp], sigma: Array, samples: int) -> Array:
+    """Cramér–Rao bound of the identified entries of ``(p, b)``: ``(Jᵀ W J)⁻¹``, ``W = samples/σ²`` per axis."""
+    jac = augmented_jacobian(robot, q_cal, p)[:, :, free].reshape(-1, len(free))
+    weight = np.tile(samples / np.asarray(sigma) ** 2, q_cal.shape[0])
+    return np.linalg.inv(jac.T @ (jac * weight[:, None]))
+
+
+def evaluate_robot(
+    robot: GravityRobot, target: ConfigurationPool, q_cal: Array, free: NDArray[np.intp], cal: RobotCalibration, settings: ArmStudySettings
+) -> RobotResult:
+    """Stage 5 for one robot: errors before, after and at the floor on Ω_t, and the predicted errors."""
+    n_params = len(robot.params)
+    nominal = robot.params.nominal
+    p_floor = floor_parameters(robot, q_cal, free, cal.p_actual)
+    actual = robot.forward(target.q, cal.p_actual)
+    up = -robot.core.frames(cal.p_actual).gravity_base
+    models = {name: robot.forward(target.q, p) for name, p in (("before", nominal), ("after", cal.outcome.p), ("floor", p_floor))}
+    errs = {name: pose_errors(f.rotation, f.position, actual.rotation, actual.position, up) for name, f in models.items()}
+    floor_model = models["floor"]
+    correctable = pose_errors(models["before"].rotation, models["before"].position, floor_model.rotation, floor_model.position, up)
+    estimation = pose_errors(models["after"].rotation, models["after"].position, floor_model.rotation, floor_model.position, up)
+    kinematic = cal.outcome.free < n_params
+    free_p = cal.outcome.free[kinematic]
+    est = cal.outcome.covariance[np.ix_(kinematic, kinematic)]
+    crb_full = crb_covariance(robot, q_cal, cal.p_actual, free, settings.sigma, settings.samples) if np.all(settings.sigma > 0) else np.zeros((len(free), len(free)))
+    crb = crb_full[np.ix_(kinematic, kinematic)]
+    position = predicted_position_rms(robot, target.q, cal.outcome.p, free_p, {"estimator": est, "crb": crb})
+    assert isinstance(position, dict)
+    predicted = {
+        "position_estimator": position["estimator"],
+        "position_crb": position["crb"],
+        "orientation_estimator": predicted_orientation_rms(robot, target.q, cal.outcome.p, free_p, est),
+        "orientation_crb": predicted_orientation_rms(robot, target.q, cal.outcome.p, free_p, crb),
+    }
+    return RobotResult(cal, p_floor, errs["before"], errs["after"], errs["floor"], correctable, estimation, predicted, crb_full)
+
+
+# -- stage 6: sensor calibration matrix ----------------------------------------------------
+@dataclass(frozen=True)
+class SensorMatrixRun:
+    """One robot recorded through ``I + E`` of relative size ``epsilon`` and calibrated."""
+
+    epsilon: float
+    matrix: Array
+    result: RobotResult
+
+
+# -- the whole study ---------------------------------------------------------------------
+@dataclass
+class ArmStudy:
+    """Everything the arm study computed; :mod:`wrenchcal.report.arm_report` writes it."""
+
+    settings: ArmStudySettings
+    robot: GravityRobot
+    whole: ConfigurationPool
+    target: ConfigurationPool
+    analysis: Analysis
+    chosen: NDArray[np.intp]
+    selection_history: Array
+    selection_indices: dict[str, float]
+    robots: list[RobotResult]
+    sensor_matrix: list[SensorMatrixRun]
+    times: StageTimes
+
+
+STREAMS: tuple[str, ...] = ("pools", "selection", "robots", "recordings", "sensor_matrix")
+
+
+def streams(seed: int) -> dict[str, np.random.SeedSequence]:
+    """Independent seed sequences per purpose (:data:`STREAMS`)."""
+    return dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS))))
+
+
+def run_arm_study(robot: GravityRobot, settings: ArmStudySettings, on_stage=None, on_progress=None) -> ArmStudy:
+    """Run the study (see the module docstring).
+
+    ``on_stage(name)`` is called at the start of each stage; ``on_progress(label,
+    done, total, note)`` during the long ones.
+    """
+    if not isinstance(robot, GravityRobot) or robot.core.layout.world_frame or robot.core.layout.tool_frame:
+        raise ValueError("the arm study needs a serial arm (orientations in the base frame, fixed tool centre point)")
+    times = StageTimes()
+    seeds = streams(settings.seed)
+
+    def stage(name: str) -> None:
+        times.start(name)
+        if on_stage is not None:
+            on_stage(name)
+
+    stage("pools")
+    whole, target = make_pools(robot, settings.pool_size, np.random.default_rng(seeds["pools"]))
+
+    stage("identifiability")
+    analysis = analyse(robot, whole)
+    free = analysis.free
+
+    stage("selection O1")
+    detmax_progress = None if on_progress is None else (lambda it, value: on_progress("DETMAX O1", it, 0, f"O1 = {value:.6g}"))
+    selection = select_configurations(analysis.blocks.blocks, settings.n_poses, index="O1", rng=np.random.default_rng(seeds["selection"]), progress=detmax_progress)
+    chosen = np.asarray(selection.indices, dtype=np.intp)
+    q_cal = whole.q[chosen]
+
+    stage("monte carlo")
+    model = settings.recording_model()
+    robot_seeds = seeds["robots"].spawn(settings.robots)
+    recording_seeds = seeds["recordings"].spawn(settings.robots)
+    results = []
+    for k in range(settings.robots):
+        p_actual, bias = draw_robot(robot, settings.tolerances, np.random.default_rng(robot_seeds[k]))
+        cal = calibrate_robot(robot, q_cal, free, p_actual, bias, model, np.random.default_rng(recording_seeds[k]))
+        results.append(evaluate_robot(robot, target, q_cal, free, cal, settings))
+        if on_progress is not None:
+            on_progress("Monte Carlo", k + 1, settings.robots, "")
+
+    stage("sensor calibration matrix")
+    first = results[0].calibration
+    nominal_weight = robot.params.nominal[robot.params.index[MASS]] * 9.81
+    lever = max(float(np.linalg.norm(cog_in_sensor_frame(robot, robot.params.nominal))), 1e-3)
+    scale = np.repeat([nominal_weight, nominal_weight * lever], 3)
+    unit = np.random.default_rng(seeds["sensor_matrix"]).standard_normal((6, 6))
+    runs = []
+    for epsilon in settings.sensor_matrix_levels:
+        matrix = sensor_matrix_error(epsilon, unit, scale)
+        # the same noise as robot 1's own recording (common random numbers): the levels differ by E only
+        cal = calibrate_robot(robot, q_cal, free, first.p_actual, first.bias_actual, model, np.random.default_rng(recording_seeds[0]), matrix)
+        runs.append(SensorMatrixRun(float(epsilon), matrix, evaluate_robot(robot, target, q_cal, free, cal, settings)))
+    times.stop()
+    return ArmStudy(settings, robot, whole, target, analysis, chosen, np.asarray(selection.history, dtype=float), selection.observability.as_dict(), results, runs, times)
