@@ -94,9 +94,11 @@ def test_forward_command_gives_the_model_numbers(tmp_path, valid_q) -> None:
     assert result.exit_code == 0, result.output
     numbers, texts, _ = read_table(
         tmp_path / "out.csv",
-        JOINTS + ["x_mm", "y_mm", "z_mm", "Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm", "valid"],
-        text_columns=["x_mm", "y_mm", "z_mm", "Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm", "valid"],
+        JOINTS + ["x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz", "Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm", "valid"],
+        text_columns=["x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz", "Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm", "valid"],
     )
+    header = (tmp_path / "out.csv").read_text().splitlines()[0].split(",")
+    assert header[6:13] == ["x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz"]  # orientation right after the position
     assert texts["valid"] == ["true"] * 5 + ["false"]
     assert texts["Fx_N"][5] == ""  # a five-bar that cannot close has no wrench
     expected = robot.forward(q_file * robot.joints.to_si)
@@ -105,6 +107,16 @@ def test_forward_command_gives_the_model_numbers(tmp_path, valid_q) -> None:
     np.testing.assert_allclose(fx, expected.wrench[:5, 0], rtol=1e-15)
     np.testing.assert_allclose(x, expected.position[:5, 0] * 1e3, rtol=1e-15)
     np.testing.assert_array_equal(numbers["q2_deg"], q_file[:, 1].tolist() + [0.0])
+    quat = np.array([[float(texts[c][k]) for c in ("qw", "qx", "qy", "qz")] for k in range(5)])
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, rtol=1e-15)
+    w, x_, y, z = quat.T  # the rotation of the quaternion is the model's tool orientation
+    from_quat = np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x_ * y - w * z), 2 * (x_ * z + w * y)], axis=-1),
+        np.stack([2 * (x_ * y + w * z), 1 - 2 * (x_ * x_ + z * z), 2 * (y * z - w * x_)], axis=-1),
+        np.stack([2 * (x_ * z - w * y), 2 * (y * z + w * x_), 1 - 2 * (x_ * x_ + y * y)], axis=-1),
+    ], axis=-2)
+    np.testing.assert_allclose(from_quat, expected.rotation[:5], atol=1e-14)
+    assert texts["qw"][5] == ""
 
 
 def test_forward_with_params_file(tmp_path, valid_q, perturbed_params) -> None:
@@ -113,7 +125,7 @@ def test_forward_with_params_file(tmp_path, valid_q, perturbed_params) -> None:
     write_parameters(tmp_path / "p.json", MEDRUE_PARAMETERS, "medrue", perturbed_params)
     result = CliRunner().invoke(main, ["forward", "--joints", str(tmp_path / "q.csv"), "--params", str(tmp_path / "p.json"), "--out", str(tmp_path / "o.csv")])
     assert result.exit_code == 0, result.output
-    numbers, _, _ = read_table(tmp_path / "o.csv", JOINTS + ["x_mm", "y_mm", "z_mm", "Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm"], ["valid"], text_columns=["valid"])
+    numbers, _, _ = read_table(tmp_path / "o.csv", JOINTS + ["x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz", "Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm"], ["valid"], text_columns=["valid"])
     np.testing.assert_allclose(numbers["Tz_Nm"], robot.forward(valid_q[:3], perturbed_params).wrench[:, 5], rtol=1e-12)
 
 

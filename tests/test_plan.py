@@ -46,7 +46,24 @@ def test_identifiability_command(runner, tmp_path) -> None:
     assert result.exit_code == 0, result.output
     data = json.loads((tmp_path / "id.json").read_text())
     assert data["rank"] == 27 and len(data["identifiable"]) == 27 and len(data["eliminated"]) == 22
-    assert {"name": "x0", "reason": "no effect", "condition_after": None} in data["eliminated"]
+    x0 = next(e for e in data["eliminated"] if e["name"] == "x0")
+    assert x0["reason"] == "no effect" and x0["condition_after"] is None
+    assert x0["why"].startswith("a translation")
+    why = {e["name"]: e["why"] for e in data["eliminated"]}
+    assert why["alpha0"].startswith("a rotation about the vertical") and why["xS"].startswith("the lever arm")
+
+
+def test_identifiability_command_for_a_serial_arm(runner, tmp_path) -> None:
+    result = runner.invoke(main, ["identifiability", "--robot", "ur5e", "--pool-size", "600", "--json", str(tmp_path / "id.json")])
+    assert result.exit_code == 0, result.output
+    data = json.loads((tmp_path / "id.json").read_text())
+    why = {e["name"]: e["why"] for e in data["eliminated"]}
+    assert data["rank"] == 18  # 24 with the six sensor biases (calibrate's augmented model)
+    assert all(why[f"d{x}{j}"].startswith("a translation") for x in "da" for j in range(1, 7))
+    assert why["dtheta1"].startswith("a rotation about the vertical")
+    # joints 2-4 are parallel: two of their three offsets go, each with a partner about the same axis
+    parallel = [n for n in ("dtheta2", "dtheta3", "dtheta4") if n in why]
+    assert len(parallel) == 2 and all("same axis" in why[n] for n in parallel)
 
 
 def test_select_command_writes_distinct_configurations(runner, tmp_path) -> None:

@@ -45,7 +45,8 @@ from wrenchcal.io import (
     write_table,
 )
 from wrenchcal.robots import get_robot
-from wrenchcal.robots.base import POSITION_COLUMNS, WRENCH_COLUMNS, Robot
+from wrenchcal.robots.base import POSITION_COLUMNS, QUATERNION_COLUMNS, WRENCH_COLUMNS, Robot
+from wrenchcal.rotations import quaternion_from_rotation
 
 F = TypeVar("F", bound=Callable[..., object])
 
@@ -190,7 +191,9 @@ def load_robot_and_params(robot_name: str, params_path: str | None) -> tuple[Rob
     return robot, p
 
 
-robot_option = click.option("--robot", "robot_name", default="medrue", show_default=True, help="Robot model.")
+robot_option = click.option(
+    "--robot", "robot_name", default="medrue", show_default=True, help="Robot: a built-in name (medrue, ur5e, panda) or a robot file (.toml naming a URDF or a DH table; docs/robots.md)."
+)
 seed_option = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random generator; the same seed gives the same files.")
 
 
@@ -208,7 +211,7 @@ def main(ctx: click.Context) -> None:
 
 
 @main.command()
-@click.option("--joints", "joints_path", required=True, type=click.Path(dir_okay=False), help="CSV of joints: q1_mm, q2_deg, ..., q6_deg.")
+@click.option("--joints", "joints_path", required=True, type=click.Path(dir_okay=False), help="CSV of joints in the robot's columns (MedRUE: q1_mm, q2_deg, ..., q6_deg; DH arms q1_deg ...; URDF arms <joint>_deg).")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), help="Parameter JSON (default: nominal).")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Output CSV.")
 @robot_option
@@ -216,10 +219,12 @@ def main(ctx: click.Context) -> None:
 def forward(joints_path: str, params_path: str | None, out_path: str, robot_name: str) -> None:
     """Evaluate the model for every row of a joint file.
 
-    Writes the joints, the tool centre x_mm, y_mm, z_mm (world frame), the gravity
-    wrench Fx_N ... Tz_Nm (sensor frame) and `valid` (true where the mechanism
-    closes and the configuration is inside the workspace limits). Where a
-    mechanism cannot close, the position and wrench cells are empty.
+    Writes the joints, the tool centre x_mm, y_mm, z_mm and its orientation as a
+    unit quaternion qw, qx, qy, qz (scalar first, qw >= 0; both in the base frame
+    of a serial arm, the world frame of the MedRUE), the gravity wrench
+    Fx_N ... Tz_Nm (sensor frame) and `valid` (true where the mechanism closes and
+    the configuration is inside the joint and workspace limits). Where a mechanism
+    cannot close, the position, orientation and wrench cells are empty.
     """
     robot, p = load_robot_and_params(robot_name, params_path)
     q, as_read = read_joints(joints_path, robot.joints.columns, robot.joints.to_si)
@@ -227,6 +232,11 @@ def forward(joints_path: str, params_path: str | None, out_path: str, robot_name
     columns: dict[str, object] = {c: as_read[c] for c in robot.joints.columns}
     for k, c in enumerate(POSITION_COLUMNS):
         columns[c] = _cells(result.position[:, k] * 1e3, result.assembled)
+    assert result.rotation is not None
+    with np.errstate(invalid="ignore"):
+        quaternion = quaternion_from_rotation(np.nan_to_num(result.rotation))
+    for k, c in enumerate(QUATERNION_COLUMNS):
+        columns[c] = _cells(quaternion[:, k], result.assembled)
     for k, c in enumerate(WRENCH_COLUMNS):
         columns[c] = _cells(result.wrench[:, k], result.assembled)
     columns["valid"] = result.valid
@@ -314,7 +324,18 @@ def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, 
         ) from None
 
 
-def _identifiability_document(robot: Robot, ident, n_configs: int) -> dict:
+def _physical_reasons(robot: Robot, q: np.ndarray, ident) -> dict[str, str]:
+    """Why each eliminated parameter is invisible (:func:`wrenchcal.explain.explain_eliminated`) on up to 300 of the configurations ``q``."""
+    from wrenchcal.explain import explain_eliminated
+    from wrenchcal.jacobian import pool_wrench_jacobian
+
+    sub = q[np.linspace(0, len(q) - 1, min(300, len(q))).astype(int)]
+    jacobian = pool_wrench_jacobian(robot, sub, robot.params.nominal).reshape(-1, len(robot.params))
+    return explain_eliminated(robot, sub, ident, robot.params.names, jacobian)
+
+
+def _identifiability_document(robot: Robot, ident, n_configs: int, why: dict[str, str] | None = None) -> dict:
+    why = why or {}
     return {
         "robot": robot.name,
         "configurations": n_configs,
@@ -322,7 +343,9 @@ def _identifiability_document(robot: Robot, ident, n_configs: int) -> dict:
         "rank": ident.rank,
         "identifiable": list(ident.identifiable_names),
         "eliminated": [
-            {"name": e.name, "reason": e.reason, "condition_after": e.condition_after if np.isfinite(e.condition_after) else None} for e in ident.eliminated
+            {"name": e.name, "reason": e.reason, "condition_after": e.condition_after if np.isfinite(e.condition_after) else None}
+            | ({"why": why[e.name]} if e.name in why else {})
+            for e in ident.eliminated
         ],
         "condition_before": ident.condition_before if np.isfinite(ident.condition_before) else None,
         "condition_after": ident.condition_after if np.isfinite(ident.condition_after) else None,
@@ -347,11 +370,13 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
     """
     robot = get_robot(robot_name)
     whole, ident, _ = _pool_and_identifiability(robot, pool_size, seed, pool_path, _Progress())
-    document = _identifiability_document(robot, ident, len(whole))
+    why = _physical_reasons(robot, whole.q, ident)
+    document = _identifiability_document(robot, ident, len(whole), why)
     click.echo(f"{ident.rank} of {len(robot.params)} parameters identifiable; condition number of the scaled Jacobian {ident.condition_after:.4g}")
     click.echo("identifiable: " + " ".join(ident.identifiable_names))
     for e in ident.eliminated:
-        click.echo(f"eliminated: {e.name:8s} {e.reason}")
+        click.echo(f"eliminated: {e.name:8s} {e.reason}: {why.get(e.name, '')}".rstrip(": "))
+    click.echo("gravity sees orientation only: translations, heading about gravity and the individual offsets of parallel joints stay invisible")
     if json_path is not None:
         write_json(json_path, document)
 
@@ -507,7 +532,6 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     speeds = robot.joint_speeds  # type: ignore[attr-defined]
     moves = np.concatenate([[0.0], consecutive_move_times(q, speeds)])  # O(n): not the (n, n) table of move_times
     n_params = len(robot.params)
-    free = identifiable_set(robot, CalibrateSettings())
     model = replace(RecordingModel(), samples=samples)
     actual = None
     if actual_path is not None:
@@ -525,6 +549,7 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
         if not np.all(np.abs(seen.wrench) <= MAX_WRENCH):
             raise InputError(f"--actual {actual_path}: this robot's gravity wrench exceeds ±{MAX_WRENCH:g} N (check m_kg and the centre of gravity)")
         actual = (p_actual, bias)
+    free = identifiable_set(robot, CalibrateSettings())  # after the checks of --actual: they fail fast
     sim = simulate_recording(robot, q, ids, free[free < n_params], model, np.random.default_rng(seed), moves, actual)
     mean_bias = sim.bias + sim.drift * float(np.mean(sim.recording.t))
     if truth_path is not None:

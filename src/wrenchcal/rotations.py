@@ -61,3 +61,39 @@ def skew(v: Array) -> Array:
 
 def _stack(rows: list[list[Array]]) -> Array:
     return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def quaternion_from_rotation(rotation: Array) -> Array:
+    """Unit quaternions ``(qw, qx, qy, qz)`` (scalar first, ``qw >= 0``) of rotations.
+
+    Shepperd's method: the largest of ``qw², qx², qy², qz²`` is taken from the
+    diagonal, the others from off-diagonal sums, so the result is accurate for
+    every rotation (no division by a small number).
+
+    Parameters
+    ----------
+    rotation : ndarray, shape (..., 3, 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+    """
+    r = np.asarray(rotation, dtype=float)
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    squares = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22], axis=-1)
+    pick = np.argmax(squares, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(squares, pick[..., None], axis=-1)[..., 0], 0.0)) * 2.0  # 4 |q_pick|
+    d21, d02, d10 = r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]
+    s01, s02, s12 = r[..., 0, 1] + r[..., 1, 0], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 2] + r[..., 2, 1]
+    candidates = np.stack(
+        [
+            np.stack([s / 4.0, d21 / s, d02 / s, d10 / s], axis=-1),
+            np.stack([d21 / s, s / 4.0, s01 / s, s02 / s], axis=-1),
+            np.stack([d02 / s, s01 / s, s / 4.0, s12 / s], axis=-1),
+            np.stack([d10 / s, s02 / s, s12 / s, s / 4.0], axis=-1),
+        ],
+        axis=-2,
+    )
+    q = np.take_along_axis(candidates, pick[..., None, None], axis=-2)[..., 0, :]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0.0, -q, q)

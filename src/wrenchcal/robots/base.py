@@ -25,8 +25,11 @@ Array = NDArray[np.float64]
 #: Column names of the six wrench components in files, in the order of ``(N, 6)`` arrays.
 WRENCH_COLUMNS: tuple[str, ...] = ("Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm")
 
-#: Column names of the tool-centre position in files (world frame).
+#: Column names of the tool-centre position in files (base frame of a serial arm, world frame of the MedRUE).
 POSITION_COLUMNS: tuple[str, ...] = ("x_mm", "y_mm", "z_mm")
+
+#: Column names of the tool orientation in files: a unit quaternion, scalar first (same frame as the position).
+QUATERNION_COLUMNS: tuple[str, ...] = ("qw", "qx", "qy", "qz")
 
 
 @dataclass(frozen=True)
