@@ -12,8 +12,10 @@ Two samplers, chosen by the robot's typed workspace data:
   thin set in joint space), described below;
 * :class:`JointBoxWorkspace` — joint vectors uniform in a box (serial arms):
   Ω and Ω_t are two independent draws; a draw is kept when it is valid (joint
-  limits) and its tool centre is at least ``min_height`` above the base origin
-  along the vertical (a floor-mounted arm's tool stays above its mounting plane).
+  limits) and its tool centre and the origins of its joints after the first are
+  at least ``min_height`` above the base origin along the vertical (a
+  floor-mounted arm stays above its mounting plane). Self-collisions are not
+  checked: look at a plan in a simulator before running it.
 
 Cartesian sampling (a wrenchcal decision, the paper gives none):
 
@@ -293,7 +295,11 @@ class JointBoxWorkspace:
             q = rng.uniform(self.lower, self.upper, size=(batch, self.lower.size))
             result = robot.forward(q)
             up = -np.asarray(robot.core.frames(robot.params.nominal).gravity_base)  # type: ignore[attr-defined]
-            height = result.position @ (up / np.linalg.norm(up))
+            up = up / np.linalg.norm(up)
+            height = result.position @ up
+            origins = getattr(robot, "joint_origins", None)
+            if origins is not None:  # every link above the plane, not only the tool (the first joint sits on it)
+                height = np.minimum(height, np.min(origins(q)[:, 1:] @ up, axis=1, initial=np.inf))
             ok = result.valid & (height >= self.min_height)
             parts.append(q[ok])
             kept += int(np.count_nonzero(ok))
