@@ -448,7 +448,7 @@ def test_ctrl_c_exits_130_with_one_line(work, monkeypatch) -> None:
 
 @pytest.mark.slow
 def test_sigint_in_a_real_process_exits_130(tmp_path) -> None:
-    process = subprocess.Popen([sys.executable, "-m", "wrenchcal.cli", "reproduce", "--quick", "--out", str(tmp_path / "rep")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    process = subprocess.Popen([sys.executable, "-c", "from wrenchcal.cli import main; main()", "reproduce", "--quick", "--out", str(tmp_path / "rep")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     time.sleep(4.0)
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
