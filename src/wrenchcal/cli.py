@@ -754,27 +754,48 @@ def still(
 @main.command()
 @click.option("--out", "out_dir", default="wrenchcal-report", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
 @seed_option
-@click.option("--quick", is_flag=True, help="A small, fast version of the study (4,000-configuration pool, 3 Monte Carlo robots).")
-@click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=0), default=None, help="Simulated robots K of the Monte Carlo (default 20; 3 with --quick).")
-@click.option("--bound-sigmas", type=click.FloatRange(min=0, min_open=True), default=3.0, show_default=True, help="How many σ the paper's ±1 N / ±0.2 N·m noise bounds are.")
-@click.option("--samples", type=click.IntRange(min=1), default=100, show_default=True, help="Readings per calibration configuration.")
-@click.option("--weighted", is_flag=True, help="Weight residuals by 1/σ of each axis (the paper mixes N and N·m unweighted).")
-@click.option("--method", type=click.Choice(["gauss-newton", "scipy"]), default="gauss-newton", show_default=True, help="Identification solver.")
-@click.option("--errors-on", type=click.Choice(["identifiable", "all"]), default="identifiable", show_default=True, help="Parameters that get errors in the simulated robot of the headline study.")
+@click.option("--quick", is_flag=True, help="A small, fast version of the study (MedRUE: 4,000-configuration pool, 3 Monte Carlo robots; an arm: 4,000 configurations, 5 robots).")
+@click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=0), default=None, help="Simulated robots K of the Monte Carlo (MedRUE: default 20, 3 with --quick; an arm: default 20, 5 with --quick, at least 1).")
+@click.option("--bound-sigmas", type=click.FloatRange(min=0, min_open=True), default=3.0, show_default=True, help="MedRUE study only: how many σ the paper's ±1 N / ±0.2 N·m noise bounds are.")
+@click.option("--samples", type=click.IntRange(min=1), default=None, help="Readings per calibration configuration (default 100 for the MedRUE, 30 for an arm).")
+@click.option("--weighted", is_flag=True, help="MedRUE study only: weight residuals by 1/σ of each axis (the paper mixes N and N·m unweighted).")
+@click.option("--method", type=click.Choice(["gauss-newton", "scipy"]), default="gauss-newton", show_default=True, help="MedRUE study only: identification solver.")
+@click.option("--errors-on", type=click.Choice(["identifiable", "all"]), default="identifiable", show_default=True, help="MedRUE study only: parameters that get errors in the simulated robot of the headline study.")
+@click.option("--poses", type=click.IntRange(min=1), default=None, help="Arm study only: calibration poses chosen by DETMAX (default 60).")
+@robot_option
 @reports_input_errors
+@click.pass_context
 def reproduce(
+    ctx: click.Context,
     out_dir: str = "wrenchcal-report",
     seed: int = 0,
     quick: bool = False,
     monte_carlo: int | None = None,
     bound_sigmas: float = 3.0,
-    samples: int = 100,
+    samples: int | None = None,
     weighted: bool = False,
     method: str = "gauss-newton",
     errors_on: str = "identifiable",
+    poses: int | None = None,
+    robot_name: str = "medrue",
 ) -> None:
-    """Run the paper's simulation study and write the report to --out."""
+    """Run the simulation study and write the report to --out.
+
+    With the default --robot medrue: the paper's study (MedRUE). With a serial arm
+    (--robot ur5e, panda or a robot file): the arm study (docs/arm_study.md).
+    """
     from dataclasses import replace
+
+    given = {name for name in ctx.params if ctx.get_parameter_source(name) not in (click.core.ParameterSource.DEFAULT, None)}
+    only_medrue = [f"--{name.replace('_', '-')}" for name in ("bound_sigmas", "weighted", "method", "errors_on") if name in given]
+    if robot_name != "medrue":
+        if only_medrue:
+            fail(f"{', '.join(only_medrue)}: only for the MedRUE study (reproduce --robot medrue), not for --robot {robot_name}")
+        _reproduce_arm(robot_name, out_dir, seed, quick, monte_carlo, samples, poses, given)
+        return
+    if "poses" in given:
+        fail("--poses: only for the arm study (reproduce --robot ur5e, panda or a robot file), not for the MedRUE")
+    samples = 100 if samples is None else samples
 
     from wrenchcal.identify import IdentifySettings
     from wrenchcal.report.study_report import write_study
@@ -800,6 +821,64 @@ def reproduce(
     on_stage("writing report")
     with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
         write_study(study, staging)
+    click.echo("stage times (s):", err=True)
+    for name, seconds in study.times.seconds.items():
+        click.echo(f"    {name:28s} {seconds:8.2f}", err=True)
+    click.echo(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}", err=True)
+
+
+def _reproduce_arm(robot_name: str, out_dir: str, seed: int, quick: bool, monte_carlo: int | None, samples: int | None, poses: int | None, given: set[str]) -> None:
+    """``reproduce --robot ARM``: the arm study (:mod:`wrenchcal.arm_study`), written by :mod:`wrenchcal.report.arm_report`."""
+    from dataclasses import replace
+
+    from wrenchcal.arm_study import ARM_QUICK, ArmStudySettings, run_arm_study
+    from wrenchcal.report.arm_report import write_arm_study
+    from wrenchcal.robots import GravityRobot
+
+    robot = get_robot(robot_name)
+    if not isinstance(robot, GravityRobot) or robot.core.layout.world_frame or robot.core.layout.tool_frame:
+        fail(f"--robot {robot_name}: the arm study needs a serial arm")
+    if monte_carlo == 0:
+        fail("--monte-carlo: the arm study needs at least 1 robot")
+    settings = ARM_QUICK if quick else ArmStudySettings()
+    changes: dict = {"seed": seed}
+    if monte_carlo is not None:
+        changes["robots"] = monte_carlo
+    if samples is not None:
+        changes["samples"] = samples
+    if poses is not None:
+        changes["n_poses"] = poses
+    try:
+        settings = replace(settings, **changes)
+    except ValueError as exc:
+        fail(str(exc))
+    command = " ".join(
+        ["wrenchcal reproduce", f"--robot {robot_name}"] + (["--quick"] if quick else []) + [f"--seed {seed}"]
+        + [f"--{opt} {value}" for opt, key, value in (("monte-carlo", "monte_carlo", monte_carlo), ("samples", "samples", samples), ("poses", "poses", poses)) if key in given]
+    )
+    start = time.perf_counter()
+
+    def on_stage(name: str) -> None:
+        click.echo(f"[{time.perf_counter() - start:7.1f} s] {name}", err=True)
+
+    study = run_arm_study(robot, settings, on_stage, _Progress())
+    on_stage("writing report")
+    with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
+        results = write_arm_study(study, staging, command, robot_name)
+    ident = results["identifiability"]
+    independent = ident["independent_study"]
+    click.echo(
+        f"rank {ident['rank_text']}" + ("" if independent is None else f" (independent study: {independent['rank']} of {independent['parameters']}, {'agree' if independent['agrees'] else 'differ'})"),
+        err=True,
+    )
+    mc = results["monte_carlo"]
+    click.echo(
+        f"TCP orientation {mc['orientation_deg']['before']['mean']:.4f}° -> {mc['orientation_deg']['after']['mean']:.4f}° "
+        f"(floor {mc['orientation_deg']['floor']['mean']:.4f}°); position {mc['position_mm']['before']['mean']:.3f} -> "
+        f"{mc['position_mm']['after']['mean']:.3f} mm (floor {mc['position_mm']['floor']['mean']:.3f} mm); worse in position: "
+        f"{100 * mc['share_worse']['position']:.0f} % of {mc['robots']} robots",
+        err=True,
+    )
     click.echo("stage times (s):", err=True)
     for name, seconds in study.times.seconds.items():
         click.echo(f"    {name:28s} {seconds:8.2f}", err=True)
