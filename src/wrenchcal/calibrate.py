@@ -32,6 +32,7 @@ the paper. wrenchcal identifies the robot's identifiable parameters jointly with
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -236,18 +237,83 @@ def augmented_predictor(robot: Robot, q: Array):
     return predict
 
 
-def identifiable_set(robot: Robot, settings: CalibrateSettings) -> NDArray[np.intp]:
-    """Identifiable entries of ``(p, bias)`` over a reference pool of the robot's workspace.
+#: What ``calibrate --fit`` identifies: everything the data can identify, or the payload only.
+FIT_CHOICES: tuple[str, ...] = ("all", "payload")
 
-    Exact ties are broken by the robot's ``tie_preference`` (for the MedRUE: keep
-    the sensor position, identify the centre of gravity).
+
+@dataclass(frozen=True)
+class ParameterSelection:
+    """The entries of ``(p, bias)`` a calibration fits, and why the others stay.
+
+    Attributes
+    ----------
+    free : ndarray of int
+        Indices into ``(p, bias)`` of the fitted entries.
+    fit : {"all", "payload"}
+    fixed : dict of str to str
+        Every entry left at its start value (by name) → the reason: a physical
+        one from :func:`wrenchcal.explain.explain_eliminated` where the wrench
+        cannot see it, ``"fixed by --fit payload"`` where the user fixed it.
     """
+
+    free: NDArray[np.intp]
+    fit: str
+    fixed: dict[str, str]
+
+
+def _payload_candidates(robot: Robot) -> list[int]:
+    """Indices into ``(p, bias)`` of the payload fit: mass, centre of gravity, mounting tilt, the six biases."""
+    from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION
+
+    names = (MASS, *CENTRE_OF_GRAVITY, *MOUNTING_ROTATION)
+    n_params = len(robot.params)
+    return [robot.params.index[name] for name in names if name in robot.params.index] + list(range(n_params, n_params + 6))
+
+
+def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all", explain: bool = True) -> ParameterSelection:
+    """The identifiable entries of ``(p, bias)`` over a reference pool of the robot's workspace.
+
+    ``fit="all"`` analyses every parameter; ``fit="payload"`` only the tool's mass
+    and centre of gravity, the mounting's orientation and the six biases (the
+    kinematics stay at their start values). Exact ties are broken by the robot's
+    ``tie_preference`` (keep the sensor position, identify the centre of gravity).
+    With ``explain`` every parameter left out gets its reason (about a second).
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``fit``.
+    """
+    from wrenchcal.explain import explain_eliminated
     from wrenchcal.study import make_pools
 
+    if fit not in FIT_CHOICES:
+        raise ValueError(f"fit must be one of {', '.join(FIT_CHOICES)}, got {fit!r}")
     whole, _ = make_pools(robot, settings.reference_pool, np.random.default_rng(settings.seed))
     jac = augmented_predictor(robot, whole.q)(np.concatenate([robot.params.nominal, np.zeros(6)])).jacobian
-    ident = identifiability_with_ties(jac, robot.params.names + BIAS_NAMES, robot.tie_preference)
-    return np.array(ident.identifiable, dtype=np.intp)
+    names = robot.params.names + BIAS_NAMES
+    columns = list(range(len(names))) if fit == "all" else _payload_candidates(robot)
+    ident = identifiability_with_ties(jac[:, columns], tuple(names[c] for c in columns), robot.tie_preference)
+    free = np.array(sorted(columns[k] for k in ident.identifiable), dtype=np.intp)
+    fixed: dict[str, str] = {}
+    if explain:
+        full = dataclasses.replace(
+            ident,
+            identifiable=tuple(columns[k] for k in ident.identifiable),
+            eliminated=tuple(dataclasses.replace(e, index=columns[e.index]) for e in ident.eliminated),
+        )
+        sub = np.linspace(0, len(whole) - 1, min(200, len(whole))).astype(int)
+        rows = (sub[:, None] * 6 + np.arange(6)).ravel()
+        fixed = explain_eliminated(robot, whole.q[sub], full, names, jac[rows])
+    for k, name in enumerate(names):
+        if k not in columns:
+            fixed[name] = "fixed by --fit payload (the kinematics keep their start values)"
+    return ParameterSelection(free, fit, {name: fixed[name] for name in names if name in fixed})
+
+
+def identifiable_set(robot: Robot, settings: CalibrateSettings) -> NDArray[np.intp]:
+    """Identifiable entries of ``(p, bias)`` over a reference pool (:func:`select_parameters` with ``fit="all"``)."""
+    return select_parameters(robot, settings, "all", explain=False).free
 
 
 def calibrate(
@@ -360,10 +426,14 @@ def _check_rank(jacobian: Array, what: str) -> None:
         )
 
 
-def outcome_document(robot: Robot, outcome: CalibrationOutcome, data: PreparedData, data_name: str, predicted: dict[str, Array]) -> dict:
+def outcome_document(
+    robot: Robot, outcome: CalibrationOutcome, data: PreparedData, data_name: str, predicted: dict[str, Array], selection: ParameterSelection | None = None
+) -> dict:
     """The calibrated parameter file's optional entries (file units) for ``io.write_parameters``.
 
-    ``predicted`` maps pool names to the predicted RMS position error per configuration (m).
+    ``predicted`` maps pool names to the predicted RMS position error per
+    configuration (m); ``selection`` adds ``calibration.fit`` and
+    ``calibration.not_identified`` (file key → why it kept its start value).
     """
     spec = robot.params
     n_params = len(spec)
@@ -373,6 +443,7 @@ def outcome_document(robot: Robot, outcome: CalibrationOutcome, data: PreparedDa
     free = set(outcome.free.tolist())
     intervals = {keys[j]: [float(outcome.interval_95[j, 0] * factor[j]), float(outcome.interval_95[j, 1] * factor[j])] for j in sorted(free)}
     names = spec.names
+    names_all = names + BIAS_NAMES
     lever = np.array([x[names.index(a)] - x[names.index(b)] for a, b in (("xG", "xS"), ("yG", "yS"), ("zG", "zS"))])
     from wrenchcal.rotations import euler_xyz
 
@@ -404,6 +475,14 @@ def outcome_document(robot: Robot, outcome: CalibrationOutcome, data: PreparedDa
                 "cog_sensor_frame_mm": [float(v) for v in (rs.T @ lever) * 1e3],
             },
             "noise_inflation": {"force": float(outcome.inflation[0]), "torque": float(outcome.inflation[1])},
+            **(
+                {}
+                if selection is None
+                else {
+                    "fit": selection.fit,
+                    "not_identified": {keys[names_all.index(name)]: why for name, why in selection.fixed.items()},
+                }
+            ),
             "predicted_position_rms_mm": {
                 name: {"rms": float(np.sqrt(np.mean(v**2)) * 1e3), "max": float(np.max(v) * 1e3)} for name, v in predicted.items()
             },

@@ -589,18 +589,27 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
 @click.option("--out", "out_path", required=True, type=OutputFile(side_files=lambda out: calibration_side_files(out)), help="Calibrated parameter file (JSON).")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), help="Start parameters (default: nominal).")
 @click.option("--keep-outliers", is_flag=True, help="Keep flagged configurations in the final fit.")
+@click.option(
+    "--fit", "fit", type=click.Choice(["all", "payload"]), default="all", show_default=True,
+    help="all: everything the recording can identify; payload: the kinematics stay, only bias, tool mass and CoG and mounting tilt are fitted (a few poses suffice).",
+)
 @robot_option
 @seed_option
 @reports_input_errors
-def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, robot_name: str, seed: int) -> None:
+def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, fit: str, robot_name: str, seed: int) -> None:
     """Identify the robot's parameters, the sensor bias and the tool's mass and CoG from a recording.
+
+    Gravity sees orientation only: translations, heading about gravity and the
+    individual offsets of parallel joints keep their start values (the output's
+    calibration.not_identified says why, parameter by parameter); payload, bias,
+    mounting tilt, link twists and wrist offsets are identified.
 
     Writes OUT (parameter file with sensor_bias, standard errors, 95% intervals and
     the fit's summary), OUT's stem + `_residuals.csv` (per configuration) and
     `_report.md` / `_report.html`. A fit that is rank-deficient or does not
     converge writes nothing and exits with status 3.
     """
-    from wrenchcal.calibrate import CalibrateSettings, calibrate as run_calibration, outcome_document, prepare
+    from wrenchcal.calibrate import CalibrateSettings, calibrate as run_calibration, outcome_document, prepare, select_parameters
     from wrenchcal.recording import read_recording
     from wrenchcal.report.calibration_report import build_calibration_document
 
@@ -609,9 +618,10 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     settings = CalibrateSettings(exclude_flagged=not keep_outliers, seed=seed)
     data = prepare(recording, robot, settings)
     click.echo(f"{len(data.config_ids)} configurations, {int(data.counts.sum())} samples kept, {int(data.dropped.sum())} dropped as spikes", err=True)
-    outcome = run_calibration(robot, data, p_start, settings)  # CalibrationFailed: exit status 3, nothing written
+    selection = select_parameters(robot, settings, fit)
+    outcome = run_calibration(robot, data, p_start, settings, free=selection.free)  # CalibrationFailed: exit status 3, nothing written
     predicted = _predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed)
-    extra = outcome_document(robot, outcome, data, Path(data_path).name, predicted)
+    extra = outcome_document(robot, outcome, data, Path(data_path).name, predicted, selection)
     out = Path(out_path)
     sides = calibration_side_files(out_path)
     residual_path = sides["residuals"]
