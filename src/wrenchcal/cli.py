@@ -227,9 +227,10 @@ def forward(joints_path: str, params_path: str | None, out_path: str, robot_name
     cannot close, the position, orientation and wrench cells are empty.
     """
     robot, p = load_robot_and_params(robot_name, params_path)
-    q, as_read = read_joints(joints_path, robot.joints.columns, robot.joints.to_si)
+    as_read, labels, _ = read_table(joints_path, robot.joints.columns, optional=("config_id",), text_columns=("config_id",))  # a plan file reads too
+    q = np.column_stack([as_read[c] for c in robot.joints.columns]) * robot.joints.to_si
     result = robot.forward(q, p)
-    columns: dict[str, object] = {c: as_read[c] for c in robot.joints.columns}
+    columns: dict[str, object] = ({"config_id": labels["config_id"]} if "config_id" in labels else {}) | {c: as_read[c] for c in robot.joints.columns}
     for k, c in enumerate(POSITION_COLUMNS):
         columns[c] = _cells(result.position[:, k] * 1e3, result.assembled)
     assert result.rotation is not None
