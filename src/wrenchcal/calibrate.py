@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats as sps
+from scipy import special
 
 from wrenchcal.errors import CalibrationFailed, InputError
 from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
@@ -373,7 +373,7 @@ def calibrate(
     # σ per group (forces, torques) by the median standardised residual of the
     # robust fit, never below 1, and fit again
     residual = robust.residuals.reshape(n, 6) / sigma_mean
-    half = sps.chi2.ppf(0.5, 3)
+    half = _chi2_quantile(0.5, 3)
     inflation = np.array([max(1.0, float(np.sqrt(np.median(np.sum(residual[:, g] ** 2, axis=1)) / half))) for g in (slice(0, 3), slice(3, 6))])
     sigma_eff = sigma_mean * np.repeat(inflation, 3)
     if np.any(inflation > 1.0):
@@ -381,7 +381,7 @@ def calibrate(
         if not robust.success:
             raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
     standardised = np.sum((robust.residuals.reshape(n, 6) / sigma_eff) ** 2, axis=1)
-    flagged = standardised > sps.chi2.ppf(settings.outlier_quantile, 6)
+    flagged = standardised > _chi2_quantile(settings.outlier_quantile, 6)
     used = ~flagged if settings.exclude_flagged else np.ones(n, dtype=bool)
     flagged_ids = ", ".join(data.config_ids[k] for k in np.flatnonzero(flagged)[:8])
     if used.sum() * 6 <= len(free):
@@ -398,7 +398,7 @@ def calibrate(
     residuals = data.wrench - (predict(final.p).values.reshape(n, 6))
     standardised = np.sum((residuals / sigma_eff) ** 2, axis=1)
     dof = int(used.sum()) * 6 - len(free)
-    t = sps.t.ppf(0.975, dof)
+    t = float(special.stdtrit(dof, 0.975))
     se = final.standard_errors
     interval = np.column_stack([final.p - t * se, final.p + t * se])
     cov = final.covariance
@@ -412,6 +412,11 @@ def calibrate(
         correlations=pairs[:10], covariance=cov, residuals=residuals, standardised=standardised, flagged=flagged, used=used,
         result=final, noise_sigma=np.asarray(noise, dtype=float), inflation=inflation,
     )
+
+
+def _chi2_quantile(probability: float, dof: int) -> float:
+    """Quantile of the χ² distribution (``scipy.stats.chi2.ppf``, without importing scipy.stats: ~1 s)."""
+    return float(2.0 * special.gammaincinv(0.5 * dof, probability))
 
 
 def _check_rank(jacobian: Array, what: str) -> None:

@@ -104,6 +104,7 @@ def explain_eliminated(robot: Robot, q: Array, ident: IdentifiabilityResult, nam
 
     cog = {robot.params.index[c] for c in CENTRE_OF_GRAVITY if c in robot.params.index}
     out: dict[str, str] = {}
+    d_position: Array | None = None
     for e in ident.eliminated:
         k = e.index
         name = names[k]
@@ -116,7 +117,9 @@ def explain_eliminated(robot: Robot, q: Array, ident: IdentifiabilityResult, nam
         turns = float(np.max(w_norm)) > ABSENT
         if e.reason == REASON_NO_EFFECT:
             if not turns:
-                moves = float(np.max(np.abs(robot.jacobians(q[:20], p).d_position[:, :, k]))) > ABSENT
+                if d_position is None:
+                    d_position = robot.jacobians(q[:20], p).d_position
+                moves = float(np.max(np.abs(d_position[:, :, k]))) > ABSENT
                 if kind == "length" or moves:
                     out[name] = "a translation: it moves the tool without turning it, and gravity sees orientation only"
                 else:
