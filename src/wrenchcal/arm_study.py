@@ -338,14 +338,14 @@ def swing_angle(rotation: Array, axis: Array) -> Array:
     Swing–twist: ``q = q_swing ⊗ q_twist`` with ``q_twist`` a rotation about
     ``axis`` and ``q_swing`` about an axis perpendicular to it. For
     ``q = (w, v)``, ``|q_twist|`` before normalisation is ``√(w² + (v·a)²) =
-    cos(θ_swing/2)``, so ``θ_swing = 2 atan2(√(|v|² − (v·a)²), √(w² + (v·a)²))``.
+    cos(θ_swing/2)``, so ``θ_swing = 2 atan2(‖v − (v·a) a‖, √(w² + (v·a)²))``.
     """
     a = np.asarray(axis, dtype=float)
     a = a / np.linalg.norm(a)
     quat = quaternion_from_rotation(rotation)
     w, v = quat[:, 0], quat[:, 1:]
     along = v @ a
-    across = np.sqrt(np.maximum(np.sum(v * v, axis=1) - along**2, 0.0))
+    across = np.linalg.norm(v - along[:, None] * a, axis=1)  # not √(|v|² − (v·a)²): no cancellation
     return 2.0 * np.arctan2(across, np.sqrt(w**2 + along**2))
 
 

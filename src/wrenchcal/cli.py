@@ -773,6 +773,7 @@ def still(
 @click.option("--method", type=click.Choice(["gauss-newton", "scipy"]), default="gauss-newton", show_default=True, help="MedRUE study only: identification solver.")
 @click.option("--errors-on", type=click.Choice(["identifiable", "all"]), default="identifiable", show_default=True, help="MedRUE study only: parameters that get errors in the simulated robot of the headline study.")
 @click.option("--poses", type=click.IntRange(min=1), default=None, help="Arm study only: calibration poses chosen by DETMAX (default 60).")
+@click.option("--pool-size", "pool_size", type=click.IntRange(min=2), default=None, help="Arm study only: configurations of Ω (default 40,000; 4,000 with --quick).")
 @robot_option
 @reports_input_errors
 @click.pass_context
@@ -788,6 +789,7 @@ def reproduce(
     method: str = "gauss-newton",
     errors_on: str = "identifiable",
     poses: int | None = None,
+    pool_size: int | None = None,
     robot_name: str = "medrue",
 ) -> None:
     """Run the simulation study and write the report to --out.
@@ -802,10 +804,11 @@ def reproduce(
     if robot_name != "medrue":
         if only_medrue:
             fail(f"{', '.join(only_medrue)}: only for the MedRUE study (reproduce --robot medrue), not for --robot {robot_name}")
-        _reproduce_arm(robot_name, out_dir, seed, quick, monte_carlo, samples, poses, given)
+        _reproduce_arm(robot_name, out_dir, seed, quick, monte_carlo, samples, poses, pool_size, given)
         return
-    if "poses" in given:
-        fail("--poses: only for the arm study (reproduce --robot ur5e, panda or a robot file), not for the MedRUE")
+    only_arm = [f"--{name.replace('_', '-')}" for name in ("poses", "pool_size") if name in given]
+    if only_arm:
+        fail(f"{', '.join(only_arm)}: only for the arm study (reproduce --robot ur5e, panda or a robot file), not for the MedRUE")
     samples = 100 if samples is None else samples
 
     from wrenchcal.identify import IdentifySettings
@@ -838,7 +841,9 @@ def reproduce(
     click.echo(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}", err=True)
 
 
-def _reproduce_arm(robot_name: str, out_dir: str, seed: int, quick: bool, monte_carlo: int | None, samples: int | None, poses: int | None, given: set[str]) -> None:
+def _reproduce_arm(
+    robot_name: str, out_dir: str, seed: int, quick: bool, monte_carlo: int | None, samples: int | None, poses: int | None, pool_size: int | None, given: set[str]
+) -> None:
     """``reproduce --robot ARM``: the arm study (:mod:`wrenchcal.arm_study`), written by :mod:`wrenchcal.report.arm_report`."""
     from dataclasses import replace
 
@@ -859,13 +864,16 @@ def _reproduce_arm(robot_name: str, out_dir: str, seed: int, quick: bool, monte_
         changes["samples"] = samples
     if poses is not None:
         changes["n_poses"] = poses
+    if pool_size is not None:
+        changes["pool_size"] = pool_size
     try:
         settings = replace(settings, **changes)
     except ValueError as exc:
         fail(str(exc))
     command = " ".join(
         ["wrenchcal reproduce", f"--robot {robot_name}"] + (["--quick"] if quick else []) + [f"--seed {seed}"]
-        + [f"--{opt} {value}" for opt, key, value in (("monte-carlo", "monte_carlo", monte_carlo), ("samples", "samples", samples), ("poses", "poses", poses)) if key in given]
+        + [f"--{opt} {value}" for opt, key, value in (("monte-carlo", "monte_carlo", monte_carlo), ("samples", "samples", samples), ("poses", "poses", poses), ("pool-size", "pool_size", pool_size))
+           if key in given]
     )
     start = time.perf_counter()
 
