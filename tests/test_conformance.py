@@ -161,7 +161,7 @@ def _build(name: str, tmp: Path) -> Case:
                      vertical=("beta0", "gamma0", "panda_joint1_rx", "panda_joint1_ry"))
     elif name == "dh-wall":
         path = tmp / "wall.toml"
-        path.write_text(WALL_DH + "[workspace]\nmin_height_mm = -2000.0\n")
+        path.write_text(WALL_DH)
         robot = get_robot(str(path))
         extra = dict(gravity=np.array([1.0, 0.0, 0.0]), cog_sensor=np.array([10.0, -5.0, 60.0]) * MM, vertical=None,
                      parallel=[(1, ("dalpha2", "beta2")), (2, ("dalpha3", "beta3"))])
@@ -437,16 +437,10 @@ def test_identifiability_rank_does_not_depend_on_the_description(arm: Case):
     assert not lengths & set(ident.identifiable_names)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="JointBoxWorkspace measures min_height along −gravity and now also for every joint origin after the first; "
-    "a wall-mounted arm's joint 2 sits at height 0 on that axis, so no draw is ever kept with the default 50 mm "
-    "(robotfile.py documents min_height_mm as height above the mounting plane, i.e. along the base z axis)",
-)
 def test_wall_mounted_arm_samples_with_the_default_workspace(tmp_path: Path):
     path = tmp_path / "wall.toml"
     path.write_text(WALL_DH)
     robot = get_robot(str(path))
-    whole, _ = robot.workspace.pools(robot, 1, np.random.default_rng(0))  # type: ignore[attr-defined]  (gives up after 1000 draws)
-    assert len(whole.q) == 1
+    whole, _ = robot.workspace.pools(robot, 50, np.random.default_rng(0))  # type: ignore[attr-defined]
+    assert len(whole.q) == 50  # heights are measured from the mounting plane (base z), not along gravity
+    assert np.all(whole.position[:, 2] >= 0.05) and np.all(robot.joint_origins(whole.q)[:, 1:, 2] >= 0.05 - 1e-12)

@@ -13,9 +13,9 @@ Two samplers, chosen by the robot's typed workspace data:
 * :class:`JointBoxWorkspace` — joint vectors uniform in a box (serial arms):
   Ω and Ω_t are two independent draws; a draw is kept when it is valid (joint
   limits) and its tool centre and the origins of its joints after the first are
-  at least ``min_height`` above the base origin along the vertical (a
-  floor-mounted arm stays above its mounting plane). Self-collisions are not
-  checked: look at a plan in a simulator before running it.
+  at least ``min_height`` above the mounting plane (``z`` of the base frame: the
+  floor, wall or ceiling the arm stands on). Self-collisions are not checked:
+  look at a plan in a simulator before running it.
 
 Cartesian sampling (a wrenchcal decision, the paper gives none):
 
@@ -44,6 +44,7 @@ from typing import Callable, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from wrenchcal.errors import InputError
 from wrenchcal.rotations import euler_xyz, euler_xyz_angles
 
 Array = NDArray[np.float64]
@@ -263,8 +264,8 @@ class JointBoxWorkspace:
     target_size : int
         Configurations of Ω_t, an independent draw used for validation.
     min_height : float
-        Least height of the tool centre above the base origin along the
-        vertical (``−gravity``), m.
+        Least height of the tool centre and of the joint origins after the
+        first above the mounting plane (the base frame's ``z``), m.
     """
 
     lower: Array
@@ -294,12 +295,10 @@ class JointBoxWorkspace:
             batch = min(max(2 * (count - kept), 256), 100_000)
             q = rng.uniform(self.lower, self.upper, size=(batch, self.lower.size))
             result = robot.forward(q)
-            up = -np.asarray(robot.core.frames(robot.params.nominal).gravity_base)  # type: ignore[attr-defined]
-            up = up / np.linalg.norm(up)
-            height = result.position @ up
+            height = result.position[:, 2]  # base frame: z is the normal of the mounting plane (floor, wall or ceiling)
             origins = getattr(robot, "joint_origins", None)
             if origins is not None:  # every link above the plane, not only the tool (the first joint sits on it)
-                height = np.minimum(height, np.min(origins(q)[:, 1:] @ up, axis=1, initial=np.inf))
+                height = np.minimum(height, np.min(origins(q)[:, 1:, 2], axis=1, initial=np.inf))
             ok = result.valid & (height >= self.min_height)
             parts.append(q[ok])
             kept += int(np.count_nonzero(ok))
@@ -307,7 +306,7 @@ class JointBoxWorkspace:
             if progress is not None:
                 progress(min(kept, count), count)
             if drawn >= 1000 * count and kept < count:
-                raise ValueError(f"workspace: only {kept} of {drawn} joint-box draws are valid and {self.min_height * 1e3:g} mm high; widen the box")
+                raise InputError(f"workspace: only {kept} of {drawn} joint-box draws are within the joint limits and {self.min_height * 1e3:g} mm above the mounting plane; widen [workspace] joint_ranges_deg or lower min_height_mm")
         q = np.concatenate(parts)[:count]
         result = robot.forward(q)
         alpha, beta, gamma = euler_xyz_angles(result.rotation)
