@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+import jsonschema
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -128,9 +129,13 @@ def _run(args: list[str]):
     return CliRunner().invoke(main, args)
 
 
+SCHEMA = Path(__file__).resolve().parents[1] / "docs" / "arm_study_schema.json"
+
+
 def _check_outputs(out: Path) -> dict:
     results = json.loads((out / "results.json").read_text())
     assert results["format"] == "wrenchcal-arm-study/1"
+    jsonschema.validate(results, json.loads(SCHEMA.read_text()))
     assert TOP_KEYS <= set(results)
     for name in [v for v in results["files"].values() if isinstance(v, str)] + list(results["files"]["figures"].values()):
         assert (out / name).is_file(), name
