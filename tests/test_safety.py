@@ -476,7 +476,7 @@ def test_a_verdict_error_exits_4(work, monkeypatch) -> None:
     def verdict(*args, **kwargs):
         raise VerdictError("accuracy worse than the limit")
 
-    monkeypatch.setattr(cli, "read_joints", verdict)
+    monkeypatch.setattr(cli, "load_robot_and_params", verdict)
     assert_refused(work, ["forward", "--joints", "joints.csv", "--out", "o.csv"], "wrenchcal: verdict: accuracy worse", code=4)
 
 
@@ -486,7 +486,17 @@ def test_a_bug_is_not_disguised_as_bad_input(work, monkeypatch) -> None:
     def bug(*args, **kwargs):
         raise ValueError("a bug")
 
-    monkeypatch.setattr(cli, "read_joints", bug)
+    monkeypatch.setattr(cli, "load_robot_and_params", bug)
     result = CliRunner().invoke(main, ["forward", "--joints", "joints.csv", "--out", "o.csv"])
     assert isinstance(result.exception, ValueError) and not isinstance(result.exception, InputError)
     assert not (work / "o.csv").exists()
+
+
+def test_recording_messages_say_what_is_wrong() -> None:
+    from wrenchcal.recording import Recording
+
+    wrench = np.zeros((90, 6))
+    wrench[3:50, 2] = np.nan
+    with pytest.raises(ValueError, match=r"wrench must be finite: non-finite values in samples 3, 4, 5") as info:
+        Recording(("a",), np.zeros((1, 6)), np.zeros(90, dtype=int), wrench, None, ())
+    assert len(str(info.value)) < 200

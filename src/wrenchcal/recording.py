@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from wrenchcal.errors import format_items
 from wrenchcal.io import InputError, format_number, read_table, read_text, write_table
 from wrenchcal.robots.base import WRENCH_COLUMNS, Array, JointSpec, Robot
 
@@ -131,8 +132,10 @@ class Recording:
             raise ValueError("config_ids must be distinct")
         n = len(ids)
         q = np.asarray(self.q, dtype=float)
-        if q.ndim != 2 or q.shape[0] != n or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be finite with shape ({n}, n_joints), got shape {q.shape}")
+        if q.ndim != 2 or q.shape[0] != n:
+            raise ValueError(f"q must be of shape ({n}, n_joints), got shape {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be finite: non-finite joints in configurations {format_items(np.flatnonzero(~np.all(np.isfinite(q), axis=1)).tolist())}")
         sample_config = np.asarray(self.sample_config)
         if sample_config.ndim != 1 or sample_config.size == 0 or sample_config.dtype.kind not in "iu":
             raise ValueError(f"sample_config must be a non-empty integer array of shape (M,), got {sample_config.dtype} {sample_config.shape}")
@@ -143,8 +146,10 @@ class Recording:
             raise ValueError("every configuration needs at least one sample")
         m = sample_config.size
         wrench = np.asarray(self.wrench, dtype=float)
-        if wrench.shape != (m, 6) or not np.all(np.isfinite(wrench)):
-            raise ValueError(f"wrench must be finite with shape ({m}, 6), got shape {wrench.shape}")
+        if wrench.shape != (m, 6):
+            raise ValueError(f"wrench must be of shape ({m}, 6), got shape {wrench.shape}")
+        if not np.all(np.isfinite(wrench)):
+            raise ValueError(f"wrench must be finite: non-finite values in samples {format_items(np.flatnonzero(~np.all(np.isfinite(wrench), axis=1)).tolist())}")
         t = None
         if self.t is not None:
             t = np.asarray(self.t, dtype=float)
