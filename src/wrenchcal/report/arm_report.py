@@ -295,6 +295,7 @@ def _results(study: ArmStudy, command: str, robot_source: str, files: dict, rows
             "orientation_no_heading_deg": summary("orientation_no_heading", "deg"),
             "position_mm": position,
             "share_worse": share,
+            "share_floor_above_before": float(np.mean(np.array(col["position_floor_rms_mm"]) > np.array(col["position_before_rms_mm"]))),
             "payload": payload,
             "bias": bias,
             "mounting_tilt_deg": tilt,
@@ -523,6 +524,14 @@ def build_arm_document(results: dict, figs: dict) -> Document:
         + f": the part a perfect calibration could remove is "
         f"{_stat(pos['correctable'])} mm RMS (the two parts are vectors and do not add), and {_pct(share['position'])} of the robots end up worse in position "
         f"({_pct(share['orientation'])} in orientation)."
+        + (
+            f" The parts partly cancel before calibration (√(floor² + correctable²) = {math.hypot(pos['floor']['mean'], pos['correctable']['mean']):.3f} mm "
+            f"against {_stat(pos['before'])} mm): the visible orientation errors often offset some of the invisible translation errors at the tool, "
+            f"and calibration removes the offsetting part too — for {_pct(mc['share_floor_above_before'])} of the robots the floor alone exceeds the error "
+            "before calibration, and a robot whose floor is near its error before is made worse by the noise that calibration leaves."
+            if math.hypot(pos["floor"]["mean"], pos["correctable"]["mean"]) > pos["before"]["mean"]
+            else ""
+        )
     )
 
     doc.heading("Headline, beside an independent study")
@@ -548,7 +557,9 @@ def build_arm_document(results: dict, figs: dict) -> Document:
             "The position figures are dominated by the floor, i.e. by the draw of the invisible translations, heading and parallel-joint "
             f"offsets, so they vary from robot to robot (before: {_stat(pos['before'], 'min')}–{_stat(pos['before'], 'max')} mm) and with the "
             f"tolerance model; the share of robots made worse is a count among {mc['robots']} robots (binomial standard error about "
-            f"{_pct(math.sqrt(max(share['position'] * (1 - share['position']), 0.01) / mc['robots']))})."
+            f"{_pct(math.sqrt(max(share['position'] * (1 - share['position']), 0.01) / mc['robots']))}), and it depends on how far the floor "
+            "sits below the error before (above), i.e. on the tool-centre distance and the workspace, which set how much of the invisible "
+            "translation the visible rotations offset."
         )
     else:
         doc.paragraph("The independent study's figures are for the UR5e; they are listed in results.json under `independent_study`.")
