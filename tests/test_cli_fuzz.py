@@ -98,7 +98,7 @@ def _value(param: click.Parameter, draw) -> list[str]:
         return [str(draw(st.integers(-2, 40)))]
     if isinstance(kind, (click.FloatRange, type(click.FLOAT))):
         return [str(draw(st.floats(-1, 5, allow_nan=False)))]
-    return [draw(st.sampled_from(("medrue", "/joint_states", "/wrench", "q1,q2,q3,q4,q5,q6") + FILES))]
+    return [draw(st.sampled_from(("medrue", "ur5e", "/joint_states", "/wrench", "q1,q2,q3,q4,q5,q6") + FILES))]
 
 
 @st.composite

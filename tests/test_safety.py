@@ -106,10 +106,16 @@ def assert_refused(work: Path, args: list[str], message: str, code: int = 2) -> 
         (["select", "--n", "12", "--out", "s.json", "--json", "s.json"], "are the same file"),
         (["plan", "--n", "12", "--pool", "joints.csv", "--out", "joints.csv"], "the input --pool"),
         (["identifiability", "--pool", "joints.csv", "--json", "joints.csv"], "the input --pool"),
+        (["still", "--joints", "joints.csv", "--wrench", "rec.csv", "--out", "rec.csv"], "the input --wrench"),
+        (["still", "--joints", "joints.csv", "--wrench", "rec.csv", "--out", "joints.csv"], "the input --joints"),
+        (["forward", "--joints", "joints.csv", "--robot", "robot.toml", "--out", "robot.toml"], "the input --robot"),
+        (["reproduce", "--robot", "sub/robot.toml", "--out", "sub"], "holds the input --robot"),
     ],
 )
 def test_an_output_that_is_an_input_or_another_output_is_refused(work, args, message) -> None:
     (work / "sub").mkdir()
+    (work / "robot.toml").write_text("precious\n")
+    (work / "sub" / "robot.toml").write_text("precious\n")
     for side in ("x_residuals.csv", "x_report.md", "x_report.html", "g.bag"):
         (work / side).write_text("precious\n")
     assert_refused(work, args, message)

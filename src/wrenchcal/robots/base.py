@@ -157,19 +157,13 @@ class Robot(abc.ABC):
         ValueError
             If the shape is not ``(N, n_joints)`` or a value is not finite.
         """
-        arr = np.asarray(q, dtype=float)
-        if arr.ndim == 1:
-            arr = arr[None, :]
-        n_joints = len(self.joints)
-        if arr.ndim != 2 or arr.shape[1] != n_joints:
-            raise ValueError(f"{name} must have shape (N, {n_joints}), got {np.shape(q)}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite")
-        return arr
+        from wrenchcal.checks import check_joint_array
+
+        return check_joint_array(q, len(self.joints), name)
 
     def check_params(self, p: object | None) -> Array:
         """The nominal parameters if ``p`` is None, else ``p`` checked to shape ``(P,)``."""
-        from wrenchcal.params import check_parameter_vector
+        from wrenchcal.checks import check_parameter_vector
 
         if p is None:
             return np.array(self.params.nominal)
