@@ -188,9 +188,11 @@ def _check(chain: Chain, q: Array, p: Array) -> tuple[Array, Array]:
 def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> ChainPose:
     """Flange poses for joints ``q`` (N, n_joints) at chain parameters ``p`` (K,), SI.
 
-    Constant steps between two joint motions are composed once (3×3 work), so the
-    batched cost is one ``(N, 3, 3)`` product per joint and two small products
-    per parameter.
+    Constant steps between two joint motions are composed once (3×3 work); the
+    batched work is done component-major, on rotations stored ``(3, 3, N)`` and
+    points ``(3, N)``, so that every operation runs on contiguous ``(N,)`` rows:
+    a joint about a coordinate axis mixes two columns, a constant step is one
+    small matrix product.
 
     Parameters
     ----------
@@ -200,15 +202,16 @@ def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> 
     p : ndarray, shape (K,)
         Error parameters, rad or m.
     jacobian : bool
-        Also return ``omega`` and ``velocity`` (N, 3, K).
+        Also return ``omega`` and ``velocity`` (N, 3, K), views of
+        parameter-major ``(K, 3, N)`` arrays.
     """
     q, p = _check(chain, q, p)
     n = q.shape[0]
     # run: the batched frame at the last joint motion; pending: constant steps since
-    run_r: Array = np.broadcast_to(np.eye(3), (n, 3, 3))
-    run_t: Array = np.zeros((n, 3))
+    run_r: Array = np.broadcast_to(np.eye(3)[:, :, None], (3, 3, n))
+    run_t: Array = np.zeros((3, n))
     pend_r, pend_t = np.eye(3), np.zeros(3)
-    records: list[tuple[int, MotionKind, Array, Array]] = []  # parameter, kind, axis (N, 3), origin (N, 3)
+    records: list[tuple[int, MotionKind, Array, Array]] = []  # parameter, kind, axis (3, N), origin (3, N)
     origins: list[Array] = [run_t] * len(chain.joints)
     for step in chain.steps:
         if isinstance(step, FixedTransform):
@@ -217,7 +220,8 @@ def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> 
             continue
         axis = np.asarray(step.axis, dtype=float)
         if jacobian and step.parameter is not None:
-            records.append((step.parameter, step.kind, _apply(run_r, pend_r @ axis), run_t + _apply(run_r, pend_t)))
+            origin = run_t + _apply(run_r, pend_t) if step.kind == "rotation" else run_t  # a translation's origin is unused
+            records.append((step.parameter, step.kind, _apply(run_r, pend_r @ axis), origin))
         amount = step.offset + (p[step.parameter] if step.parameter is not None else 0.0)
         if step.joint is None:
             if step.kind == "rotation":
@@ -231,12 +235,14 @@ def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> 
         origins[step.joint] = run_t
         values = amount + q[:, step.joint]
         if step.kind == "rotation":
-            run_r = _compose(run_r, axis_rotation(axis, values))
+            run_r = _rotate(run_r, axis, values)
         else:
-            run_t = run_t + _apply(run_r, axis) * values[:, None]
-    rotation = _compose_constant(run_r, pend_r)
-    translation = run_t + _apply(run_r, pend_t)
-    joint_origins = np.stack(origins, axis=1)
+            run_t = run_t + _apply(run_r, axis) * values
+    rotation_cm = _compose_constant(run_r, pend_r)
+    translation_cm = run_t + _apply(run_r, pend_t)
+    rotation = np.ascontiguousarray(rotation_cm.transpose(2, 0, 1))
+    translation = np.ascontiguousarray(translation_cm.T)
+    joint_origins = np.stack(origins, axis=0).transpose(2, 0, 1)
     if not jacobian:
         return ChainPose(rotation, translation, joint_origins=joint_origins)
     k = len(chain.parameters)
@@ -245,31 +251,51 @@ def evaluate_chain(chain: Chain, q: Array, p: Array, jacobian: bool = False) -> 
     velocity = np.zeros((k, 3, n))
     for index, kind, axis_base, origin in records:
         if kind == "rotation":
-            omega[index] = axis_base.T
-            velocity[index] = _cross(axis_base, translation - origin).T
+            omega[index] = axis_base
+            velocity[index] = _cross(axis_base, translation_cm - origin)
         else:
-            velocity[index] = axis_base.T
+            velocity[index] = axis_base
     return ChainPose(rotation, translation, omega.transpose(2, 1, 0), velocity.transpose(2, 1, 0), joint_origins)
 
 
 def _apply(rotations: Array, vector: Array) -> Array:
-    """``R_n v`` for rotations (N, 3, 3) and one vector (3,): (N, 3)."""
-    return rotations[:, :, 0] * vector[0] + rotations[:, :, 1] * vector[1] + rotations[:, :, 2] * vector[2]
+    """``R_n v`` for rotations (3, 3, N) and one vector (3,): (3, N)."""
+    return rotations[:, 0] * vector[0] + rotations[:, 1] * vector[1] + rotations[:, 2] * vector[2]
 
 
 def _compose_constant(rotations: Array, constant: Array) -> Array:
-    """``R_n C`` for rotations (N, 3, 3) and one matrix (3, 3)."""
-    return rotations[:, :, 0, None] * constant[0] + rotations[:, :, 1, None] * constant[1] + rotations[:, :, 2, None] * constant[2]
+    """``R_n C`` for rotations (3, 3, N) and one matrix (3, 3): row ``i`` is ``Cᵀ R[i]``."""
+    return np.matmul(constant.T, rotations)
 
 
-def _compose(a: Array, b: Array) -> Array:
-    """``A_n B_n`` for two stacks (N, 3, 3): three broadcast multiply-adds (numpy's stacked matmul is slow here)."""
-    return a[:, :, 0, None] * b[:, None, 0, :] + a[:, :, 1, None] * b[:, None, 1, :] + a[:, :, 2, None] * b[:, None, 2, :]
+#: For a rotation about coordinate axis k: the two columns it mixes, ``(a, b)`` with
+#: ``R Rk(θ)``: col_a ← c col_a + s col_b, col_b ← c col_b − s col_a.
+_MIXED_COLUMNS = {0: (1, 2), 1: (2, 0), 2: (0, 1)}
+
+
+def _rotate(rotations: Array, axis: Array, angles: Array) -> Array:
+    """``R_n Rot(axis, θ_n)`` for rotations (3, 3, N), a unit axis (3,) and angles (N,).
+
+    About a coordinate axis (the usual case: DH z and x, most URDF axes) only two
+    columns change; any other axis goes through Rodrigues.
+    """
+    k = int(np.argmax(np.abs(axis)))
+    if abs(abs(axis[k]) - 1.0) > 1e-15:
+        turn = axis_rotation(axis, angles).transpose(1, 2, 0)  # (3, 3, N)
+        return np.einsum("ijn,jkn->ikn", rotations, turn)
+    theta = angles if axis[k] > 0 else -angles
+    c, s = np.cos(theta), np.sin(theta)
+    a, b = _MIXED_COLUMNS[k]
+    out = np.array(rotations)
+    col_a, col_b = rotations[:, a], rotations[:, b]
+    out[:, a] = c * col_a + s * col_b
+    out[:, b] = c * col_b - s * col_a
+    return out
 
 
 def _cross(a: Array, b: Array) -> Array:
-    """Row-wise cross product of two (N, 3) arrays."""
-    return np.column_stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
+    """Cross product of two (3, N) arrays, column by column."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def joint_limits(chain: Chain) -> tuple[Array, Array]:

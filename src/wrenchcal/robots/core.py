@@ -221,14 +221,14 @@ class GravityCore:
         """
         n = rotation.shape[0]
         out = np.zeros((n_params, 3, n))
-        lever = rotation @ frames.tool_in_flange  # (N, 3)
-        d_flange = velocity + _cross_axis1(omega, lever.T)  # (K, 3, N)
-        k = omega.shape[0]
-        out[:k] = np.matmul(frames.r0, d_flange) if self.layout.world_frame else d_flange
+        lever = (rotation @ frames.tool_in_flange).T  # (3, N)
+        for j in range(omega.shape[0]):  # R0 (v + ω × lever), skipping ω = 0 (translations)
+            d_flange = velocity[j] + _cross_columns(omega[j], lever) if omega[j].any() else velocity[j]
+            out[j] = frames.r0 @ d_flange if self.layout.world_frame else d_flange
         idx = self.index
         outer = frames.r0 @ rotation if self.layout.world_frame else rotation  # (N, 3, 3)
         if self.layout.world_frame:
-            flange_point = translation + lever
+            flange_point = translation + lever.T
             _, da, db, dg = euler_xyz_with_derivatives(*(p[idx[n_]] for n_ in MOUNTING_ROTATION))
             for name, dr in zip(MOUNTING_ROTATION, (da, db, dg)):
                 out[idx[name]] = dr @ flange_point.T
@@ -255,12 +255,14 @@ class GravityCore:
         arm = frames.pg - frames.ts
         rs = frames.rs
         wrench_map = np.vstack([rs.T, rs.T @ skew(arm)])  # f_s = R_Sᵀ f_f, τ_s = R_Sᵀ [p_G − p_S]× f_f
-        # flange rotation: dR = [ω]× R, so df_f = dRᵀ h = R_fᵀ (h × ω)
-        k = omega.shape[0]
-        h_cross_omega = _cross_axis1(np.broadcast_to(gravity_base[:, None], (3, n)), omega)  # (K, 3, N)
-        rt = np.ascontiguousarray(rotation.transpose(1, 2, 0))  # rt[j, i, n] = R[n, j, i]
-        d_f = rt[0] * h_cross_omega[:, 0:1] + rt[1] * h_cross_omega[:, 1:2] + rt[2] * h_cross_omega[:, 2:3]
-        out[:k] = np.matmul(wrench_map, d_f)
+        # flange rotation: dR = [ω]× R, so df_f = dRᵀ h = R_fᵀ (h × ω) and the wrench
+        # changes by M ω with M = W R_fᵀ [h]× (6, 3) per configuration
+        r_h = np.einsum("nji,jk->nik", rotation, skew(gravity_base), optimize=True)  # R_fᵀ [h]×, (N, 3, 3)
+        m = np.ascontiguousarray(np.einsum("ij,njk->ikn", wrench_map, r_h, optimize=True))  # (6, 3, N)
+        for j in range(omega.shape[0]):
+            w = omega[j]
+            if w.any():  # translations (ω = 0) leave the wrench alone
+                out[j] = m[:, 0] * w[0] + m[:, 1] * w[1] + m[:, 2] * w[2]
         _, da, db, dg = euler_xyz_with_derivatives(*(p[idx[n_]] for n_ in MOUNTING_ROTATION))
         for name, dr in zip(MOUNTING_ROTATION, (da, db, dg)):
             df = np.einsum("nij,i->jn", rotation, dr.T @ frames.gravity_world)
@@ -281,24 +283,21 @@ class GravityCore:
         return out
 
 
-def _cross_axis1(a: Array, b: Array) -> Array:
-    """``a × b`` along axis 1 of (K, 3, N) stacks (or ``a`` (K, 3, N) × ``b`` (3, N) in either order by broadcasting)."""
-    a = np.asarray(a)
-    b = np.asarray(b)
-    if a.ndim == 2:
-        a = a[None]
-    if b.ndim == 2:
-        b = b[None]
-    return np.stack(
-        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1
-    )
+def _cross_columns(a: Array, b: Array) -> Array:
+    """Cross product of two (3, N) arrays, column by column."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def rotation_vee(d_rotation: Array, rotation: Array) -> Array:
     """Angular parts ``ω`` (3, K, N) of rotation derivatives ``dR`` (3, 3, K, N) at ``R`` (N, 3, 3).
 
     ``[ω]× = dR Rᵀ`` (skew-symmetric for an exact derivative; the symmetric
-    round-off part is dropped).
+    round-off part is dropped): ``ω_x = (m_21 − m_12)/2`` etc. with
+    ``m_il = Σ_j dR_ij R_lj``.
     """
-    m = np.einsum("ijkn,nlj->ilkn", d_rotation, rotation)
-    return 0.5 * np.stack([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+    r = rotation.transpose(1, 2, 0)  # r[l, j] is (N,)
+
+    def m(i: int, l: int) -> Array:
+        return d_rotation[i, 0] * r[l, 0] + d_rotation[i, 1] * r[l, 1] + d_rotation[i, 2] * r[l, 2]
+
+    return 0.5 * np.stack([m(2, 1) - m(1, 2), m(0, 2) - m(2, 0), m(1, 0) - m(0, 1)])
