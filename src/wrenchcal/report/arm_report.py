@@ -464,6 +464,17 @@ def _stat(summary: dict, key: str = "mean", digits: int = 3) -> str:
     return _f(summary.get(key), digits)
 
 
+def _same_axis_sentence(eliminated: list[dict]) -> str:
+    """The tied rotations of this robot (individual offsets of parallel joints, sensor rotation ≡ last joint), from the reasons."""
+    tied = [e["key"] for e in eliminated if "same axis" in e["reason"]]
+    if not tied:
+        return "This arm has no rotations that only show as a sum (no parallel joints)."
+    return (
+        "Individual offsets of parallel joints, and any rotation that turns the tool about the same axis as another in every pose "
+        f"(here {', '.join('`' + k + '`' for k in tied)}): only their sum is seen, and one parameter of each group carries it."
+    )
+
+
 def _absorption(levels: list[dict]) -> str:
     """Where the fit put the largest sensor-matrix error, in words and numbers."""
     top = max(levels, key=lambda r: r["epsilon_percent"])
@@ -513,10 +524,11 @@ def build_arm_document(results: dict, figs: dict) -> Document:
         f"{_stat(ori['after'])}° ({_stat(ori_nh['before'])}° → {_stat(ori_nh['after'])}° once the heading about gravity is removed)."
     )
     doc.paragraph(
-        f"**It cannot correct** anything gravity does not see. Translations: no link length, joint offset along an axis or sensor/tool "
-        f"position changes the direction of gravity in the sensor frame. The heading about gravity: a rotation of the whole arm about the "
-        f"vertical (the mounting's heading, joint 1's offset when joint 1 is vertical) leaves every wrench unchanged. Individual offsets of "
-        f"parallel joints (the UR's joints 2–4): they turn the tool about the same axis, only their sum is seen. What stays — the floor, the "
+        "**It cannot correct** anything gravity does not see. Translations: no link length, joint offset along an axis or sensor/tool "
+        "position changes the direction of gravity in the sensor frame. The heading about gravity: a rotation of the whole arm about the "
+        "vertical (the mounting's heading, joint 1's offset when joint 1 is vertical) leaves every wrench unchanged. "
+        + _same_axis_sentence(ident["eliminated"])
+        + f" What stays — the floor, the "
         f"error of a model that fits every wrench of the actual robot exactly — is {_stat(ori['floor'])}° in orientation (all of it heading: "
         f"{_stat(ori_nh['floor'], 'mean', 6)}° without it) and {_stat(pos['floor'])} mm in position, against {_stat(pos['before'])} mm before "
         f"calibration and {_stat(pos['after'])} mm after. "
