@@ -382,6 +382,7 @@ def test_the_format_tag_is_checked_when_present(work) -> None:
         (["plan", "--seed", "-1", "--out", "p.csv"], "'--seed'"),
         (["frobnicate"], "frobnicate"),
         (["reproduce", "--samples", "0"], "'--samples'"),
+        (["reproduce", "--quick", "--bound-sigmas", "inf"], "'--bound-sigmas'"),
     ],
 )
 def test_usage_errors_are_one_line_naming_the_option(work, args, message) -> None:

@@ -767,7 +767,7 @@ def still(
 @seed_option
 @click.option("--quick", is_flag=True, help="A small, fast version of the study (MedRUE: 4,000-configuration pool, 3 Monte Carlo robots; an arm: 4,000 configurations, 5 robots).")
 @click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=0), default=None, help="Simulated robots K of the Monte Carlo (MedRUE: default 20, 3 with --quick; an arm: default 20, 5 with --quick, at least 1).")
-@click.option("--bound-sigmas", type=click.FloatRange(min=0, min_open=True), default=3.0, show_default=True, help="MedRUE study only: how many σ the paper's ±1 N / ±0.2 N·m noise bounds are.")
+@click.option("--bound-sigmas", type=click.FloatRange(min=0, min_open=True, max=1e6), default=3.0, show_default=True, help="MedRUE study only: how many σ the paper's ±1 N / ±0.2 N·m noise bounds are.")
 @click.option("--samples", type=click.IntRange(min=1), default=None, help="Readings per calibration configuration (default 100 for the MedRUE, 30 for an arm).")
 @click.option("--weighted", is_flag=True, help="MedRUE study only: weight residuals by 1/σ of each axis (the paper mixes N and N·m unweighted).")
 @click.option("--method", type=click.Choice(["gauss-newton", "scipy"]), default="gauss-newton", show_default=True, help="MedRUE study only: identification solver.")
