@@ -105,6 +105,7 @@ def explain_eliminated(robot: Robot, q: Array, ident: IdentifiabilityResult, nam
     cog = {robot.params.index[c] for c in CENTRE_OF_GRAVITY if c in robot.params.index}
     out: dict[str, str] = {}
     d_position: Array | None = None
+    kept_qr: tuple[Array, Array] | None = None
     for e in ident.eliminated:
         k = e.index
         name = names[k]
@@ -130,7 +131,10 @@ def explain_eliminated(robot: Robot, q: Array, ident: IdentifiabilityResult, nam
                 out[name] = "turns the tool but not the sensor (beyond the sensor, off the load path)"
             continue
         # redundant: which kept columns reproduce it
-        coef, *_ = np.linalg.lstsq(jacobian[:, kept] / scale[kept], jacobian[:, k] / scale[k], rcond=None)
+        if kept_qr is None:  # one factorisation for every redundant column
+            kept_qr = np.linalg.qr(jacobian[:, kept] / scale[kept])
+        q_factor, r_factor = kept_qr
+        coef = np.linalg.lstsq(r_factor, q_factor.T @ (jacobian[:, k] / scale[k]), rcond=None)[0]
         order = np.argsort(-np.abs(coef))
         partners = [kept[j] for j in order if abs(coef[j]) > 1e-3][:4]
         partner_names = [names[j] for j in partners]
