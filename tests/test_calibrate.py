@@ -111,7 +111,9 @@ def test_cli_loop_writes_a_complete_calibration(loop_files) -> None:
     assert sorted(cal["calibration"]["flagged"]) == sorted(truth["calibration"]["pulled_configurations"])
     # the calibrated file drives `forward`
     result = CliRunner().invoke(main, ["forward", "--joints", str(loop_files / "plan.csv"), "--params", str(loop_files / "cal.json"), "--out", str(loop_files / "fw.csv")])
-    assert result.exit_code == 2 and "unknown column" in result.output  # plan has config_id: forward takes joints only
+    assert result.exit_code == 0, result.output  # a plan file reads as joints; its config_id is carried over
+    written = (loop_files / "fw.csv").read_text().splitlines()
+    assert written[0].startswith("config_id,q1_mm") and written[1].startswith("c001,")
 
 
 def test_cli_validate_improves_held_out_residuals(loop_files) -> None:
