@@ -156,6 +156,7 @@ def _check_outputs(out: Path) -> dict:
     return results
 
 
+@pytest.mark.slow
 def test_reproduce_ur5e_small_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "arm"
     args = ["--robot", "ur5e", "--quick", "--monte-carlo", "1", "--poses", "30", "--samples", "5", "--pool-size", "600"]

@@ -340,6 +340,7 @@ def test_estimated_sigma_covariance_is_consistent(arm):
     assert SIGNIFICANCE / 2 < cdf < 1 - SIGNIFICANCE / 2
 
 
+@pytest.mark.slow
 def test_weighted_beats_unweighted_on_heteroscedastic_noise(arm):
     weighted = _noisy_runs(arm, SIGMA_HETERO, 1.0 / SIGMA_HETERO, "known", seed=13)
     unweighted = _noisy_runs(arm, SIGMA_HETERO, None, "estimated", seed=13)

@@ -281,6 +281,7 @@ def _near_valid_tables(draw) -> str:
     return "\n".join([*comments, ",".join(header), *blank, *rows])
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(_near_valid_tables())
 def test_near_valid_tables_raise_only_input_error(tmp_path, text) -> None:

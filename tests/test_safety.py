@@ -306,6 +306,7 @@ def test_non_regular_and_oversized_inputs_are_refused(work, monkeypatch) -> None
     assert_refused(work, ["forward", "--joints", "joints.csv", "--out", "o.csv"], "over wrenchcal's input limit")
 
 
+@pytest.mark.slow
 def test_a_20000_row_plan_is_simulated_without_an_n_by_n_table(work) -> None:
     robot = MedRUE()
     q = np.tile(sample_valid_q(robot, 40, seed=4), (500, 1)) / robot.joints.to_si

@@ -160,6 +160,7 @@ def test_logs_in_file_units_give_the_planted_poses(tmp_path, valid_q, wrench_hz)
     assert any(c.startswith("stillness:") and "speed_span_s 0.1 s" in c for c in rec.comments)
 
 
+@pytest.mark.slow
 def test_raw_logs_with_joint_columns_in_radians_and_t_s(tmp_path, logs, log_files) -> None:
     joints, wrench = _copy(log_files["raw"], tmp_path)
     for path in (joints, wrench):
@@ -273,6 +274,7 @@ def test_cli_still_bad_arguments(tmp_path, log_files, args, message) -> None:
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
@@ -290,6 +292,7 @@ def test_no_still_window_says_how_close_it_came(log_files, settings, message) ->
     assert re.search(message, str(info.value)), str(info.value)
 
 
+@pytest.mark.slow
 def test_too_few_wrench_samples(tmp_path, logs, log_files) -> None:
     joints, wrench = _copy(log_files["units"], tmp_path)
     with pytest.raises(InputError, match=r"wrench.csv: no still window with at least min_samples 100000 wrench samples in the wrench log \(5 still window\(s\) found\)$"):
