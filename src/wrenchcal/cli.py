@@ -335,6 +335,31 @@ def _physical_reasons(robot: Robot, q: np.ndarray, ident) -> dict[str, str]:
     return explain_eliminated(robot, sub, ident, robot.params.names, jacobian)
 
 
+def _print_arm_table(mc: dict) -> None:
+    """The arm study's headline on stdout: each error class before and after, and what gravity cannot correct."""
+    click.echo(f"over {mc['robots']} simulated robots (mean of each robot's RMS over the target poses):")
+    click.echo(f"  {'error':38s} {'before':>10s} {'after':>10s} {'floor':>10s}  robots worse")
+    for key, label, unit, digits in (
+        ("orientation_deg", "TCP orientation", "°", 4),
+        ("orientation_no_heading_deg", "TCP orientation, heading removed", "°", 4),
+        ("position_mm", "TCP position", "mm", 3),
+    ):
+        row = mc[key]
+        worse = mc["share_worse"][key.rsplit("_", 1)[0]]
+        click.echo(
+            f"  {label + ' (' + unit + ')':38s} {row['before']['mean']:10.{digits}f} {row['after']['mean']:10.{digits}f} {row['floor']['mean']:10.{digits}f}  {100 * worse:5.0f} %"
+        )
+    payload, bias = mc["payload"], mc["bias"]
+    click.echo(f"  {'payload mass (g, RMS)':38s} {payload['mass_g']['before']['rms']:10.3f} {payload['mass_g']['after']['rms']:10.3f}")
+    click.echo(f"  {'payload CoG (mm, RMS)':38s} {payload['cog_mm']['before']['rms']:10.3f} {payload['cog_mm']['after']['rms']:10.3f}")
+    click.echo(f"  {'sensor bias force (N, RMS)':38s} {bias['force_N']['before']['rms']:10.4f} {bias['force_N']['after']['rms']:10.4f}")
+    click.echo(f"  {'sensor bias torque (N·m, RMS)':38s} {bias['torque_Nm']['before']['rms']:10.5f} {bias['torque_Nm']['after']['rms']:10.5f}")
+    click.echo(
+        "floor: what no gravity-only calibration can correct — translations, heading about gravity and the individual "
+        "offsets of parallel joints; payload, bias, mounting tilt, link twists and wrist offsets are identified."
+    )
+
+
 def _identifiability_document(robot: Robot, ident, n_configs: int, why: dict[str, str] | None = None) -> dict:
     why = why or {}
     return {
@@ -891,6 +916,7 @@ def _reproduce_arm(
         err=True,
     )
     mc = results["monte_carlo"]
+    _print_arm_table(mc)
     click.echo(
         f"TCP orientation {mc['orientation_deg']['before']['mean']:.4f}° -> {mc['orientation_deg']['after']['mean']:.4f}° "
         f"(floor {mc['orientation_deg']['floor']['mean']:.4f}°); position {mc['position_mm']['before']['mean']:.3f} -> "
