@@ -395,13 +395,13 @@ def test_bad_joint_off_the_chain_is_ignored(tmp_path):
 
 
 def test_missing_file_and_oversized_file(tmp_path, monkeypatch):
-    with pytest.raises(InputError, match=r"^nowhere\.urdf: cannot read"):
+    with pytest.raises(InputError, match=r"^nowhere\.urdf: no such file"):
         chain_from_urdf(tmp_path / "nowhere.urdf", None, "b", name_for_errors="nowhere.urdf")
     path = tmp_path / "big.urdf"
     path.write_text(_robot(_GOOD_JOINT), encoding="utf-8")
     assert urdf_module.MAX_URDF_BYTES == 50 * 1024 * 1024
     monkeypatch.setattr(urdf_module, "MAX_URDF_BYTES", 100)
-    with pytest.raises(InputError, match=r"^big\.urdf: refused: \d+ bytes is larger"):
+    with pytest.raises(InputError, match=r"^big\.urdf: \d+ bytes is over wrenchcal's input limit of 100 bytes"):
         chain_from_urdf(path, None, "b", name_for_errors="big.urdf")
 
 

@@ -339,6 +339,41 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
 
 
 # -- inputs: bounded, strict -------------------------------------------------------
+def read_bytes(path: str | os.PathLike[str], limit: int | None = None, name: str | None = None) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes (default :data:`MAX_INPUT_BYTES`).
+
+    ``name`` (default the path) starts every message.
+
+    Raises
+    ------
+    InputError
+        Missing file, a folder, a device or pipe, or a file over the limit.
+    """
+    path_name = os.fspath(path)
+    name = path_name if name is None else name
+    limit = MAX_INPUT_BYTES if limit is None else limit
+    try:
+        info = os.stat(path_name)
+    except FileNotFoundError:
+        raise InputError(f"{name}: no such file") from None
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read: {exc.strerror}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(f"{name}: cannot read: is a folder, expected a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(f"{name}: cannot read: not a regular file (a device, pipe or socket)")
+    if info.st_size > limit:
+        raise InputError(f"{name}: {info.st_size} bytes is over wrenchcal's input limit of {limit} bytes ({limit / 2**20:g} MiB)")
+    try:
+        with open(path_name, "rb") as stream:
+            data = stream.read(limit + 1)
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read: {exc.strerror}") from None
+    if len(data) > limit:
+        raise InputError(f"{name}: over wrenchcal's input limit of {limit} bytes ({limit / 2**20:g} MiB)")
+    return data
+
+
 def read_text(path: str | os.PathLike[str], encoding: str = "utf-8", limit: int | None = None) -> str:
     """The text of a regular file of at most ``limit`` bytes (default :data:`MAX_INPUT_BYTES`).
 
@@ -351,26 +386,7 @@ def read_text(path: str | os.PathLike[str], encoding: str = "utf-8", limit: int 
         bytes that are not ``encoding`` text.
     """
     name = os.fspath(path)
-    limit = MAX_INPUT_BYTES if limit is None else limit
-    try:
-        info = os.stat(name)
-    except FileNotFoundError:
-        raise InputError(f"{name}: no such file") from None
-    except OSError as exc:
-        raise InputError(f"{name}: cannot read: {exc.strerror}") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise InputError(f"{name}: cannot read: is a folder, expected a file")
-    if not stat.S_ISREG(info.st_mode):
-        raise InputError(f"{name}: cannot read: not a regular file (a device, pipe or socket)")
-    if info.st_size > limit:
-        raise InputError(f"{name}: {info.st_size} bytes is over wrenchcal's input limit of {limit} bytes ({limit / 2**20:g} MiB)")
-    try:
-        with open(name, "rb") as stream:
-            data = stream.read(limit + 1)
-    except OSError as exc:
-        raise InputError(f"{name}: cannot read: {exc.strerror}") from None
-    if len(data) > limit:
-        raise InputError(f"{name}: over wrenchcal's input limit of {limit} bytes ({limit / 2**20:g} MiB)")
+    data = read_bytes(path, limit)
     try:
         return data.decode(encoding)
     except UnicodeDecodeError as exc:
@@ -706,6 +722,17 @@ def parameter_document(
             raise ValueError(f"not a parameter-file key: {key!r}")
         document[key] = value
     return document
+
+
+def json_safe(node: object) -> object:
+    """A copy of ``node`` (dicts, lists, tuples, scalars) with every non-finite float replaced by None (JSON null)."""
+    if isinstance(node, dict):
+        return {key: json_safe(value) for key, value in node.items()}
+    if isinstance(node, (list, tuple)):
+        return [json_safe(value) for value in node]
+    if isinstance(node, float) and not math.isfinite(node):
+        return None
+    return node
 
 
 def write_json(path: str | os.PathLike[str], document: object) -> None:

@@ -31,7 +31,7 @@ import numpy as np
 from wrenchcal import __version__
 from wrenchcal.arm_study import INDEPENDENT_RANK, ArmStudy, PoseErrors, RobotResult, cog_in_sensor_frame
 from wrenchcal.calibrate import BIAS_NAMES
-from wrenchcal.io import write_json, write_table
+from wrenchcal.io import json_safe, write_json, write_table
 from wrenchcal.report.document import Document
 from wrenchcal.robots.base import POSITION_COLUMNS
 from wrenchcal.robots.core import MASS, MOUNTING_ROTATION, SENSOR_ROTATION
@@ -159,16 +159,6 @@ def _columns(rows: list[dict]) -> dict:
 
 def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
-
-
-def _json_safe(node: object) -> object:
-    if isinstance(node, dict):
-        return {key: _json_safe(value) for key, value in node.items()}
-    if isinstance(node, (list, tuple)):
-        return [_json_safe(value) for value in node]
-    if isinstance(node, float) and not math.isfinite(node):
-        return None
-    return node
 
 
 def _f(value: float | None, digits: int = 3) -> str:
@@ -412,7 +402,7 @@ def write_arm_study(study: ArmStudy, out_dir: Path, command: str, robot_source: 
     figs = {"robots": fig_robots, "sensor_matrix": fig_sensor}
     files["figures"] = {key: path.name for key, path in figs.items()}
 
-    results = _json_safe(_results(study, command, robot_source, files, rows, sensor_rows))
+    results = json_safe(_results(study, command, robot_source, files, rows, sensor_rows))
     assert isinstance(results, dict)
     write_json(out_dir / "results.json", results)
     document = build_arm_document(results, figs)

@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 
 from wrenchcal import __version__, stats
-from wrenchcal.io import write_json, write_parameters, write_table
+from wrenchcal.io import json_safe, write_json, write_parameters, write_table
 from wrenchcal.report import figures
 from wrenchcal.robots.base import POSITION_COLUMNS
 from wrenchcal.study import Calibration, Study, StudySettings
@@ -317,17 +317,6 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
     }
 
 
-def _json_safe(node: object) -> object:
-    """A copy of ``node`` with every non-finite float replaced by None (JSON null)."""
-    if isinstance(node, dict):
-        return {key: _json_safe(value) for key, value in node.items()}
-    if isinstance(node, (list, tuple)):
-        return [_json_safe(value) for value in node]
-    if isinstance(node, float) and not math.isfinite(node):
-        return None
-    return node
-
-
 def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
@@ -424,7 +413,7 @@ def write_study(study: Study, out_dir: Path) -> dict:
         )
     files["figures"] = {key: path.name for key, path in figs.items()}
 
-    results = _json_safe(_results(study, settings, files))
+    results = json_safe(_results(study, settings, files))
     write_json(out_dir / "results.json", results)
     from wrenchcal.report.narrative import build_document
 

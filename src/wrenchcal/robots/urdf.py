@@ -64,7 +64,7 @@ from xml.parsers import expat
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.io import InputError
+from wrenchcal.io import InputError, read_bytes
 from wrenchcal.params import Parameter
 from wrenchcal.robots.chain import Chain, ChainJoint, FixedTransform, Motion, Step
 
@@ -152,18 +152,8 @@ def parse_xml(data: bytes, name_for_errors: str) -> ET.Element:
 
 
 def read_urdf_bytes(source: str | os.PathLike[str], name_for_errors: str) -> bytes:
-    """The bytes of a URDF file, refusing files over :data:`MAX_URDF_BYTES`."""
-    try:
-        size = os.stat(source).st_size
-        if size > MAX_URDF_BYTES:
-            raise InputError(f"{name_for_errors}: refused: {size} bytes is larger than the {MAX_URDF_BYTES} bytes a URDF may have")
-        with open(source, "rb") as handle:
-            data = handle.read(MAX_URDF_BYTES + 1)
-    except OSError as exc:
-        raise InputError(f"{name_for_errors}: cannot read the URDF ({exc.strerror or exc})") from None
-    if len(data) > MAX_URDF_BYTES:
-        raise InputError(f"{name_for_errors}: refused: larger than the {MAX_URDF_BYTES} bytes a URDF may have")
-    return data
+    """The bytes of a URDF file, refusing anything but a regular file of at most :data:`MAX_URDF_BYTES`."""
+    return read_bytes(source, MAX_URDF_BYTES, name=name_for_errors)
 
 
 def _attr(element: ET.Element, key: str, where: str) -> str:
