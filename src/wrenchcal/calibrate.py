@@ -44,6 +44,7 @@ from wrenchcal.identify import IdentificationResult, IdentifySettings, Predictio
 from wrenchcal.jacobian import identifiability_with_ties
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
+from wrenchcal.scaling import DEFAULT_RANK_RTOL, column_norms, numerical_rank, singular_values
 
 Array = NDArray[np.float64]
 
@@ -421,11 +422,11 @@ def _chi2_quantile(probability: float, dof: int) -> float:
 
 def _check_rank(jacobian: Array, what: str) -> None:
     """Raise :class:`CalibrationFailed` (``rank-deficient: <what>``) if the column-scaled ``jacobian`` is singular."""
-    norms = np.linalg.norm(jacobian, axis=0)
+    norms = column_norms(jacobian)
     if np.any(norms == 0):
         raise CalibrationFailed(f"rank-deficient: {what} (a parameter has no effect on these data)")
-    sv = np.linalg.svd(jacobian / norms, compute_uv=False)
-    if sv[-1] <= 1e-9 * sv[0]:
+    sv = singular_values(jacobian / norms)  # Eq. 27
+    if numerical_rank(sv, DEFAULT_RANK_RTOL) < sv.shape[0]:
         raise CalibrationFailed(
             f"rank-deficient: {what} (scaled condition number {sv[0] / max(sv[-1], 1e-300):.3g}); record more, and more varied, orientations (wrenchcal plan)"
         )

@@ -125,8 +125,8 @@ O1 is invariant to a fixed column scaling of all blocks
 diagonal), so its choice does not depend on the units; O2-O5 do depend on
 it, so the caller must scale every block by one common ``diag(D)^{-1}``,
 normally the Eq. 27 scales of the whole pool
-(:func:`wrenchcal.observability.column_scale` of ``blocks.reshape(-1, m)``,
-possibly divided by ``sqrt(N)``).  A common factor on all blocks changes no
+(:func:`wrenchcal.scaling.column_scale` of ``blocks.reshape(-1, m)``,
+possibly divided by ``sqrt(N)``: :func:`wrenchcal.scaling.pool_block_scale`).  A common factor on all blocks changes no
 choice, only the values of O1 and O3-O5.
 """
 

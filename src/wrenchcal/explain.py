@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from wrenchcal.identifiability import REASON_NO_EFFECT, IdentifiabilityResult
 from wrenchcal.robots.base import Robot
 from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MOUNTING_ROTATION
+from wrenchcal.scaling import column_scale
 
 Array = NDArray[np.float64]
 
@@ -92,8 +93,7 @@ def explain_eliminated(robot: Robot, q: Array, ident: IdentifiabilityResult, nam
     p = robot.params.nominal.copy()
     n_params = len(robot.params)
     up = _up(robot, p)
-    norms = np.linalg.norm(jacobian, axis=0)
-    scale = np.where(norms > 0, norms, 1.0)
+    scale = column_scale(jacobian, zero_atol=0.0).scale  # Eq. 27; exactly-zero columns keep 1
     kept = list(ident.identifiable)
     omega: dict[int, Array] = {}
 

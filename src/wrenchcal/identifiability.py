@@ -56,7 +56,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wrenchcal.observability import DEFAULT_ZERO_ATOL
+from wrenchcal.scaling import DEFAULT_RANK_RTOL, DEFAULT_ZERO_ATOL, numerical_rank, scale_columns, singular_values
 
 __all__ = [
     "REASON_NO_EFFECT",
@@ -93,7 +93,7 @@ class IdentifiabilitySettings:
     """
 
     zero_atol: float = DEFAULT_ZERO_ATOL
-    rank_rtol: float = 1e-9
+    rank_rtol: float = DEFAULT_RANK_RTOL
     tie_rtol: float = 1e-9
 
     def __post_init__(self) -> None:
@@ -248,17 +248,16 @@ def identifiable_parameters(
 
     # One QR of the (possibly tall) Jacobian; everything below works on R.
     r_factor = np.linalg.qr(jac, mode="r")
-    norms = np.linalg.norm(r_factor, axis=0)
-    is_zero = norms <= settings.zero_atol * norms.max()
+    scaled, column = scale_columns(r_factor, settings.zero_atol)  # Eq. 27
+    is_zero = column.is_zero
     if np.all(is_zero):
         raise ValueError("jacobian has no non-zero column: no parameter has an effect")
-    scale = np.where(is_zero, 1.0, norms)
-    scaled = r_factor / scale
+    scale = column.scale
 
     kept = [int(j) for j in np.flatnonzero(~is_zero)]
-    sigma_all = np.linalg.svd(scaled[:, kept], compute_uv=False)
+    sigma_all = singular_values(scaled[:, kept])
     threshold = settings.rank_rtol * float(sigma_all[0])
-    rank = int(np.count_nonzero(sigma_all > threshold))
+    rank = numerical_rank(sigma_all, settings.rank_rtol)
     condition_before = _condition(sigma_all, len(kept), threshold)
 
     eliminated: list[Elimination] = []
@@ -273,9 +272,9 @@ def identifiable_parameters(
         trial_sigmas: list[NDArray[np.float64]] = []
         for pos in range(len(kept)):
             subset = kept[:pos] + kept[pos + 1 :]
-            sigma = np.linalg.svd(scaled[:, subset], compute_uv=False)
+            sigma = singular_values(scaled[:, subset])
             trial_sigmas.append(sigma)
-            if np.count_nonzero(sigma > threshold) == rank:
+            if numerical_rank(sigma, settings.rank_rtol, largest=sigma_all[0]) == rank:
                 trial_keys[pos] = sigma[0] / sigma[rank - 1]
         best = float(trial_keys.min())
         if not np.isfinite(best):
@@ -290,7 +289,7 @@ def identifiable_parameters(
         after = _condition(trial_sigmas[pos], len(kept), threshold)
         eliminated.append(Elimination(param_names[removed], removed, REASON_REDUNDANT, after))
 
-    sigma_after = np.linalg.svd(scaled[:, kept], compute_uv=False)[:rank]
+    sigma_after = singular_values(scaled[:, kept])[:rank]
     return IdentifiabilityResult(
         identifiable=tuple(kept),
         identifiable_names=tuple(param_names[j] for j in kept),

@@ -106,6 +106,7 @@ import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
 from wrenchcal.errors import format_items
+from wrenchcal.scaling import column_norms, numerical_rank, singular_values
 
 __all__ = [
     "IdentificationResult",
@@ -671,7 +672,7 @@ class _Linearisation:
     @classmethod
     def of(cls, evaluation: _Evaluation, free: NDArray[np.intp], rtol: float) -> _Linearisation:
         jac = evaluation.weighted_jacobian
-        scales = np.sqrt(np.sum(jac**2, axis=0))
+        scales = column_norms(jac)
         zero = scales == 0.0
         if np.any(zero):
             return cls(
@@ -681,9 +682,9 @@ class _Linearisation:
                 "(they do not affect the measurements)",
             )
         scaled = jac / scales
-        sv = np.linalg.svd(scaled, compute_uv=False)
+        sv = singular_values(scaled)
         rcond = sv[-1] / sv[0]
-        message = "" if rcond > rtol else (
+        message = "" if numerical_rank(sv, rtol) == sv.shape[0] else (
             f"reciprocal condition number {rcond:.3g} of the scaled Jacobian "
             f"<= singular_rtol {rtol:g}"
         )

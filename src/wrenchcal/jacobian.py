@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from wrenchcal.identifiability import IdentifiabilityResult, identifiable_parameters
 from wrenchcal.identify import Prediction
 from wrenchcal.robots.base import Robot
+from wrenchcal.scaling import pool_block_scale
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
@@ -76,7 +77,7 @@ def scaled_blocks(jacobian: Array, free: NDArray[np.intp]) -> ScaledBlocks:
     identification itself).
     """
     sub = jacobian[:, :, free]
-    scale = np.sqrt(np.einsum("nij,nij->j", sub, sub) / jacobian.shape[0])
+    scale = pool_block_scale(sub)
     if np.any(scale <= 0.0):
         raise ValueError("an identifiable parameter has a zero column over the pool")
     return ScaledBlocks(sub / scale, np.asarray(free, dtype=np.intp), scale)

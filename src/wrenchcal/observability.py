@@ -30,7 +30,9 @@ why they are evaluated on the column-scaled Jacobian of paper Eq. 27:
 scaled parameter errors map back by :math:`\Delta = \mathrm{diag}(D)^{-1}
 \Delta_{\text{scal}}` (Eq. 27).  A column whose norm is negligible (the
 parameter has no effect on the wrench) cannot be scaled to unit norm: it keeps
-the scale 1 and is reported in :attr:`ColumnScale.zero_columns`.
+the scale 1 and is reported in :attr:`ColumnScale.zero_columns`.  The scaling
+lives in :mod:`wrenchcal.scaling` (re-exported here: ``column_scale``,
+``ColumnScale``, ``DEFAULT_ZERO_ATOL``).
 """
 
 from __future__ import annotations
@@ -40,6 +42,9 @@ from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from wrenchcal.scaling import DEFAULT_ZERO_ATOL, ColumnScale, column_scale
+from wrenchcal.scaling import check_matrix as _check_matrix
 
 __all__ = [
     "DEFAULT_ZERO_ATOL",
@@ -54,12 +59,6 @@ __all__ = [
 
 INDEX_NAMES: Final[tuple[str, ...]] = ("O1", "O2", "O3", "O4", "O5")
 """Names of the five observability indices, in the order of the paper's Table 4."""
-
-DEFAULT_ZERO_ATOL: Final[float] = 1e-8
-"""Default threshold on the *normalised* column norm ``||J_j|| / max_k ||J_k||``
-below which a column counts as zero.  Analytic Jacobians give exact zeros (or
-~1e-16); central finite differences with a step near 1e-6 leave ~1e-10."""
-
 
 @dataclass(frozen=True)
 class ObservabilityIndices:
@@ -91,79 +90,12 @@ class ObservabilityIndices:
         return {name: float(getattr(self, name)) for name in INDEX_NAMES}
 
 
-@dataclass(frozen=True)
-class ColumnScale:
-    """Column scaling of paper Eq. 27.
-
-    Attributes
-    ----------
-    scale : numpy.ndarray, shape (m,)
-        ``D_j``: the Euclidean norm of column ``j`` of the Jacobian (units of the
-        Jacobian entries), or 1 for a zero column.  Always strictly positive.
-    norms : numpy.ndarray, shape (m,)
-        The raw column norms, zero columns included.
-    zero_columns : tuple of int
-        Indices of the columns whose norm is at most ``zero_atol`` times the
-        largest column norm (all columns if the Jacobian is entirely zero).
-    """
-
-    scale: NDArray[np.float64]
-    norms: NDArray[np.float64]
-    zero_columns: tuple[int, ...]
-
-    def apply(self, jacobian: ArrayLike) -> NDArray[np.float64]:
-        """Return ``J diag(D)^-1``, the scaled Jacobian (any leading shape).
-
-        Parameters
-        ----------
-        jacobian : array_like, shape (..., m)
-            Jacobian (or stack of Jacobian blocks) whose last axis is the
-            parameter axis.
-
-        Returns
-        -------
-        numpy.ndarray, shape (..., m)
-        """
-        jac = np.asarray(jacobian, dtype=float)
-        if jac.ndim < 1 or jac.shape[-1] != self.scale.shape[0]:
-            raise ValueError(
-                f"jacobian must have last axis of length m={self.scale.shape[0]}; "
-                f"got shape {jac.shape}"
-            )
-        return jac / self.scale
-
-    def unscale(self, delta_scaled: ArrayLike) -> NDArray[np.float64]:
-        """Map scaled parameter errors back, ``Delta = diag(D)^-1 Delta_scal`` (Eq. 27).
-
-        Parameters
-        ----------
-        delta_scaled : array_like, shape (..., m)
-
-        Returns
-        -------
-        numpy.ndarray, shape (..., m)
-            Parameter errors in the parameters' own units.
-        """
-        return self.apply(delta_scaled)
-
-
 def _check_n_configs(n_configs: int) -> int:
     if isinstance(n_configs, bool) or not isinstance(n_configs, (int, np.integer)):
         raise ValueError(f"n_configs must be an integer; got {type(n_configs).__name__}")
     if n_configs < 1:
         raise ValueError(f"n_configs must be >= 1; got {n_configs}")
     return int(n_configs)
-
-
-def _check_matrix(jacobian: ArrayLike, name: str = "jacobian") -> NDArray[np.float64]:
-    jac = np.asarray(jacobian, dtype=float)
-    if jac.ndim != 2:
-        raise ValueError(f"{name} must have shape (rows, m); got shape {jac.shape}")
-    if jac.shape[1] == 0:
-        raise ValueError(f"{name} must have at least one column; got shape {jac.shape}")
-    if not np.all(np.isfinite(jac)):
-        raise ValueError(f"{name} must be finite; it contains NaN or inf")
-    return jac
 
 
 def singular_values_of(jacobian: ArrayLike) -> NDArray[np.float64]:
@@ -252,38 +184,3 @@ def indices_of_jacobian(jacobian: ArrayLike, n_configs: int) -> ObservabilityInd
         If ``jacobian`` is not a finite 2-D array with at least one column.
     """
     return observability_indices(singular_values_of(jacobian), n_configs)
-
-
-def column_scale(jacobian: ArrayLike, zero_atol: float = DEFAULT_ZERO_ATOL) -> ColumnScale:
-    """Column scaling ``D_j = sqrt(sum_i J_ij**2)`` of paper Eq. 27.
-
-    Parameters
-    ----------
-    jacobian : array_like, shape (rows, m)
-        Stacked identification Jacobian (for a design, the pool's stacked blocks
-        ``blocks.reshape(-1, m)``).
-    zero_atol : float, optional
-        A column whose norm is ``<= zero_atol * max_k ||J_k||`` is a zero column:
-        it gets the scale 1 (it is never divided by ~0) and is listed in
-        :attr:`ColumnScale.zero_columns`.  Dimensionless, in [0, 1).
-
-    Returns
-    -------
-    ColumnScale
-
-    Raises
-    ------
-    ValueError
-        If ``jacobian`` is not a finite 2-D array, or ``zero_atol`` is not in [0, 1).
-    """
-    jac = _check_matrix(jacobian)
-    if not 0.0 <= zero_atol < 1.0:
-        raise ValueError(f"zero_atol must be in [0, 1); got {zero_atol}")
-    norms = np.linalg.norm(jac, axis=0)
-    is_zero = norms <= zero_atol * norms.max()
-    scale = np.where(is_zero, 1.0, norms)
-    return ColumnScale(
-        scale=scale,
-        norms=norms,
-        zero_columns=tuple(int(j) for j in np.flatnonzero(is_zero)),
-    )
