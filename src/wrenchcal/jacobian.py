@@ -99,7 +99,17 @@ def wrench_predictor(robot: Robot, q: Array) -> Callable[[Array], Prediction]:
     return predict
 
 
-def identifiability_with_ties(jacobian: Array, names: tuple[str, ...], eliminate_first: tuple[str, ...] = ()) -> IdentifiabilityResult:
+def tie_groups(robot: Robot, names: tuple[str, ...]) -> tuple[str, ...] | None:
+    """The ``groups`` of :func:`identifiability_with_ties` for ``robot``'s columns ``names`` (biases: force, torque), or None."""
+    if not robot.tie_by_strength:
+        return None
+    kinds = dict(zip(robot.params.names, robot.params.kinds))
+    return tuple(kinds.get(name, name[:6]) for name in names)
+
+
+def identifiability_with_ties(
+    jacobian: Array, names: tuple[str, ...], eliminate_first: tuple[str, ...] = (), groups: tuple[str, ...] | None = None
+) -> IdentifiabilityResult:
     """:func:`~wrenchcal.identifiability.identifiable_parameters` with a choice on exact ties.
 
     The analysis is the paper's (§4.1), from the Jacobian alone; only where two
@@ -114,9 +124,28 @@ def identifiability_with_ties(jacobian: Array, names: tuple[str, ...], eliminate
     names : tuple of str, length P
     eliminate_first : tuple of str
         Parameters to eliminate on exact ties, first listed first.
+    groups : tuple of str, length P, optional
+        The unit of every column (e.g. the parameter kinds). Where given, an exact
+        tie between columns of one unit keeps the column the wrench sees best: the
+        other columns of the group are placed in order of decreasing norm (in
+        factors of 2, so that round-off never reorders equal columns). Two error
+        rotations about axes that differ only by a heading (a URDF origin written
+        ``rpy="-1.5708 0 0"``: a near-vertical axis and a horizontal one) are such
+        a tie; keeping the weaker one, seen through a 3.7e-6 rad tilt, would write
+        a small tilt as a huge heading rotation.
     """
     last = [names.index(name) for name in reversed(eliminate_first) if name in names]
     order = [k for k in range(len(names)) if k not in last] + last
+    if groups is not None:
+        with np.errstate(divide="ignore"):
+            strength = np.floor(np.log2(np.linalg.norm(np.asarray(jacobian, dtype=float), axis=0)))
+        head = order[: len(order) - len(last)]
+        for group in sorted(set(groups)):
+            slots = [i for i, k in enumerate(head) if groups[k] == group]
+            members = sorted((head[i] for i in slots), key=lambda k: -strength[k])  # stable: equal strength keeps file order
+            for i, k in zip(slots, members):
+                head[i] = k
+        order = head + last
     result = identifiable_parameters(jacobian[:, order], [names[k] for k in order])
     keep = sorted(order[k] for k in result.identifiable)
     return dataclasses.replace(

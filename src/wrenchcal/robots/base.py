@@ -138,6 +138,9 @@ class Robot(abc.ABC):
     #: Parameters to keep at their nominal value where the wrench cannot tell two
     #: parameters apart exactly (ties of the identifiability analysis), first listed first.
     tie_preference: tuple[str, ...] = ()
+    #: On other exact ties, keep the parameter of one kind the wrench sees best
+    #: (:func:`wrenchcal.jacobian.tie_groups`); the MedRUE keeps the paper's order.
+    tie_by_strength: bool = False
 
     @abc.abstractmethod
     def forward(self, q: Array, p: Array | None = None) -> ForwardResult:

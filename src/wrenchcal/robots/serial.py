@@ -47,6 +47,8 @@ class SerialArm(GravityRobot):
     #: The lever arm is p_G − p_S: keep the sensor position (a drawing value that
     #: also places the tool centre) and identify the centre of gravity.
     tie_preference = SENSOR_POSITION
+    #: A URDF's rounded angles (rpy 1.5708) make weak twins of strong error rotations.
+    tie_by_strength = True
 
     def __init__(
         self,

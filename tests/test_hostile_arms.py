@@ -1,0 +1,89 @@
+"""Hostile inputs from real arms: URDFs, robot files and logs that broke wrenchcal once.
+
+Each test names the failure it pins (found by driving the CLI on the URDFs of
+``example-robot-data`` and on awkward, well-formed robot files).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from wrenchcal.calibrate import CalibrateSettings, select_parameters
+from wrenchcal.cli import main
+from wrenchcal.robots import get_robot
+
+#: A 6-joint arm laid out like the xArm7's URDF: joint 2's origin is written
+#: ``rpy="-1.5708 0 0"`` (π/2 rounded to 5 digits), so its frame's y axis is
+#: vertical up to 3.7e-6 rad. Its error rotation ``j2_ry`` is then a heading
+#: rotation plus 3.7e-6 of ``j2_rz``: the same direction, 2.7e5 times weaker.
+XARM_LIKE_URDF = """<?xml version="1.0"?>
+<robot name="xarm_like">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/><link name="l5"/><link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.267" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-3.1" upper="3.1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0" rpy="-1.5708 0 0"/><axis xyz="0 0 1"/><limit lower="-2.0" upper="2.0"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.05 -0.3 0" rpy="1.5708 0 0"/><axis xyz="0 0 1"/><limit lower="-3.1" upper="3.1"/></joint>
+  <joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0.08 0 0" rpy="1.5708 0 0"/><axis xyz="0 0 1"/><limit lower="-3.1" upper="3.1"/></joint>
+  <joint name="j5" type="revolute"><parent link="l4"/><child link="l5"/>
+    <origin xyz="0 -0.35 0" rpy="1.5708 0 0"/><axis xyz="0 0 1"/><limit lower="-3.1" upper="3.1"/></joint>
+  <joint name="j6" type="revolute"><parent link="l5"/><child link="tool"/>
+    <origin xyz="0.07 0 0" rpy="-1.5708 0 0"/><axis xyz="0 0 1"/><limit lower="-3.1" upper="3.1"/></joint>
+</robot>
+"""
+
+ROBOT_TOML = """[robot]
+name = "xarm_like"
+urdf = "arm.urdf"
+sensor_link = "tool"
+[tool]
+mass_kg = 1.2
+cog_mm = [0, 0, 60]
+"""
+
+
+def _robot_file(folder: Path, urdf: str = XARM_LIKE_URDF, toml: str = ROBOT_TOML) -> Path:
+    (folder / "arm.urdf").write_text(urdf)
+    path = folder / "arm.toml"
+    path.write_text(toml)
+    return path
+
+
+def test_rounded_half_pi_keeps_the_strong_one_of_two_equivalent_rotations(tmp_path) -> None:
+    """xArm7 URDF (rpy 1.5708): the fit kept j2_ry, 2.7e5 times weaker than its twin j2_rz, and drove it to -45000°.
+
+    On an exact tie of the scaled analysis (the two columns are parallel) the
+    parameter kept must be the one the wrench sees best: otherwise a 0.01° tilt
+    is written as a huge heading rotation, with a standard error of degrees and
+    positions that move by centimetres.
+    """
+    robot = get_robot(str(_robot_file(tmp_path)))
+    names = robot.params.names
+    free = {names[k] for k in select_parameters(robot, CalibrateSettings(reference_pool=500), "all", explain=False).free if k < len(names)}
+    assert "j2_ry" not in free
+    assert len(free) == 18  # the rank: 12 rotations + 2 sensor tilts + CoG + mass
+
+
+@pytest.mark.slow
+def test_rounded_half_pi_arm_calibrates_to_small_angles(tmp_path) -> None:
+    """The whole loop on that arm: every identified angle stays near the simulated truth (it was -45000°)."""
+    robot_file = _robot_file(tmp_path)
+    runner = CliRunner()
+    for args in (
+        ["plan", "--n", "30", "--pool-size", "2000", "--seed", "1", "--out", str(tmp_path / "plan.csv")],
+        ["simulate-recording", "--plan", str(tmp_path / "plan.csv"), "--out", str(tmp_path / "rec.csv"), "--truth-out", str(tmp_path / "truth.json"), "--seed", "2"],
+        ["calibrate", "--data", str(tmp_path / "rec.csv"), "--out", str(tmp_path / "cal.json")],
+    ):
+        result = runner.invoke(main, [*args, "--robot", str(robot_file)])
+        assert result.exit_code == 0, result.output
+    calibrated = json.loads((tmp_path / "cal.json").read_text())
+    truth = json.loads((tmp_path / "truth.json").read_text())["parameters"]
+    for name in calibrated["calibration"]["identified"]:
+        if name.endswith("_deg"):
+            assert abs(calibrated["parameters"][name] - truth[name]) < 0.2, name
