@@ -62,7 +62,7 @@ class Dual:
             return Dual(self.v - other.v, self.d - other.d)
         return Dual(self.v - other, self.d)
 
-    def __rsub__(self, other: Scalar) -> "Dual":
+    def __rsub__(self, other: Array | float) -> "Dual":
         return Dual(other - self.v, -self.d)
 
     def __neg__(self) -> "Dual":
@@ -84,7 +84,7 @@ class Dual:
         inv = 1.0 / np.asarray(other, dtype=float)
         return Dual(self.v * inv, self.d * inv)
 
-    def __rtruediv__(self, other: Scalar) -> "Dual":
+    def __rtruediv__(self, other: Array | float) -> "Dual":
         inv = 1.0 / self.v
         value = other * inv
         return Dual(value, -self.d * (value * inv))
@@ -96,6 +96,19 @@ Scalar = Union[Dual, Array, float]
 def value(x: Scalar) -> Array:
     """The value part of ``x`` (``x`` itself for a plain array)."""
     return x.v if isinstance(x, Dual) else np.asarray(x, dtype=float)
+
+
+def as_dual(x: Scalar) -> Dual:
+    """``x`` itself, known to be a :class:`Dual` (a model run on duals returns duals).
+
+    Raises
+    ------
+    TypeError
+        If ``x`` is a plain value.
+    """
+    if not isinstance(x, Dual):
+        raise TypeError(f"expected a Dual, got {type(x).__name__}")
+    return x
 
 
 def sin(x: Scalar) -> Scalar:

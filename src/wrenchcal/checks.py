@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import TypeGuard
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,26 +51,27 @@ def check_joint_array(q: object, n_joints: int, name: str = "q") -> Array:
         If the shape is not ``(N, n_joints)`` or a value is not finite.
     """
     arr = np.asarray(q, dtype=float)
+    given = arr.shape
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != n_joints:
-        raise ValueError(f"{name} must have shape (N, {n_joints}), got {np.shape(q)}")
+        raise ValueError(f"{name} must have shape (N, {n_joints}), got {given}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite (non-finite in rows {format_items(np.flatnonzero(~np.all(np.isfinite(arr), axis=1)).tolist())})")
     return arr
 
 
-def is_real_number(value: object) -> bool:
+def is_real_number(value: object) -> TypeGuard[numbers.Real]:
     """A real number that is not a bool (JSON ``true`` is not 1 here)."""
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def is_finite_number(value: object) -> bool:
+def is_finite_number(value: object) -> TypeGuard[numbers.Real]:
     """A real number (not a bool) that is finite as a float; ints too large for a float are not."""
     if not is_real_number(value):
         return False
     try:
-        return math.isfinite(float(value))  # type: ignore[arg-type]
+        return math.isfinite(float(value))
     except OverflowError:
         return False
 
@@ -85,7 +87,7 @@ def check_finite_number(value: object, name: str, bound: float = math.inf) -> fl
     if not is_real_number(value):
         raise InputError(f"{name} must be a number, got {type(value).__name__} {str(value)[:30]!r}")
     try:
-        number = float(value)  # type: ignore[arg-type]
+        number = float(value)
     except OverflowError:
         number = math.inf
     if not math.isfinite(number):

@@ -20,6 +20,8 @@ importable from their old homes (``wrenchcal.io.InputError``,
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 #: Exit status of a command that worked.
 EXIT_OK = 0
 #: Exit status of bad input (a file, argument or path).
@@ -70,9 +72,9 @@ def one_line(message: str, limit: int = MAX_MESSAGE) -> str:
     return first if len(first) <= limit else first[: limit - 1].rstrip() + "…"
 
 
-def format_items(items: object, limit: int = 8) -> str:
+def format_items(items: Iterable[object], limit: int = 8) -> str:
     """``items`` joined by ", ", the first ``limit`` of them and "… (N in all)" when there are more."""
-    values = [str(v) for v in items]  # type: ignore[attr-defined]
+    values = [str(v) for v in items]
     if len(values) <= limit:
         return ", ".join(values)
     return ", ".join(values[:limit]) + f", … ({len(values)} in all)"

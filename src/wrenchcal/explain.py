@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.identifiability import REASON_NO_EFFECT, IdentifiabilityResult
-from wrenchcal.robots.base import Robot
-from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MOUNTING_ROTATION
+from wrenchcal.robots.base import GravityRobot, Robot
+from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MOUNTING_ROTATION, GravityCore
 from wrenchcal.scaling import column_scale
 
 Array = NDArray[np.float64]
@@ -50,7 +50,7 @@ def _angular_velocities(robot: Robot, q: Array, p: Array, k: int) -> Array:
     """
     dp = np.zeros_like(p)
     dp[k] = STEP
-    core = robot.core  # type: ignore[attr-defined]
+    core = _core(robot)
     if robot.params.names[k] in MOUNTING_ROTATION and not core.layout.world_frame:
         m = core.frames(p + dp).r0.T @ core.frames(p - dp).r0  # ≈ I − 2h [ω_base]×, ω_base the mounting's turn in the base frame
         w = -np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]]) / (4.0 * STEP)
@@ -61,10 +61,18 @@ def _angular_velocities(robot: Robot, q: Array, p: Array, k: int) -> Array:
     return np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]], axis=1) / (4.0 * STEP)
 
 
+def _core(robot: Robot) -> GravityCore:
+    """The robot's gravity-wrench core (every explained robot is a :class:`GravityRobot`)."""
+    if not isinstance(robot, GravityRobot):
+        raise TypeError(f"{robot.name}: not a robot on the gravity-wrench core")
+    return robot.core
+
+
 def _up(robot: Robot, p: Array) -> Array:
     """The vertical (against gravity) in the frame of the robot's reported orientations."""
-    frames = robot.core.frames(p)  # type: ignore[attr-defined]
-    up = -frames.gravity_world if robot.core.layout.world_frame else -frames.gravity_base  # type: ignore[attr-defined]
+    core = _core(robot)
+    frames = core.frames(p)
+    up = -frames.gravity_world if core.layout.world_frame else -frames.gravity_base
     return up / np.linalg.norm(up)
 
 

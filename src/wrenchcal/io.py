@@ -40,7 +40,6 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import csv
-import io
 import json
 import math
 import os
@@ -49,7 +48,7 @@ import shutil
 import stat
 import tempfile
 from pathlib import Path
-from typing import Iterator, Mapping, Sequence
+from typing import IO, Any, Iterator, Mapping, Sequence, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -180,7 +179,7 @@ def _make_parents(folder: Path, transaction: OutputTransaction | None) -> None:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[io.TextIOBase]:
+def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; rename it to ``path`` only on success.
 
     A symlink at ``path`` is written through: its target is replaced and the link
@@ -722,6 +721,14 @@ def parameter_document(
             raise ValueError(f"not a parameter-file key: {key!r}")
         document[key] = value
     return document
+
+
+@overload
+def json_safe(node: dict[str, Any]) -> dict[str, Any]: ...  # noqa: E704
+
+
+@overload
+def json_safe(node: object) -> object: ...  # noqa: E704
 
 
 def json_safe(node: object) -> object:

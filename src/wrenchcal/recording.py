@@ -42,7 +42,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Protocol, Sequence, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -593,9 +593,51 @@ class _BagStreams:
     nonfinite_wrenches: int
 
 
-def _stamp(message: object) -> int:
-    stamp = message.header.stamp  # type: ignore[attr-defined]
+class _Time(Protocol):
+    sec: int
+    nanosec: int
+
+
+class _Header(Protocol):
+    stamp: _Time
+    frame_id: str
+
+
+class _Vector3(Protocol):
+    x: float
+    y: float
+    z: float
+
+
+class _Wrench(Protocol):
+    force: _Vector3
+    torque: _Vector3
+
+
+class _WrenchStamped(Protocol):
+    """The fields read of a ``geometry_msgs/msg/WrenchStamped``."""
+
+    header: _Header
+    wrench: _Wrench
+
+
+class _JointState(Protocol):
+    """The fields read of a ``sensor_msgs/msg/JointState`` (arrays are numpy arrays in rosbags)."""
+
+    header: _Header
+    name: Sequence[str]
+    position: Sequence[float]
+    velocity: Sequence[float]
+
+
+def _stamp(message: _WrenchStamped | _JointState) -> int:
+    stamp = message.header.stamp
     return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+def _seconds(stamps: NDArray[np.int64], origin: int) -> Array:
+    """Nanosecond stamps as seconds after ``origin``."""
+    return ((stamps - origin) * 1e-9).astype(np.float64, copy=False)
 
 
 def _check_topics(name: str, topics: Mapping[str, TopicInfo], wanted: Sequence[tuple[str, str]]) -> None:
@@ -633,19 +675,24 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
             _check_topics(name, reader.topics, [(joint_topic, JOINT_STATE_TYPE), (wrench_topic, WRENCH_STAMPED_TYPE)])
             connections = [c for c in reader.connections if c.topic in (joint_topic, wrench_topic)]
             for connection, _, raw in reader.messages(connections=connections):
+                # rosbags builds message classes at run time; _check_topics has checked each topic's type
                 message = reader.deserialize(raw, connection.msgtype)
-                stamp = _stamp(message)
-                earliest = stamp if earliest is None else min(earliest, stamp)
                 if connection.topic == wrench_topic:
-                    force, torque = message.wrench.force, message.wrench.torque  # type: ignore[attr-defined]
+                    wrench_message = cast(_WrenchStamped, message)
+                    stamp = _stamp(wrench_message)
+                    earliest = stamp if earliest is None else min(earliest, stamp)
+                    force, torque = wrench_message.wrench.force, wrench_message.wrench.torque
                     wrench_stamps.append(stamp)
                     wrenches.append([force.x, force.y, force.z, torque.x, torque.y, torque.z])
-                    frames.add(message.header.frame_id)  # type: ignore[attr-defined]
+                    frames.add(wrench_message.header.frame_id)
                     continue
+                joint_message = cast(_JointState, message)
+                stamp = _stamp(joint_message)
+                earliest = stamp if earliest is None else min(earliest, stamp)
                 joint_messages += 1
-                names = list(message.name)  # type: ignore[attr-defined]
-                position = np.asarray(message.position, dtype=float)  # type: ignore[attr-defined]
-                velocity = np.asarray(message.velocity, dtype=float)  # type: ignore[attr-defined]
+                names = list(joint_message.name)
+                position = np.asarray(joint_message.position, dtype=np.float64)
+                velocity = np.asarray(joint_message.velocity, dtype=np.float64)
                 if position.size == 0:  # JointState allows messages without positions
                     continue
                 if position.size != len(names):
@@ -675,7 +722,7 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
     joint_ns = np.array(joint_stamps, dtype=np.int64)
     order = np.argsort(joint_ns, kind="stable")
     distinct = order[np.concatenate(([True], np.diff(joint_ns[order]) > 0))]
-    velocity = None if any(v is None for v in velocities) else np.array(velocities)[distinct]
+    joint_velocity = None if any(v is None for v in velocities) else np.array(velocities)[distinct]
     wrench_ns = np.array(wrench_stamps, dtype=np.int64)
     wrench = np.array(wrenches, dtype=float)
     finite = np.all(np.isfinite(wrench), axis=1)
@@ -685,7 +732,7 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
         origin=int(earliest),  # type: ignore[arg-type]  # both topics have messages
         joint_stamps=joint_ns[distinct],
         positions=np.array(positions)[distinct],
-        velocity=velocity,
+        velocity=joint_velocity,
         joint_messages=joint_messages,
         wrench_stamps=wrench_ns[order_w],
         wrench=wrench[order_w],
@@ -761,9 +808,9 @@ def bag_to_recording(
         f"t_s: header stamp minus {streams.origin} ns (the earliest of any message on the two topics)",
     ]
     return recording_from_still_windows(
-        (streams.joint_stamps - streams.origin) * 1e-9,
+        _seconds(streams.joint_stamps, streams.origin),
         streams.positions,
-        (streams.wrench_stamps - streams.origin) * 1e-9,
+        _seconds(streams.wrench_stamps, streams.origin),
         streams.wrench,
         robot.joints,
         settings,

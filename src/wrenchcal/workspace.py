@@ -39,13 +39,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.errors import InputError
 from wrenchcal.rotations import euler_xyz, euler_xyz_angles
+
+if TYPE_CHECKING:
+    from wrenchcal.robots.base import ForwardResult
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
@@ -54,10 +57,20 @@ _MM = 1e-3
 _DEG = math.pi / 180.0
 
 
+class InverseSolution(Protocol):
+    """What pool sampling reads of an inverse-kinematics result."""
+
+    @property
+    def q(self) -> Array: ...  # noqa: E704
+
+    @property
+    def valid(self) -> NDArray[np.bool_]: ...  # noqa: E704
+
+
 class InverseKinematics(Protocol):
     """What pool sampling needs of a robot: a batched, validity-checked IK."""
 
-    def inverse(self, position: Array, rotation: Array, p: Array | None = None): ...  # noqa: E704
+    def inverse(self, position: Array, rotation: Array, p: Array | None = None) -> InverseSolution: ...  # noqa: E704
 
 
 @dataclass(frozen=True)
@@ -248,7 +261,19 @@ class CartesianWorkspace:
 class ForwardModel(Protocol):
     """What joint-box sampling needs of a robot: a batched forward model with validity."""
 
-    def forward(self, q: Array, p: Array | None = None): ...  # noqa: E704
+    def forward(self, q: Array, p: Array | None = None) -> ForwardResult: ...  # noqa: E704
+
+
+class WorkspaceSampler(Protocol):
+    """What a robot's ``workspace`` is: the sampler of its pools Ω and Ω_t.
+
+    The robot is the one the sampler belongs to (:class:`CartesianWorkspace`
+    needs its inverse kinematics, :class:`JointBoxWorkspace` its forward model).
+    """
+
+    def pools(  # noqa: E704
+        self, robot: Any, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None
+    ) -> tuple[ConfigurationPool, ConfigurationPool]: ...
 
 
 @dataclass(frozen=True)
@@ -309,6 +334,8 @@ class JointBoxWorkspace:
                 raise InputError(f"workspace: only {kept} of {drawn} joint-box draws are within the joint limits and {self.min_height * 1e3:g} mm above the mounting plane; widen [workspace] joint_ranges_deg or lower min_height_mm")
         q = np.concatenate(parts)[:count]
         result = robot.forward(q)
+        if result.rotation is None:
+            raise TypeError("workspace: joint-box sampling needs a forward model that reports the tool orientation")
         alpha, beta, gamma = euler_xyz_angles(result.rotation)
         return ConfigurationPool(name, q, result.position, np.column_stack([alpha, beta, gamma]), np.zeros(count, dtype=np.int_), 0)
 

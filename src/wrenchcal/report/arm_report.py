@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +36,7 @@ from wrenchcal.io import json_safe, write_json, write_table
 from wrenchcal.report.document import Document
 from wrenchcal.robots.base import POSITION_COLUMNS
 from wrenchcal.robots.core import MASS, MOUNTING_ROTATION, SENSOR_ROTATION
+from wrenchcal.workspace import JointBoxWorkspace
 
 ARM_RESULTS_FORMAT = "wrenchcal-arm-study/1"
 MM = 1e3
@@ -196,7 +198,7 @@ def _results(study: ArmStudy, command: str, robot_source: str, files: dict, rows
         "orientation_no_heading": float(np.mean(col["orientation_no_heading_worse"])),
         "position": float(np.mean(col["position_worse"])),
     }
-    payload = {
+    payload: dict[str, Any] = {
         "mass_g": {"before": _signed(col["mass_error_before_g"]), "after": _signed(col["mass_error_after_g"]), "crb_sd_mean": float(np.mean(col["mass_crb_sd_g"]))},
         "cog_mm": {
             "before": _spread(col["cog_error_before_mm"]),
@@ -211,6 +213,8 @@ def _results(study: ArmStudy, command: str, robot_source: str, files: dict, rows
     }
     sensor = _sensor_verdict(sensor_rows)
     ws = robot.workspace
+    if not isinstance(ws, JointBoxWorkspace):
+        raise TypeError(f"the arm report needs a joint-box workspace, {robot.name} has {type(ws).__name__}")
     to_file = robot.joints.to_si
     ours = {
         "payload_mass_g": payload["mass_g"]["after"]["rms"],
@@ -555,7 +559,7 @@ def build_arm_document(results: dict, figs: dict) -> Document:
         doc.paragraph(
             "Nothing here is tuned to the independent figures. Differences we understand: the independent study's workspace, TCP and "
             "statistics are not known to us (ours: the joint box of the robot file, a tool centre "
-            f"{_f(np.linalg.norm(results['workspace']['tcp_sensor_frame_mm']), 0)} mm from the sensor, means of per-robot RMS). "
+            f"{_f(float(np.linalg.norm(results['workspace']['tcp_sensor_frame_mm'])), 0)} mm from the sensor, means of per-robot RMS). "
             "The position figures are dominated by the floor, i.e. by the draw of the invisible translations, heading and parallel-joint "
             f"offsets, so they vary from robot to robot (before: {_stat(pos['before'], 'min')}–{_stat(pos['before'], 'max')} mm) and with the "
             f"tolerance model; the share of robots made worse is a count among {mc['robots']} robots (binomial standard error about "

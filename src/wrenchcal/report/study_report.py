@@ -33,6 +33,7 @@ from wrenchcal import __version__, stats
 from wrenchcal.io import json_safe, write_json, write_parameters, write_table
 from wrenchcal.report import figures
 from wrenchcal.robots.base import POSITION_COLUMNS
+from wrenchcal.robots.medrue import MedRUE
 from wrenchcal.study import Calibration, Study, StudySettings
 from wrenchcal.validate import Errors
 
@@ -197,6 +198,9 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
             "max": float(values.max()),
         }
 
+    def position_spread(where: str, when: str, stat: str) -> dict:
+        return spread(lambda t: t[where]["position_mm"][when][stat])
+
     pooled = [t["target"]["position_mm"]["after_rms_mm"] ** 2 for t in mc]
     monte_carlo = {
         "robots": len(mc),
@@ -218,7 +222,7 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
             for t in mc
         ],
         "spread": {
-            f"{where}_{when}_{stat}_mm": spread(lambda t, w=where, n=when, s=stat: t[w]["position_mm"][n][s])
+            f"{where}_{when}_{stat}_mm": position_spread(where, when, stat)
             for where in ("whole", "target")
             for when in ("before", "after")
             for stat in ("mean", "max", "std")
@@ -247,7 +251,9 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
         head_name = settings.selection_index
         pairs = [(head_name, name) for name in runs if name != head_name]
         by_index_mc["paired_t_tests_target"] = stats.pairwise_t_tests(groups_mc, pairs=pairs, paired=True).as_dict()
-    config = robot.config  # type: ignore[attr-defined]
+    if not isinstance(robot, MedRUE):
+        raise TypeError(f"the paper's study report needs the MedRUE, got {robot.name}")
+    config = robot.config
     return {
         "format": RESULTS_FORMAT,
         "wrenchcal_version": __version__,

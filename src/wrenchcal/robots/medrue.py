@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 
@@ -181,7 +182,7 @@ def _plane_to_base(x: ad.Scalar, y: ad.Scalar, sin_t: ad.Scalar, cos_t: ad.Scala
     return -sin_t * x + cos_t * y, -cos_t * x - sin_t * y
 
 
-def _five_bar(geometry: list[ad.Scalar], q_a: Array, q_b: Array) -> _FiveBar:
+def _five_bar(geometry: Sequence[ad.Scalar], q_a: Array, q_b: Array) -> _FiveBar:
     """Eqs. 2–11 for one five-bar.
 
     Parameters
@@ -250,7 +251,7 @@ class _Wrist:
 
 
 def _wrist(
-    fb1: _FiveBar, fb2: _FiveBar, direct: list[ad.Scalar], q1: Array, q6: Array
+    fb1: _FiveBar, fb2: _FiveBar, direct: Sequence[ad.Scalar], q1: Array, q6: Array
 ) -> _Wrist:
     """Eqs. 12–16 from the two five-bars.
 
@@ -337,7 +338,7 @@ class MedRUE(GravityRobot):
             sin_t, cos_t, mid_y, mid_z = fb.plane
             for name, (x, y) in fb.local_points.items():
                 base_y, base_z = _plane_to_base(x, y, sin_t, cos_t)
-                out[f"{name}{i}"] = np.column_stack(np.broadcast_arrays(plane_x, base_y + mid_y, base_z + mid_z))
+                out[f"{name}{i}"] = np.column_stack(np.broadcast_arrays(plane_x, ad.value(base_y + mid_y), ad.value(base_z + mid_z)))
         out["G1"] = out["E1"] + np.array([p[_IDX["d31"]], 0.0, 0.0])
         out["G2"] = out["E2"] - np.array([p[_IDX["d32"]], 0.0, 0.0])
         out["wrist_x"] = _stack33(wrist.rotation)[:, :, 0]
@@ -383,7 +384,7 @@ class MedRUE(GravityRobot):
             fb1, fb2, wrist = self._chain(q, [p[c] for c in _FIVE_BAR_COLS[1]], [p[c] for c in _FIVE_BAR_COLS[2]], [p[c] for c in _WRIST_COLS])
             assembled = fb1.closes & fb2.closes
             return FlangeResult(
-                _stack33(wrist.rotation), np.stack(wrist.translation, axis=-1), assembled, assembled & self._within_limits(q, fb1, fb2, wrist)
+                _stack33(wrist.rotation), np.stack([ad.value(x) for x in wrist.translation], axis=-1), assembled, assembled & self._within_limits(q, fb1, fb2, wrist)
             )
         n = q.shape[0]
         geom1 = [Dual.seed(p[c], k, 10) for k, c in enumerate(_FIVE_BAR_COLS[1])]
@@ -392,14 +393,16 @@ class MedRUE(GravityRobot):
             fb1 = _five_bar(geom1, q[:, 1], q[:, 2])
             fb2 = _five_bar(geom2, q[:, 3], q[:, 4])
         width = 12
-        inner1 = dataclasses.replace(fb1, e_y=Dual.seed(fb1.e_y.v, 0, width), e_z=Dual.seed(fb1.e_z.v, 1, width), q_de=Dual.seed(fb1.q_de.v, 4, width))
-        inner2 = dataclasses.replace(fb2, e_y=Dual.seed(fb2.e_y.v, 2, width), e_z=Dual.seed(fb2.e_z.v, 3, width))
+        e1_y, e1_z, q1_de = ad.as_dual(fb1.e_y), ad.as_dual(fb1.e_z), ad.as_dual(fb1.q_de)
+        e2_y, e2_z = ad.as_dual(fb2.e_y), ad.as_dual(fb2.e_z)
+        inner1 = dataclasses.replace(fb1, e_y=Dual.seed(e1_y.v, 0, width), e_z=Dual.seed(e1_z.v, 1, width), q_de=Dual.seed(q1_de.v, 4, width))
+        inner2 = dataclasses.replace(fb2, e_y=Dual.seed(e2_y.v, 2, width), e_z=Dual.seed(e2_z.v, 3, width))
         direct = [Dual.seed(p[c], 5 + k, width) for k, c in enumerate(_WRIST_COLS)]
         with np.errstate(invalid="ignore", divide="ignore"):
             wrist = _wrist(inner1, inner2, direct, q[:, 0], q[:, 5])
         chain = [
-            (np.array([0, 1, 4]), np.stack([fb1.e_y.d, fb1.e_z.d, fb1.q_de.d]), _FIVE_BAR_COLS[1]),  # (3, 10, N)
-            (np.array([2, 3]), np.stack([fb2.e_y.d, fb2.e_z.d]), _FIVE_BAR_COLS[2]),  # (2, 10, N)
+            (np.array([0, 1, 4]), np.stack([e1_y.d, e1_z.d, q1_de.d]), _FIVE_BAR_COLS[1]),  # (3, 10, N)
+            (np.array([2, 3]), np.stack([e2_y.d, e2_z.d]), _FIVE_BAR_COLS[2]),  # (2, 10, N)
         ]
 
         def to_params(d_inner: Array) -> Array:
@@ -411,8 +414,8 @@ class MedRUE(GravityRobot):
             out[_WRIST_COLS] = np.moveaxis(d_inner[:, 5:], 1, 0)
             return out
 
-        def derivatives(items: list[ad.Scalar]) -> Array:
-            return np.stack([np.broadcast_to(x.d, (width, n)) for x in items])
+        def derivatives(items: Sequence[ad.Scalar]) -> Array:
+            return np.stack([np.broadcast_to(ad.as_dual(x).d, (width, n)) for x in items])
 
         rotation = _stack33(wrist.rotation)
         translation = np.stack([ad.value(x) for x in wrist.translation], axis=-1)
@@ -530,7 +533,7 @@ def medrue_inverse(robot: MedRUE, position: Array, rotation: Array, p: Array | N
     reachable = u[:, 0] > 0.0
     q = np.full((position.shape[0], 6), np.nan)
     q[:, 0] = g1[:, 0] - g["dq1"] + g["d41"] - g["d31"]
-    q_de1 = None
+    q_de1 = np.full(position.shape[0], np.nan)  # set by the first five-bar
     for i, target in ((1, g1), (2, g2)):
         a_y, a_z, c_y, c_z = (g[f"A{i}y"], g[f"A{i}z"], g[f"C{i}y"], g[f"C{i}z"])
         l1, l2, l3, l4 = (g[f"L{i}{k}"] for k in range(1, 5))
