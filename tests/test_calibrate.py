@@ -175,3 +175,52 @@ def test_too_few_poses_get_the_same_answer_as_too_similar_ones(loop_files, tmp_p
     failures = [line for line in result.output.splitlines() if line.startswith("wrenchcal: calibration failed:")]
     assert result.exit_code == 3 and len(failures) == 1 and "rank-deficient" in failures[0], result.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["few.csv"]
+
+
+# --------------------------------------------------------------------------- the CLI is a thin layer over the library
+
+
+def test_validate_recording_is_what_the_cli_writes(loop_files, tmp_path) -> None:
+    from wrenchcal.io import read_parameters, read_sensor_bias, write_json
+    from wrenchcal.recording import read_recording
+    from wrenchcal.robots.base import WRENCH_COLUMNS
+    from wrenchcal.validate import validate_recording
+
+    robot = MedRUE()
+    params, data = loop_files / "cal.json", loop_files / "holdout.csv"
+    cli = CliRunner().invoke(main, ["validate", "--params", str(params), "--data", str(data), "--json", str(tmp_path / "cli.json")])
+    assert cli.exit_code == 0, cli.output
+    p = read_parameters(params, robot.params, robot.name)
+    result = validate_recording(robot, p, read_sensor_bias(params, WRENCH_COLUMNS), read_recording(data, robot), params_path=params, data_path=data)
+    assert result.success and result.status == "ok" and "before" in result.message
+    write_json(tmp_path / "api.json", result.as_dict())
+    assert (tmp_path / "api.json").read_bytes() == (tmp_path / "cli.json").read_bytes()
+    assert cli.stdout.splitlines() == result.table_lines()
+
+
+@pytest.mark.slow
+def test_make_plan_and_calibrate_recording_are_what_the_cli_writes(loop_files, tmp_path) -> None:
+    from wrenchcal.calibrate import calibrate_recording
+    from wrenchcal.cli import calibration_side_files
+    from wrenchcal.io import atomic_write, write_json, write_table
+    from wrenchcal.plan import make_plan
+    from wrenchcal.recording import read_recording
+
+    robot = MedRUE()
+    plan = make_plan(robot, 40, "O1", 0, pool_size=1000)  # the fixture's `plan --n 40 --pool-size 1000`
+    assert plan.success and plan.status == "ok" and len(plan.config_ids) == 40
+    write_table(tmp_path / "plan.csv", plan.columns(), comments=plan.comments())
+    assert (tmp_path / "plan.csv").read_bytes() == (loop_files / "plan.csv").read_bytes()
+    assert json.loads(json.dumps(plan.as_dict()))["n"] == 40
+
+    result = calibrate_recording(robot, read_recording(loop_files / "rec.csv", robot), data_path=loop_files / "rec.csv")
+    assert result.success and result.status.startswith("CONVERGED") and result.outcome.as_dict()["success"]
+    out = tmp_path / "cal.json"
+    sides = calibration_side_files(out)
+    write_json(out, result.as_dict())
+    write_table(sides["residuals"], result.residual_columns(), comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
+    report = result.report(sides["residuals"].name)
+    with atomic_write(sides["report_md"]) as stream:
+        stream.write(report.to_markdown())
+    for name in ("cal.json", "cal_residuals.csv", "cal_report.md"):
+        assert (tmp_path / name).read_bytes() == (loop_files / name).read_bytes(), name

@@ -33,7 +33,10 @@ the paper. wrenchcal identifies the robot's identifiable parameters jointly with
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -220,6 +223,38 @@ class CalibrationOutcome:
     def kinematic_free(self) -> NDArray[np.intp]:
         """Identified robot parameters (indices into ``p``)."""
         return self.free[self.free < len(self.p)]
+
+    @property
+    def status(self) -> str:
+        """How the final fit stopped: the name of its :class:`~wrenchcal.identify.IdentifyStatus` (``CONVERGED_STEP``, …)."""
+        return self.result.status.name
+
+    @property
+    def success(self) -> bool:
+        """True when the final fit converged (a fit that does not raises :class:`CalibrationFailed`)."""
+        return bool(self.result.success)
+
+    @property
+    def message(self) -> str:
+        """One line from the final fit: why it stopped."""
+        return self.result.message
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready summary in SI: status, the identified entries with standard errors, bias, flags.
+
+        The calibrated parameter file (file units) is :meth:`RecordingCalibration.as_dict`.
+        """
+        return {
+            "status": self.status,
+            "success": self.success,
+            "message": self.message,
+            "iterations": int(self.result.iterations),
+            "identified": {self.names[j]: {"value": float(np.concatenate([self.p, self.bias])[j]), "standard_error": float(self.standard_errors[j])} for j in self.free},
+            "sensor_bias": [float(v) for v in self.bias],
+            "configurations_used": int(self.used.sum()),
+            "flagged": [int(k) for k in np.flatnonzero(self.flagged)],
+            "noise_sigma_per_sample": [float(v) for v in self.noise_sigma],
+        }
 
 
 # CalibrationFailed (exit status 3) lives in wrenchcal.errors; it stays importable from here.
@@ -495,3 +530,167 @@ def outcome_document(
             },
         },
     }
+
+
+def predicted_accuracy(robot: Robot, p: Array, free: NDArray[np.intp], covariance: Array, seed: int) -> dict[str, Array]:
+    """Predicted RMS position error (Cramér–Rao, :func:`wrenchcal.validate.predicted_position_rms`) over a 4,000-configuration Ω and over Ω_t, m.
+
+    Parameters
+    ----------
+    robot : Robot
+    p : ndarray, shape (P,)
+        Calibrated parameters, SI.
+    free : ndarray of int, shape (k,)
+        Identified entries of ``(p, bias)``.
+    covariance : ndarray, shape (k, k)
+        Their covariance, SI.
+    seed : int
+        Seed of the two pools.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``"whole"`` and ``"target"``: the error at each configuration of the pool, m.
+    """
+    from wrenchcal.study import make_pools
+    from wrenchcal.validate import predicted_position_rms
+
+    whole, target = make_pools(robot, 4000, np.random.default_rng(seed))
+    kin = free < len(p)
+    cov = covariance[np.ix_(kin, kin)]
+    return {name: predicted_position_rms(robot, pool.q, p, free[kin], cov) for name, pool in (("whole", whole), ("target", target))}
+
+
+@dataclass(frozen=True)
+class RecordingCalibration:
+    """A recording calibrated end to end (:func:`calibrate_recording`): the fit, its data and the parameter file.
+
+    Attributes
+    ----------
+    outcome : CalibrationOutcome
+        The fit (parameters, bias, uncertainty, residuals, flags).
+    data : PreparedData
+        The recording averaged per configuration, spikes dropped.
+    selection : ParameterSelection
+        What was fitted, and why the rest kept its start value.
+    predicted : dict of str to ndarray
+        Predicted RMS position error over Ω (``"whole"``) and Ω_t (``"target"``) per configuration, m.
+    document : dict
+        The calibrated parameter file (``wrenchcal calibrate --out``), file units (:meth:`as_dict`).
+    """
+
+    outcome: CalibrationOutcome = field(repr=False)
+    data: PreparedData = field(repr=False)
+    selection: ParameterSelection = field(repr=False)
+    predicted: dict[str, Array] = field(repr=False)
+    document: dict[str, Any] = field(repr=False)
+
+    @property
+    def p(self) -> Array:
+        """Calibrated robot parameters ``(P,)``, SI."""
+        return self.outcome.p
+
+    @property
+    def bias(self) -> Array:
+        """Calibrated sensor bias ``(6,)``, N and N·m."""
+        return self.outcome.bias
+
+    @property
+    def status(self) -> str:
+        """The final fit's status name (:attr:`CalibrationOutcome.status`)."""
+        return self.outcome.status
+
+    @property
+    def success(self) -> bool:
+        """True when the final fit converged."""
+        return self.outcome.success
+
+    @property
+    def message(self) -> str:
+        """One line: parameters fitted, reduced χ², flags and the predicted position accuracy."""
+        cal = self.document["calibration"]
+        return (
+            f"{len(self.outcome.free)} parameters, reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s); "
+            f"predicted RMS position error {cal['predicted_position_rms_mm']['target']['rms']:.3f} mm (target workspace)"
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """The calibrated parameter file as JSON (``format``, ``robot``, ``parameters``, ``sensor_bias``, ``calibration``, …)."""
+        return self.document
+
+    def residual_columns(self) -> dict[str, Any]:
+        """The per-configuration residual table (``calibrate``'s ``_residuals.csv``): ids, counts, residuals, χ², flags."""
+        data, outcome = self.data, self.outcome
+        columns: dict[str, Any] = {"config_id": list(data.config_ids), "samples": data.counts.tolist(), "dropped": data.dropped.tolist()}
+        columns |= {f"residual_{c}": outcome.residuals[:, k] for k, c in enumerate(WRENCH_COLUMNS)}
+        columns |= {"chi2": outcome.standardised, "flagged": outcome.flagged, "used": outcome.used}
+        return columns
+
+    def report(self, residuals_name: str) -> Any:
+        """The calibration report (``to_markdown()``, ``to_html()``), linking the residual table ``residuals_name``."""
+        import json
+
+        from wrenchcal.report.calibration_report import build_calibration_document
+
+        return build_calibration_document(json.loads(json.dumps(self.document)), residuals_name)
+
+
+def calibrate_recording(
+    robot: Robot,
+    recording: Recording,
+    p_start: Array | None = None,
+    *,
+    fit: str = "all",
+    keep_outliers: bool = False,
+    seed: int = 0,
+    data_path: str | os.PathLike[str] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> RecordingCalibration:
+    """Calibrate a robot from a recording: select what it identifies, fit, predict the accuracy, build the parameter file.
+
+    Parameters
+    ----------
+    robot : Robot
+    recording : Recording
+        Wrench samples in configurations (:func:`wrenchcal.recording.read_recording`).
+    p_start : ndarray, shape (P,), optional
+        Start parameters, SI; default nominal.
+    fit : {"all", "payload"}
+        Everything the recording can identify, or only the bias, tool mass and
+        CoG and the mounting tilt (the kinematics stay at ``p_start``).
+    keep_outliers : bool
+        Keep flagged configurations in the final fit.
+    seed : int
+        Seed of the reference pools (the identifiable set, the predicted accuracy).
+    data_path : path, optional
+        Where the recording came from: its file name goes into the document
+        (``description``, ``calibration.data``).
+    log : callable, optional
+        ``log(line)`` for one-line notes (samples kept and dropped).
+
+    Returns
+    -------
+    RecordingCalibration
+
+    Raises
+    ------
+    CalibrationFailed
+        If the recording does not identify the parameters (rank-deficient) or the fit does not converge.
+    InputError
+        If the recording does not fit the robot.
+    """
+    from wrenchcal.io import parameter_document
+
+    p0 = robot.params.nominal.copy() if p_start is None else np.asarray(p_start, dtype=float)
+    settings = CalibrateSettings(exclude_flagged=not keep_outliers, seed=seed)
+    data = prepare(recording, robot, settings)
+    if log is not None:
+        log(f"{len(data.config_ids)} configurations, {int(data.counts.sum())} samples kept, {int(data.dropped.sum())} dropped as spikes")
+    selection = select_parameters(robot, settings, fit)
+    outcome = calibrate(robot, data, p0, settings, free=selection.free)
+    predicted = predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed)
+    name = "recording" if data_path is None else Path(data_path).name
+    extra = outcome_document(robot, outcome, data, name, predicted, selection)
+    se = np.where(np.isin(np.arange(len(robot.params)), outcome.kinematic_free), outcome.standard_errors[: len(robot.params)], np.nan)
+    document = parameter_document(robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {name}", extra=extra)
+    return RecordingCalibration(outcome=outcome, data=data, selection=selection, predicted=predicted, document=document)

@@ -16,7 +16,6 @@ collide with an input or with each other.
 from __future__ import annotations
 
 import errno
-import json
 import os
 import re
 import sys
@@ -33,7 +32,6 @@ from wrenchcal.io import (
     atomic_write,
     check_paths,
     output_transaction,
-    parameter_document,
     read_joints,
     read_parameters,
     read_sensor_bias,
@@ -309,20 +307,9 @@ POOL_EXTRA_COLUMNS = ("x_mm", "y_mm", "z_mm", "alpha_deg", "beta_deg", "gamma_de
 
 def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress):
     """DETMAX with a usable message when ``n`` is too small to identify the parameters."""
-    from wrenchcal.design import select_configurations
+    from wrenchcal.plan import run_detmax
 
-    try:
-        return select_configurations(
-            blocks, n_configs, index=index_name, rng=np.random.default_rng(seed), progress=lambda it, v: progress(f"DETMAX {index_name}", it, 0, f"{index_name} = {v:.6g}")
-        )
-    except ValueError as exc:
-        if "singular" not in str(exc):
-            raise
-        k = blocks.shape[2]
-        raise InputError(
-            f"--n {n_configs} is too small: DETMAX found no {n_configs} configurations of the pool that identify the {k} parameters "
-            f"(gravity gives about 2 independent equations per configuration for the kinematics); try --n {-(-k // 2)} or more"
-        ) from None
+    return run_detmax(blocks, n_configs, index_name, seed, progress)
 
 
 def _physical_reasons(robot: Robot, q: np.ndarray, ident) -> dict[str, str]:
@@ -442,23 +429,11 @@ def select(
         pool_columns |= {c: whole.position[:, k] * 1e3 for k, c in enumerate(POSITION_COLUMNS)}
         write_table(pool_out, pool_columns, comments=[f"robot: {robot.name}", f"pool: {len(whole)} configurations, seed {seed}"])
     if json_path is not None:
-        write_json(
-            json_path,
-            {
-                "robot": robot.name,
-                "index": index_name,
-                "n": n_configs,
-                "pool_size": len(whole),
-                "seed": seed,
-                "chosen_pool_rows": chosen.tolist(),
-                "history": [float(v) for v in result.history],
-                "final_indices": result.observability.as_dict(),
-                "iterations": int(result.iterations),
-                "stop_reason": result.stop_reason,
-                "identifiability": _identifiability_document(robot, ident, len(whole)),
-            },
-        )
-    click.echo(f"{index_name} = {value:.6g} after {result.iterations} DETMAX iterations (start {result.start_value:.6g}); wrote {out_path}", err=True)
+        selection = result.as_dict()
+        # the keys in the file's order: robot, index, n, pool_size, seed, then the selection's own, then identifiability
+        document = {"robot": robot.name, "index": selection.pop("index"), "n": n_configs, "pool_size": len(whole), "seed": seed}
+        write_json(json_path, document | selection | {"identifiability": _identifiability_document(robot, ident, len(whole))})
+    click.echo(f"{result.message}; wrote {out_path}", err=True)
 
 
 
@@ -481,39 +456,14 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     identifies (kinematics, sensor bias, tool mass and centre of gravity), then a
     nearest-neighbour + 2-opt order on the move time (slowest joint).
     """
-    from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, identifiable_set
-    from wrenchcal.jacobian import scaled_blocks
-    from wrenchcal.plan import move_times, order_configurations, path_length
+    from wrenchcal.plan import make_plan
 
     robot = get_robot(robot_name)
     progress = _Progress()
-    whole_q = _pool(robot, pool_size, seed, pool_path, progress).q
-    free = identifiable_set(robot, CalibrateSettings(seed=seed))
-    if n_configs > len(whole_q):
-        raise InputError(f"--n {n_configs} is larger than the pool ({len(whole_q)} configurations)")
-    if n_configs * 6 <= len(free):
-        raise InputError(f"--n {n_configs} is too small: {len(free)} parameters (kinematics, bias, mass, centre of gravity) need at least {len(free) // 6 + 1} configurations")
-    x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
-    jac = augmented_predictor(robot, whole_q)(x0).jacobian.reshape(len(whole_q), 6, -1)
-    blocks = scaled_blocks(jac, free)
-    click.echo(f"DETMAX on {index_name}: {n_configs} of {len(whole_q)} configurations, {len(free)} parameters", err=True)
-    result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress)
-    chosen_q = whole_q[np.asarray(result.indices)]
-    speeds = robot.joint_speeds  # type: ignore[attr-defined]
-    order = order_configurations(chosen_q, speeds)
-    times = move_times(chosen_q, speeds)
-    q_plan = chosen_q[order]
-    columns = {"config_id": [f"c{k + 1:03d}" for k in range(n_configs)]} | {c: q_plan[:, k] / robot.joints.to_si[k] for k, c in enumerate(robot.joints.columns)}
-    write_table(
-        out_path,
-        columns,
-        comments=[
-            f"robot: {robot.name}",
-            f"index: {index_name} = {result.value!r} (DETMAX, {n_configs} of {len(whole_q)} configurations, {len(free)} parameters incl. sensor bias)",
-            f"order: nearest neighbour + 2-opt on move time; total move time {path_length(order, times):.1f} s (unordered {path_length(np.arange(n_configs), times):.1f} s)",
-        ],
-    )
-    click.echo(f"wrote {out_path}: {n_configs} configurations, total move time {path_length(order, times):.1f} s", err=True)
+    pool = None if pool_path is None else _pool(robot, pool_size, seed, pool_path, progress).q
+    result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True))
+    write_table(out_path, result.columns(), comments=result.comments())
+    click.echo(f"wrote {out_path}: {result.message}", err=True)
 
 
 #: Most samples `simulate-recording` writes (configurations × --samples): a CSV of about 150 MB.
@@ -536,14 +486,10 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     a sensor bias that drifts slowly, per-sample noise, a few spikes (a touch)
     and a few configurations offset by a constant pull (a cable).
     """
-    from dataclasses import replace
-
-    from wrenchcal.calibrate import CalibrateSettings, identifiable_set
     from wrenchcal.checks import MAX_WRENCH
     from wrenchcal.errors import format_items
-    from wrenchcal.plan import consecutive_move_times
     from wrenchcal.recording import write_recording
-    from wrenchcal.simulate import RecordingModel, simulate_recording
+    from wrenchcal.simulate import simulate_plan
 
     robot = get_robot(robot_name)
     numbers, texts, _ = read_table(plan_path, ("config_id",) + robot.joints.columns, text_columns=("config_id",))
@@ -555,10 +501,6 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
         raise InputError(f"{plan_path}: holds configurations that are invalid at nominal parameters")
     if len(q) * samples > MAX_SIMULATED_SAMPLES:
         raise InputError(f"--samples {samples} x {len(q)} configurations of {plan_path} is over {MAX_SIMULATED_SAMPLES:,} samples; simulate fewer")
-    speeds = robot.joint_speeds  # type: ignore[attr-defined]
-    moves = np.concatenate([[0.0], consecutive_move_times(q, speeds)])  # O(n): not the (n, n) table of move_times
-    n_params = len(robot.params)
-    model = replace(RecordingModel(), samples=samples)
     actual = None
     if actual_path is not None:
         p_actual = read_parameters(actual_path, robot.params, robot.name)
@@ -575,9 +517,8 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
         if not np.all(np.abs(seen.wrench) <= MAX_WRENCH):
             raise InputError(f"--actual {actual_path}: this robot's gravity wrench exceeds ±{MAX_WRENCH:g} N (check m_kg and the centre of gravity)")
         actual = (p_actual, bias)
-    free = identifiable_set(robot, CalibrateSettings())  # after the checks of --actual: they fail fast
-    sim = simulate_recording(robot, q, ids, free[free < n_params], model, np.random.default_rng(seed), moves, actual)
-    mean_bias = sim.bias + sim.drift * float(np.mean(sim.recording.t))
+    sim = simulate_plan(robot, q, ids, samples=samples, seed=seed, actual=actual)  # after the checks of --actual: they fail fast
+    mean_bias = sim.mean_bias
     if truth_path is not None:
         write_parameters(
             truth_path, robot.params, robot.name, sim.p_actual, description=f"simulated robot behind {Path(out_path).name} (seed {seed})",
@@ -587,17 +528,6 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
         )
     write_recording(out_path, sim.recording, robot, comments=[f"robot: {robot.name}", f"simulated recording of {plan_path} (seed {seed})"])
     click.echo(f"wrote {out_path}: {len(q)} configurations x {samples} samples", err=True)
-
-
-def _predicted_accuracy(robot: Robot, p: np.ndarray, free: np.ndarray, covariance: np.ndarray, seed: int) -> dict[str, np.ndarray]:
-    """Predicted RMS position error over a 4,000-configuration Ω and over Ω_t (m)."""
-    from wrenchcal.study import make_pools
-    from wrenchcal.validate import predicted_position_rms
-
-    whole, target = make_pools(robot, 4000, np.random.default_rng(seed))
-    kin = free < len(p)
-    cov = covariance[np.ix_(kin, kin)]
-    return {name: predicted_position_rms(robot, pool.q, p, free[kin], cov) for name, pool in (("whole", whole), ("target", target))}
 
 
 def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
@@ -635,40 +565,23 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     `_report.md` / `_report.html`. A fit that is rank-deficient or does not
     converge writes nothing and exits with status 3.
     """
-    from wrenchcal.calibrate import CalibrateSettings, calibrate as run_calibration, outcome_document, prepare, select_parameters
+    from wrenchcal.calibrate import calibrate_recording
     from wrenchcal.recording import read_recording
-    from wrenchcal.report.calibration_report import build_calibration_document
 
     robot, p_start = load_robot_and_params(robot_name, params_path)
     recording = read_recording(data_path, robot)
-    settings = CalibrateSettings(exclude_flagged=not keep_outliers, seed=seed)
-    data = prepare(recording, robot, settings)
-    click.echo(f"{len(data.config_ids)} configurations, {int(data.counts.sum())} samples kept, {int(data.dropped.sum())} dropped as spikes", err=True)
-    selection = select_parameters(robot, settings, fit)
-    outcome = run_calibration(robot, data, p_start, settings, free=selection.free)  # CalibrationFailed: exit status 3, nothing written
-    predicted = _predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed)
-    extra = outcome_document(robot, outcome, data, Path(data_path).name, predicted, selection)
-    out = Path(out_path)
+    # CalibrationFailed: exit status 3, nothing written
+    result = calibrate_recording(robot, recording, p_start, fit=fit, keep_outliers=keep_outliers, seed=seed, data_path=data_path, log=lambda line: click.echo(line, err=True))
     sides = calibration_side_files(out_path)
     residual_path = sides["residuals"]
-    residual_columns: dict = {"config_id": list(data.config_ids), "samples": data.counts.tolist(), "dropped": data.dropped.tolist()}
-    residual_columns |= {f"residual_{c}": outcome.residuals[:, k] for k, c in enumerate(WRENCH_COLUMNS)}
-    residual_columns |= {"chi2": outcome.standardised, "flagged": outcome.flagged, "used": outcome.used}
-    write_table(residual_path, residual_columns, comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
-    se = np.where(np.isin(np.arange(len(robot.params)), outcome.kinematic_free), outcome.standard_errors[: len(robot.params)], np.nan)
-    parameters = parameter_document(robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {Path(data_path).name}", extra=extra)
-    write_json(out, parameters)
-    document = build_calibration_document(json.loads(json.dumps(parameters)), residual_path.name)
+    write_table(residual_path, result.residual_columns(), comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
+    write_json(Path(out_path), result.as_dict())
+    document = result.report(residual_path.name)
     with atomic_write(sides["report_md"]) as stream:
         stream.write(document.to_markdown())
     with atomic_write(sides["report_html"]) as stream:
         stream.write(document.to_html())
-    cal = extra["calibration"]
-    click.echo(
-        f"calibrated: {len(outcome.free)} parameters, reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s); "
-        f"predicted RMS position error {cal['predicted_position_rms_mm']['target']['rms']:.3f} mm (target workspace); wrote {out_path}",
-        err=True,
-    )
+    click.echo(f"calibrated: {result.message}; wrote {out_path}", err=True)
 
 
 @main.command()
@@ -684,40 +597,18 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
     compared with the model; the median is given beside the mean and max because a
     held-out recording may hold outliers of its own.
     """
-    from wrenchcal import stats
-    from wrenchcal.calibrate import prepare
     from wrenchcal.recording import read_recording
+    from wrenchcal.validate import validate_recording
 
     robot, p = load_robot_and_params(robot_name, params_path)
     bias = read_sensor_bias(params_path, WRENCH_COLUMNS)
     if not np.any(bias):
         click.echo(f"warning: {params_path} has no sensor_bias; validating with zero bias", err=True)
-    data = prepare(read_recording(data_path, robot), robot)
-    if len(data.config_ids) < 2:
-        raise InputError(f"{data_path}: validation needs at least 2 configurations")
-    calibrated = robot.forward(data.q, p)
-    if not np.all(calibrated.assembled):
-        bad = [data.config_ids[k] for k in np.flatnonzero(~calibrated.assembled)]
-        raise InputError(f"the calibrated parameters cannot assemble {len(bad)} configuration(s) of {data_path}: {', '.join(bad[:5])}")
-    nominal = robot.forward(data.q).wrench
-    rows = {
-        "before": data.wrench - nominal,  # nominal model, no bias
-        "bias_only": data.wrench - (nominal + bias),  # nominal kinematics with the calibrated bias
-        "after": data.wrench - (calibrated.wrench + bias),
-    }
-    document: dict = {"robot": robot.name, "params": Path(params_path).name, "data": Path(data_path).name, "configurations": len(data.config_ids)}
-    click.echo(f"{'':20s} {'mean':>10s} {'median':>10s} {'max':>10s} {'std':>10s}   (composed residual of each configuration's mean)")
-    for key, sl in (("force_N", slice(0, 3)), ("torque_Nm", slice(3, 6))):
-        norms = {when: np.linalg.norm(r[:, sl], axis=1) for when, r in rows.items()}
-        summaries = {when: stats.error_summary(v) for when, v in norms.items()}
-        document[key] = {when: s.as_dict() | {"median": float(np.median(norms[when]))} for when, s in summaries.items()}
-        document[key]["improvement_percent"] = stats.improvement_percent(summaries["before"], summaries["after"]).as_dict()
-        for when, summary in summaries.items():
-            click.echo(f"{key + ' ' + when:20s} {summary.mean:10.5f} {np.median(norms[when]):10.5f} {summary.max:10.5f} {summary.std:10.5f}")
-    after = rows["after"]
-    document["per_axis_rms_after"] = {c: float(np.sqrt(np.mean(after[:, k] ** 2))) for k, c in enumerate(WRENCH_COLUMNS)}
+    result = validate_recording(robot, p, bias, read_recording(data_path, robot), params_path=params_path, data_path=data_path)
+    for line in result.table_lines():
+        click.echo(line)
     if json_path is not None:
-        write_json(json_path, document)
+        write_json(json_path, result.as_dict())
 
 
 @main.command()

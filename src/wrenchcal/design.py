@@ -301,6 +301,33 @@ class SelectionResult:
         """Index value of the start design (``history[0]``)."""
         return float(self.history[0])
 
+    @property
+    def status(self) -> str:
+        """Why DETMAX stopped: :attr:`stop_reason` (a selection that fails raises instead)."""
+        return self.stop_reason
+
+    @property
+    def success(self) -> bool:
+        """Always True: a design is returned only when it is regular."""
+        return True
+
+    @property
+    def message(self) -> str:
+        """One line: the index value, the iterations, the start value."""
+        return f"{self.index} = {self.value:.6g} after {self.iterations} DETMAX iterations (start {self.start_value:.6g})"
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready: ``index``, ``chosen_pool_rows``, ``history``, ``final_indices``, ``iterations``, ``stop_reason``
+        (the keys of ``wrenchcal select --json``, in its order)."""
+        return {
+            "index": self.index,
+            "chosen_pool_rows": np.asarray(self.indices).tolist(),
+            "history": [float(v) for v in self.history],
+            "final_indices": self.observability.as_dict(),
+            "iterations": int(self.iterations),
+            "stop_reason": self.stop_reason,
+        }
+
 
 # --------------------------------------------------------------------------- pool
 

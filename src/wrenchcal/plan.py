@@ -10,10 +10,22 @@ the robot does not return to the start, and 2-opt may move the start).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
+from wrenchcal.errors import InputError
+
+if TYPE_CHECKING:
+    from wrenchcal.design import SelectionResult
+    from wrenchcal.robots.base import Robot
+
 Array = NDArray[np.float64]
+
+#: ``progress(label, done, total, note)``: called during the long stages (``total`` 0 for open-ended iterations).
+Progress = Callable[[str, int, int, str], None]
 
 
 def move_times(q: Array, speeds: Array) -> Array:
@@ -91,3 +103,208 @@ def order_configurations(q: Array, speeds: Array, start: int | None = None, max_
         if not improved:
             break
     return path
+
+
+#: Status of a result that was computed (failures raise instead).
+STATUS_OK = "ok"
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The configurations to visit, chosen by DETMAX and ordered for short joint travel (:func:`make_plan`).
+
+    Attributes
+    ----------
+    robot : Robot
+    index : str
+        The observability index maximised (``"O1"`` … ``"O5"``).
+    q : ndarray, shape (n, n_joints)
+        Joint targets in visiting order, SI (m, rad).
+    config_ids : tuple of str, length n
+        ``c001``, ``c002``, … in visiting order.
+    free : ndarray of int, shape (k,)
+        Entries of ``(p, bias)`` the design identifies (kinematics, sensor bias,
+        tool mass and centre of gravity).
+    pool_size : int
+        Configurations of the pool Ω chosen from.
+    selection : SelectionResult
+        The DETMAX run (rows of the pool, index history).
+    move_time_s : float
+        Total move time of the ordered plan (slowest joint), s.
+    unordered_move_time_s : float
+        The same in DETMAX's order, s.
+    status : str
+        ``"ok"`` (a plan that cannot be made raises :class:`~wrenchcal.errors.InputError`).
+    message : str
+        One line: configurations and total move time.
+    """
+
+    robot: Robot = field(repr=False)
+    index: str
+    q: Array = field(repr=False)
+    config_ids: tuple[str, ...]
+    free: NDArray[np.intp] = field(repr=False)
+    pool_size: int
+    selection: SelectionResult = field(repr=False)
+    move_time_s: float
+    unordered_move_time_s: float
+    status: str = STATUS_OK
+    message: str = ""
+
+    @property
+    def success(self) -> bool:
+        """True when :attr:`status` is ``"ok"``."""
+        return self.status == STATUS_OK
+
+    @property
+    def value(self) -> float:
+        """Value of the maximised index for the chosen configurations."""
+        return self.selection.value
+
+    def columns(self) -> dict[str, Any]:
+        """The plan file's columns: ``config_id``, then the joints in file units (mm, deg)."""
+        joints = self.robot.joints
+        return {"config_id": list(self.config_ids)} | {c: self.q[:, k] / joints.to_si[k] for k, c in enumerate(joints.columns)}
+
+    def comments(self) -> list[str]:
+        """The plan file's ``#`` lines: robot, index value, order and move times."""
+        n = len(self.config_ids)
+        return [
+            f"robot: {self.robot.name}",
+            f"index: {self.index} = {self.value!r} (DETMAX, {n} of {self.pool_size} configurations, {len(self.free)} parameters incl. sensor bias)",
+            f"order: nearest neighbour + 2-opt on move time; total move time {self.move_time_s:.1f} s (unordered {self.unordered_move_time_s:.1f} s)",
+        ]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: status, the index, the move times and the joint targets in file units."""
+        return {
+            "status": self.status,
+            "success": self.success,
+            "message": self.message,
+            "robot": self.robot.name,
+            "index": self.index,
+            "value": self.value,
+            "n": len(self.config_ids),
+            "pool_size": self.pool_size,
+            "parameters": len(self.free),
+            "move_time_s": self.move_time_s,
+            "unordered_move_time_s": self.unordered_move_time_s,
+            "pool_rows": [int(k) for k in self.selection.indices],
+            "configurations": [
+                {"config_id": cid} | {c: float(v) for c, v in zip(self.robot.joints.columns, self.q[k] / self.robot.joints.to_si)}
+                for k, cid in enumerate(self.config_ids)
+            ],
+        }
+
+
+def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None) -> SelectionResult:
+    """DETMAX (:func:`wrenchcal.design.select_configurations`) with a usable message when ``n`` is too small.
+
+    Raises
+    ------
+    InputError
+        Naming ``--n`` when no ``n`` configurations of the pool identify the parameters.
+    """
+    from wrenchcal.design import select_configurations
+
+    report = None if progress is None else (lambda it, v: progress(f"DETMAX {index}", it, 0, f"{index} = {v:.6g}"))
+    try:
+        return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report)
+    except ValueError as exc:
+        if "singular" not in str(exc):
+            raise
+        k = blocks.shape[2]
+        raise InputError(
+            f"--n {n} is too small: DETMAX found no {n} configurations of the pool that identify the {k} parameters "
+            f"(gravity gives about 2 independent equations per configuration for the kinematics); try --n {-(-k // 2)} or more"
+        ) from None
+
+
+def make_plan(
+    robot: Robot,
+    n: int,
+    index: str = "O1",
+    seed: int = 0,
+    pool: Array | None = None,
+    pool_size: int | None = None,
+    progress: Progress | None = None,
+    *,
+    log: Callable[[str], None] | None = None,
+) -> PlanResult:
+    """The calibration configurations to visit on a real robot, ordered to keep joint travel short.
+
+    DETMAX on ``index`` over the parameters a recorded calibration identifies
+    (kinematics, sensor bias, tool mass and centre of gravity) on the scaled
+    blocks of the pool (Eq. 27), then a nearest-neighbour + 2-opt order on the
+    move time (slowest joint). The same arguments give the same plan.
+
+    Parameters
+    ----------
+    robot : Robot
+    n : int
+        Configurations to visit, ``>= 1``.
+    index : {"O1", "O2", "O3", "O4", "O5"}
+        Observability index to maximise.
+    seed : int
+        Seed of the pool sampling, of the identifiable set's reference pool and of DETMAX.
+    pool : ndarray, shape (N, n_joints), optional
+        Choose from these configurations (SI, valid at nominal) instead of
+        sampling Ω from the robot's workspace data.
+    pool_size : int, optional
+        Size of the sampled Ω (default: the robot's workspace data); ignored with ``pool``.
+    progress : callable, optional
+        ``progress(label, done, total, note)`` during sampling and DETMAX.
+    log : callable, optional
+        ``log(line)`` for one-line notes of what is being done.
+
+    Returns
+    -------
+    PlanResult
+
+    Raises
+    ------
+    InputError
+        If ``n`` is larger than the pool, or too small to identify the parameters
+        (the messages name the CLI's ``--n``).
+    """
+    from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, identifiable_set
+    from wrenchcal.jacobian import scaled_blocks
+    from wrenchcal.study import make_pools
+
+    if pool is None:
+        if log is not None:
+            log(f"sampling the pool Ω (seed {seed})")
+        pool_progress = None if progress is None else (lambda d, t: progress("pool", d, t, ""))
+        whole_q = make_pools(robot, pool_size, np.random.default_rng(seed), pool_progress)[0].q
+    else:
+        from wrenchcal.checks import check_joint_array
+
+        whole_q = check_joint_array(pool, len(robot.joints.columns), "pool")
+    free = identifiable_set(robot, CalibrateSettings(seed=seed))
+    if n > len(whole_q):
+        raise InputError(f"--n {n} is larger than the pool ({len(whole_q)} configurations)")
+    if n * 6 <= len(free):
+        raise InputError(f"--n {n} is too small: {len(free)} parameters (kinematics, bias, mass, centre of gravity) need at least {len(free) // 6 + 1} configurations")
+    x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
+    jac = augmented_predictor(robot, whole_q)(x0).jacobian.reshape(len(whole_q), 6, -1)
+    blocks = scaled_blocks(jac, free)
+    if log is not None:
+        log(f"DETMAX on {index}: {n} of {len(whole_q)} configurations, {len(free)} parameters")
+    selection = run_detmax(blocks.blocks, n, index, seed, progress)
+    chosen_q = whole_q[np.asarray(selection.indices)]
+    speeds = robot.joint_speeds  # type: ignore[attr-defined]
+    order = order_configurations(chosen_q, speeds)
+    times = move_times(chosen_q, speeds)
+    total = path_length(order, times)
+    return PlanResult(
+        robot=robot,
+        index=index,
+        q=chosen_q[order],
+        config_ids=tuple(f"c{k + 1:03d}" for k in range(n)),
+        free=free,
+        pool_size=len(whole_q),
+        selection=selection,
+        move_time_s=total,
+        unordered_move_time_s=path_length(np.arange(n), times),
+        message=f"{n} configurations, total move time {total:.1f} s",
+    )

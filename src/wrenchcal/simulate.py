@@ -265,6 +265,60 @@ class SimulatedRecording:
     spikes: NDArray[np.bool_]
     pulled: NDArray[np.intp]
 
+    @property
+    def mean_bias(self) -> Array:
+        """Sensor bias ``(6,)`` at the recording's mean time (what a calibration of it identifies), N and N·m."""
+        t = self.recording.t
+        return self.bias + self.drift * (float(np.mean(t)) if t is not None else 0.0)
+
+
+def simulate_plan(
+    robot: Robot,
+    q: Array,
+    config_ids: tuple[str, ...] | None = None,
+    *,
+    samples: int = 50,
+    seed: int = 0,
+    actual: tuple[Array, Array] | None = None,
+) -> SimulatedRecording:
+    """A realistic recording of a plan by a simulated robot (``wrenchcal simulate-recording``).
+
+    The simulated robot has errors on the parameters a calibration identifies
+    (:func:`wrenchcal.calibrate.identifiable_set`), a slowly drifting sensor bias,
+    per-sample noise, a few spikes and a few configurations offset by a constant
+    pull (:class:`RecordingModel`); the time between configurations is the move
+    time of the slowest joint.
+
+    Parameters
+    ----------
+    robot : Robot
+    q : ndarray, shape (n, n_joints)
+        The configurations, in visiting order, SI (a :class:`~wrenchcal.plan.PlanResult`'s ``q``).
+    config_ids : tuple of str, length n, optional
+        Their labels; default ``c001``, ``c002``, …
+    samples : int
+        Samples per configuration.
+    seed : int
+        Seed of the simulated robot, bias, noise, spikes and pulls.
+    actual : (ndarray (P,), ndarray (6,)), optional
+        Simulate this robot (parameters and bias at the start) instead of drawing
+        one: a held-out recording of the same robot is ``actual=(sim.p_actual, sim.bias)``.
+
+    Returns
+    -------
+    SimulatedRecording
+    """
+    from wrenchcal.calibrate import CalibrateSettings, identifiable_set
+    from wrenchcal.plan import consecutive_move_times
+
+    q = np.asarray(q, dtype=float)
+    ids = tuple(f"c{k + 1:03d}" for k in range(len(q))) if config_ids is None else tuple(config_ids)
+    speeds = robot.joint_speeds  # type: ignore[attr-defined]
+    moves = np.concatenate([[0.0], consecutive_move_times(q, speeds)])  # O(n): not the (n, n) table of move_times
+    model = replace(RecordingModel(), samples=samples)
+    free = identifiable_set(robot, CalibrateSettings())
+    return simulate_recording(robot, q, ids, free[free < len(robot.params)], model, np.random.default_rng(seed), moves, actual)
+
 
 def simulate_recording(
     robot: Robot,

@@ -17,12 +17,19 @@ calibration from the same data can do better on average.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.robots.base import ForwardResult, Robot
+from wrenchcal.errors import InputError
+from wrenchcal.robots.base import WRENCH_COLUMNS, ForwardResult, Robot
+
+if TYPE_CHECKING:
+    from wrenchcal.recording import Recording
 
 Array = NDArray[np.float64]
 
@@ -113,3 +120,140 @@ def predicted_position_rms(
         for name, cov in covariances.items():
             out[name][start : start + chunk] = np.sqrt(np.sum((jx @ np.asarray(cov, dtype=float)) * jx, axis=(1, 2)))
     return out if isinstance(covariance, dict) else out[""]
+
+
+#: Status of a result that was computed (failures raise instead).
+STATUS_OK = "ok"
+
+#: The residual sets of :func:`validate_recording`, in order: nominal model without bias,
+#: nominal kinematics with the calibrated bias, calibrated model with its bias.
+VALIDATION_CASES: tuple[str, ...] = ("before", "bias_only", "after")
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """Wrench residuals of a held-out recording, before and after calibration (:func:`validate_recording`).
+
+    Attributes
+    ----------
+    robot : str
+        The robot's name.
+    config_ids : tuple of str, length n
+        The held-out configurations.
+    residuals : dict of str to ndarray, shape (n, 6)
+        ``"before"``, ``"bias_only"``, ``"after"``: measured mean wrench minus the
+        model (:data:`VALIDATION_CASES`), N and N·m.
+    document : dict
+        The JSON document of ``wrenchcal validate --json`` (:meth:`as_dict`).
+    status : str
+        ``"ok"`` (a recording that cannot be validated raises :class:`~wrenchcal.errors.InputError`).
+    message : str
+        One line: the mean composed force residual before and after.
+    """
+
+    robot: str
+    config_ids: tuple[str, ...]
+    residuals: dict[str, Array] = field(repr=False)
+    document: dict[str, Any] = field(repr=False)
+    status: str = STATUS_OK
+    message: str = ""
+
+    @property
+    def success(self) -> bool:
+        """True when :attr:`status` is ``"ok"``."""
+        return self.status == STATUS_OK
+
+    def as_dict(self) -> dict[str, Any]:
+        """The statistics as JSON (the keys of ``wrenchcal validate --json``: robot, params, data,
+        configurations, force_N, torque_Nm, per_axis_rms_after)."""
+        return self.document
+
+    def table_lines(self) -> list[str]:
+        """The table ``wrenchcal validate`` prints: mean, median, max and std of each composed residual."""
+        lines = [f"{'':20s} {'mean':>10s} {'median':>10s} {'max':>10s} {'std':>10s}   (composed residual of each configuration's mean)"]
+        for key in ("force_N", "torque_Nm"):
+            for when in VALIDATION_CASES:
+                s = self.document[key][when]
+                lines.append(f"{key + ' ' + when:20s} {s['mean']:10.5f} {s['median']:10.5f} {s['max']:10.5f} {s['std']:10.5f}")
+        return lines
+
+
+def validate_recording(
+    robot: Robot,
+    params: Array,
+    bias: Array,
+    recording: Recording,
+    *,
+    params_path: str | os.PathLike[str] | None = None,
+    data_path: str | os.PathLike[str] | None = None,
+) -> ValidationResult:
+    """Wrench residuals on held-out data: before (nominal, no bias), with the bias alone, and after calibration.
+
+    The mean of each configuration's samples (spikes dropped as in calibration,
+    :func:`wrenchcal.calibrate.prepare`) is compared with the model; the median is
+    given beside the mean and max because a held-out recording may hold outliers
+    of its own.
+
+    Parameters
+    ----------
+    robot : Robot
+    params : ndarray, shape (P,)
+        Calibrated parameters, SI.
+    bias : ndarray, shape (6,)
+        Calibrated sensor bias, N and N·m (zeros if unknown).
+    recording : Recording
+        The held-out recording.
+    params_path, data_path : path, optional
+        Where the parameters and the recording came from: their file names go
+        into the document (``params``, ``data``; None without), ``data_path``
+        into error messages.
+
+    Returns
+    -------
+    ValidationResult
+
+    Raises
+    ------
+    InputError
+        With fewer than 2 configurations, or where the calibrated parameters cannot
+        assemble a configuration.
+    """
+    from wrenchcal import stats
+    from wrenchcal.calibrate import prepare
+
+    where = "the recording" if data_path is None else str(data_path)
+    bias = np.asarray(bias, dtype=float)
+    data = prepare(recording, robot)
+    if len(data.config_ids) < 2:
+        raise InputError(f"{where}: validation needs at least 2 configurations")
+    calibrated = robot.forward(data.q, params)
+    if not np.all(calibrated.assembled):
+        bad = [data.config_ids[k] for k in np.flatnonzero(~calibrated.assembled)]
+        raise InputError(f"the calibrated parameters cannot assemble {len(bad)} configuration(s) of {where}: {', '.join(bad[:5])}")
+    nominal = robot.forward(data.q).wrench
+    rows = {
+        "before": data.wrench - nominal,  # nominal model, no bias
+        "bias_only": data.wrench - (nominal + bias),  # nominal kinematics with the calibrated bias
+        "after": data.wrench - (calibrated.wrench + bias),
+    }
+    document: dict[str, Any] = {
+        "robot": robot.name,
+        "params": None if params_path is None else Path(params_path).name,
+        "data": None if data_path is None else Path(data_path).name,
+        "configurations": len(data.config_ids),
+    }
+    for key, sl in (("force_N", slice(0, 3)), ("torque_Nm", slice(3, 6))):
+        norms = {when: np.linalg.norm(r[:, sl], axis=1) for when, r in rows.items()}
+        summaries = {when: stats.error_summary(v) for when, v in norms.items()}
+        document[key] = {when: s.as_dict() | {"median": float(np.median(norms[when]))} for when, s in summaries.items()}
+        document[key]["improvement_percent"] = stats.improvement_percent(summaries["before"], summaries["after"]).as_dict()
+    after = rows["after"]
+    document["per_axis_rms_after"] = {c: float(np.sqrt(np.mean(after[:, k] ** 2))) for k, c in enumerate(WRENCH_COLUMNS)}
+    force = document["force_N"]
+    return ValidationResult(
+        robot=robot.name,
+        config_ids=tuple(data.config_ids),
+        residuals=rows,
+        document=document,
+        message=f"{len(data.config_ids)} configurations: mean composed force residual {force['before']['mean']:.4g} N before, {force['after']['mean']:.4g} N after",
+    )
