@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,7 +51,7 @@ from wrenchcal.design import select_configurations
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import Prediction, identify
 from wrenchcal.jacobian import ScaledBlocks, identifiability_with_ties, scaled_blocks, tie_groups
-from wrenchcal.robots.base import GravityRobot
+from wrenchcal.robots.base import ForwardResult, GravityRobot
 from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_POSITION, SENSOR_ROTATION
 from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives, quaternion_from_rotation
 from wrenchcal.simulate import RecordingModel, simulate_recording
@@ -413,6 +414,13 @@ def pose_errors(model_rotation: Array, model_position: Array, actual_rotation: A
     return PoseErrors(rotation_angle(relative), swing_angle(relative, up), np.linalg.norm(model_position - actual_position, axis=1))
 
 
+def _forward_pose_errors(model: ForwardResult, actual: ForwardResult, up: Array) -> PoseErrors:
+    """:func:`pose_errors` of two forward results (robots on the gravity core report the orientation)."""
+    if model.rotation is None or actual.rotation is None:
+        raise TypeError("pose errors need forward results with the tool orientation")
+    return pose_errors(model.rotation, model.position, actual.rotation, actual.position, up)
+
+
 @dataclass(frozen=True)
 class RobotResult:
     """Everything kept of one Monte Carlo robot.
@@ -451,7 +459,7 @@ def crb_covariance(robot: GravityRobot, q_cal: Array, p: Array, free: NDArray[np
     """Cramér–Rao bound of the identified entries of ``(p, b)``: ``(Jᵀ W J)⁻¹``, ``W = samples/σ²`` per axis."""
     jac = augmented_jacobian(robot, q_cal, p)[:, :, free].reshape(-1, len(free))
     weight = np.tile(samples / np.asarray(sigma) ** 2, q_cal.shape[0])
-    return np.linalg.inv(jac.T @ (jac * weight[:, None]))
+    return cast(Array, np.linalg.inv(jac.T @ (jac * weight[:, None])))  # numpy's stubs widen inv's float64 to floating
 
 
 def evaluate_robot(
@@ -464,10 +472,9 @@ def evaluate_robot(
     actual = robot.forward(target.q, cal.p_actual)
     up = -robot.core.frames(cal.p_actual).gravity_base
     models = {name: robot.forward(target.q, p) for name, p in (("before", nominal), ("after", cal.outcome.p), ("floor", p_floor))}
-    errs = {name: pose_errors(f.rotation, f.position, actual.rotation, actual.position, up) for name, f in models.items()}
-    floor_model = models["floor"]
-    correctable = pose_errors(models["before"].rotation, models["before"].position, floor_model.rotation, floor_model.position, up)
-    estimation = pose_errors(models["after"].rotation, models["after"].position, floor_model.rotation, floor_model.position, up)
+    errs = {name: _forward_pose_errors(f, actual, up) for name, f in models.items()}
+    correctable = _forward_pose_errors(models["before"], models["floor"], up)
+    estimation = _forward_pose_errors(models["after"], models["floor"], up)
     kinematic = cal.outcome.free < n_params
     free_p = cal.outcome.free[kinematic]
     est = cal.outcome.covariance[np.ix_(kinematic, kinematic)]

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Callable, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,7 +41,7 @@ from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
 from wrenchcal.jacobian import ScaledBlocks, identifiability_with_ties, pool_wrench_jacobian, scaled_blocks, tie_groups, wrench_predictor
 from wrenchcal.observability import INDEX_NAMES
-from wrenchcal.robots.base import Robot
+from wrenchcal.robots.base import GravityRobot, Robot
 from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
 from wrenchcal.validate import Errors, errors_between, predicted_position_rms
 from wrenchcal.workspace import ConfigurationPool
@@ -235,10 +235,10 @@ def _covariances(robot: Robot, q: Array, p: Array, free: NDArray[np.intp], sigma
     jac = robot.jacobians(q, p).d_wrench[:, :, free].reshape(-1, len(free))
     variance = np.tile(sigma_mean**2, q.shape[0])
     fisher = jac.T @ (jac / variance[:, None])
-    crb = np.linalg.inv(fisher)
+    crb = cast(Array, np.linalg.inv(fisher))  # numpy's stubs widen inv's float64 to floating
     if weighted:
         return crb, crb
-    normal_inv = np.linalg.inv(jac.T @ jac)
+    normal_inv = cast(Array, np.linalg.inv(jac.T @ jac))
     return normal_inv @ (jac.T @ (jac * variance[:, None])) @ normal_inv, crb
 
 
@@ -298,7 +298,9 @@ def make_pools(
     robot: Robot, pool_size: int | None, rng: np.random.Generator, progress: Callable[[int, int], None] | None = None
 ) -> tuple[ConfigurationPool, ConfigurationPool]:
     """Ω (``pool_size`` configurations, or the robot's workspace data) and Ω_t, from one generator."""
-    return robot.workspace.pools(robot, pool_size, rng, progress)  # type: ignore[attr-defined]
+    if not isinstance(robot, GravityRobot):
+        raise TypeError(f"{robot.name}: no workspace sampler to draw pools from")
+    return robot.workspace.pools(robot, pool_size, rng, progress)
 
 
 def analyse_pool(

@@ -13,12 +13,16 @@ from __future__ import annotations
 import abc
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.params import FILE_UNIT, TO_SI, ParameterSpec
 from wrenchcal.robots.core import GravityCore
+
+if TYPE_CHECKING:
+    from wrenchcal.workspace import WorkspaceSampler
 
 Array = NDArray[np.float64]
 
@@ -210,7 +214,7 @@ class GravityRobot(Robot):
 
     core: GravityCore
     #: The sampler of the robot's configuration pools (:mod:`wrenchcal.workspace`).
-    workspace: object
+    workspace: WorkspaceSampler
     #: Joint speeds used to order a plan, SI per s, shape ``(n_joints,)``.
     joint_speeds: Array
 

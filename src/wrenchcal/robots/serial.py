@@ -11,6 +11,8 @@ always assembles).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -18,6 +20,9 @@ from wrenchcal.params import Parameter, ParameterSpec
 from wrenchcal.robots.base import Array, FlangeResult, GravityRobot, JointSpec
 from wrenchcal.robots.chain import Chain, evaluate_chain, joint_limits
 from wrenchcal.robots.core import ARM_LAYOUT, SENSOR_POSITION, GravityCore, core_parameters
+
+if TYPE_CHECKING:
+    from wrenchcal.workspace import WorkspaceSampler
 
 
 class SerialArm(GravityRobot):
@@ -36,7 +41,7 @@ class SerialArm(GravityRobot):
         frame in the flange frame, ``xG``… centre of gravity in the flange frame, ``m``).
     tcp : ndarray, shape (3,)
         Tool centre point in the sensor frame, m.
-    workspace : object
+    workspace : WorkspaceSampler
         The pool sampler (:class:`~wrenchcal.workspace.JointBoxWorkspace`).
     joint_speeds : ndarray, shape (n_joints,)
         Joint speeds for plan ordering, rad/s or m/s.
@@ -57,7 +62,7 @@ class SerialArm(GravityRobot):
         joints: JointSpec,
         core_nominal: dict[str, float],
         tcp: Array,
-        workspace: object,
+        workspace: WorkspaceSampler,
         joint_speeds: Array,
         description: str = "",
     ) -> None:
