@@ -87,3 +87,20 @@ def test_rounded_half_pi_arm_calibrates_to_small_angles(tmp_path) -> None:
     for name in calibrated["calibration"]["identified"]:
         if name.endswith("_deg"):
             assert abs(calibrated["parameters"][name] - truth[name]) < 0.2, name
+
+
+def test_still_refuses_the_robots_own_joint_names_out_of_order(tmp_path) -> None:
+    """`still --joint-columns` listed in the log's order: the robot's own names, shuffled, were read by position (poses 100° off)."""
+    robot_file = _robot_file(tmp_path)
+    names = [f"j{k}" for k in range(1, 7)]
+    t = [0.01 * k for k in range(300)]
+    (tmp_path / "joints.csv").write_text("t," + ",".join(names[::-1]) + "\r\n" + "".join(f"{x:.2f}" + ",0.1" * 6 + "\r\n" for x in t))
+    (tmp_path / "wrench.csv").write_text("t,Fx_N,Fy_N,Fz_N,Tx_Nm,Ty_Nm,Tz_Nm\n" + "".join(f"{x:.2f},0,0,-11.8,0,0,0\n" for x in t))
+    args = ["still", "--robot", str(robot_file), "--joints", str(tmp_path / "joints.csv"), "--wrench", str(tmp_path / "wrench.csv"), "--out", str(tmp_path / "rec.csv")]
+    result = CliRunner().invoke(main, [*args, "--joint-columns", ",".join(names[::-1])])
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and "another order" in lines[0] and "j1, j2, j3, j4, j5, j6" in lines[0]
+    assert not (tmp_path / "rec.csv").exists()
+    result = CliRunner().invoke(main, [*args, "--joint-columns", ",".join(names)])
+    assert result.exit_code == 0, result.output

@@ -143,6 +143,11 @@ def logs_to_recording(
             )
         if any(column in TIME_COLUMNS for column in joint_columns):
             raise InputError(f"joint columns cannot be the time column: {', '.join(joint_columns)}")
+        names = tuple(robot.joints.message_names)
+        if set(joint_columns) == set(names) and joint_columns != names:  # the robot's own names, shuffled: read positionally, silently wrong
+            raise InputError(
+                f"joint columns name the joints of robot {robot.name!r} in another order: give them in robot order, {', '.join(names)}"
+            )
     settings.speed_limits(robot.joints)  # a missing limit fails before the files are read
     wanted = list(robot.joints.columns if joint_columns is None else joint_columns)
     t_joint, q, joint_lines, joint_comments = _read_log(joints_name, wanted, others_allowed=joint_columns is not None, what="joint log")
