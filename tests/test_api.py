@@ -56,3 +56,26 @@ def test_readme_python_example_runs(tmp_path: Path) -> None:
     assert run.returncode == 0, run.stderr[-2000:]
     assert "configurations, total move time" in run.stdout
     assert (tmp_path / "calibrated.json").is_file()
+
+
+def test_analysis_results_have_status_message_and_as_dict() -> None:
+    import json
+
+    import numpy as np
+
+    from wrenchcal.design import select_configurations
+    from wrenchcal.identifiability import identifiable_parameters
+
+    rng = np.random.default_rng(0)
+    jac = rng.normal(size=(60, 5))
+    jac[:, 4] = 2.0 * jac[:, 0]  # redundant
+    jac[:, 2] = 0.0  # no effect
+    ident = identifiable_parameters(jac, ["a", "b", "c", "d", "e"])
+    assert ident.success and ident.status == "ok" and ident.message.startswith("3 of 5 parameters identifiable")
+    document = json.loads(json.dumps(ident.as_dict({"c": "no effect at all"})))
+    assert list(document) == ["rank", "identifiable", "eliminated", "condition_before", "condition_after", "singular_values"]
+    assert document["eliminated"][0] == {"name": "c", "reason": "no effect", "condition_after": None, "why": "no effect at all"}
+
+    selection = select_configurations(rng.normal(size=(40, 6, 3)), 5, index="O1", rng=np.random.default_rng(1))
+    assert selection.success and selection.status == selection.stop_reason and selection.message.startswith("O1 = ")
+    assert list(json.loads(json.dumps(selection.as_dict()))) == ["index", "chosen_pool_rows", "history", "final_indices", "iterations", "stop_reason"]

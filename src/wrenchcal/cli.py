@@ -348,22 +348,7 @@ def _print_arm_table(mc: dict) -> None:
 
 
 def _identifiability_document(robot: Robot, ident, n_configs: int, why: dict[str, str] | None = None) -> dict:
-    why = why or {}
-    return {
-        "robot": robot.name,
-        "configurations": n_configs,
-        "parameters": len(robot.params),
-        "rank": ident.rank,
-        "identifiable": list(ident.identifiable_names),
-        "eliminated": [
-            {"name": e.name, "reason": e.reason, "condition_after": e.condition_after if np.isfinite(e.condition_after) else None}
-            | ({"why": why[e.name]} if e.name in why else {})
-            for e in ident.eliminated
-        ],
-        "condition_before": ident.condition_before if np.isfinite(ident.condition_before) else None,
-        "condition_after": ident.condition_after if np.isfinite(ident.condition_after) else None,
-        "singular_values": [float(v) for v in ident.singular_values],
-    }
+    return {"robot": robot.name, "configurations": n_configs, "parameters": len(robot.params)} | ident.as_dict(why)
 
 
 @main.command()

@@ -49,9 +49,9 @@ scaled :math:`J`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -171,6 +171,44 @@ class IdentifiabilityResult:
     def eliminated_names(self) -> tuple[str, ...]:
         """Names of the removed parameters, in removal order."""
         return tuple(e.name for e in self.eliminated)
+
+    @property
+    def status(self) -> str:
+        """``"ok"``: an analysis whose rank is ambiguous raises instead."""
+        return "ok"
+
+    @property
+    def success(self) -> bool:
+        """Always True (see :attr:`status`)."""
+        return True
+
+    @property
+    def message(self) -> str:
+        """One line: how many parameters are identifiable, and the scaled condition number."""
+        total = len(self.identifiable) + len(self.eliminated)
+        return f"{self.rank} of {total} parameters identifiable; condition number of the scaled Jacobian {self.condition_after:.4g}"
+
+    def as_dict(self, why: Mapping[str, str] | None = None) -> dict[str, Any]:
+        """JSON-ready (``inf`` as None): ``rank``, ``identifiable``, ``eliminated`` (name, reason,
+        condition_after, and ``why[name]`` where given), ``condition_before``, ``condition_after``,
+        ``singular_values`` — the keys of ``wrenchcal identifiability --json`` after robot,
+        configurations and parameters."""
+        why = why or {}
+
+        def finite(value: float) -> float | None:
+            return value if np.isfinite(value) else None
+
+        return {
+            "rank": self.rank,
+            "identifiable": list(self.identifiable_names),
+            "eliminated": [
+                {"name": e.name, "reason": e.reason, "condition_after": finite(e.condition_after)} | ({"why": why[e.name]} if e.name in why else {})
+                for e in self.eliminated
+            ],
+            "condition_before": finite(self.condition_before),
+            "condition_after": finite(self.condition_after),
+            "singular_values": [float(v) for v in self.singular_values],
+        }
 
 
 def _check_jacobian(jacobian: ArrayLike) -> NDArray[np.float64]:

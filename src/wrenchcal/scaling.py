@@ -28,7 +28,7 @@ columns is singular when its rank is below ``k``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -235,7 +235,7 @@ def pool_block_scale(blocks: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def singular_values(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
     """Singular values of ``matrix`` (rows, k), decreasing, shape ``(min(rows, k),)``."""
-    return np.linalg.svd(matrix, compute_uv=False)
+    return cast(NDArray[np.float64], np.linalg.svd(matrix, compute_uv=False))  # numpy's stubs widen float64 to floating
 
 
 def numerical_rank(sigma: NDArray[np.float64], rtol: float = DEFAULT_RANK_RTOL, *, largest: float | None = None) -> int:
