@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import cast
+from typing import Callable, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -527,7 +527,12 @@ def streams(seed: int) -> dict[str, np.random.SeedSequence]:
     return dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS))))
 
 
-def run_arm_study(robot: GravityRobot, settings: ArmStudySettings, on_stage=None, on_progress=None) -> ArmStudy:
+def run_arm_study(
+    robot: GravityRobot,
+    settings: ArmStudySettings,
+    on_stage: Callable[[str], None] | None = None,
+    on_progress: Callable[[str, int, int, str], None] | None = None,
+) -> ArmStudy:
     """Run the study (see the module docstring).
 
     ``on_stage(name)`` is called at the start of each stage; ``on_progress(label,

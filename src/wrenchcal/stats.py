@@ -59,8 +59,8 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import Field, dataclass, fields
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.stats
@@ -107,9 +107,12 @@ def _json_value(value: Any) -> Any:
 class _AsDict:
     """Mixin: ``as_dict()`` over the dataclass fields."""
 
+    #: Set by ``@dataclass`` on each subclass; declared so that ``fields(self)`` type-checks.
+    __dataclass_fields__: ClassVar[dict[str, Field[Any]]]
+
     def as_dict(self) -> dict[str, Any]:
         """Fields as JSON-friendly values; inf and NaN become None."""
-        items = fields(self)  # type: ignore[arg-type]
+        items = fields(self)
         return {f.name: _json_value(getattr(self, f.name)) for f in items}
 
 

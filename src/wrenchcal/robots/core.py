@@ -37,7 +37,7 @@ from typing import Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.params import Parameter
+from wrenchcal.params import Kind, Parameter
 from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives, skew
 
 Array = NDArray[np.float64]
@@ -46,11 +46,12 @@ Array = NDArray[np.float64]
 GRAVITY = 9.81
 
 #: Core parameters: name, group, kind, in order (those of a layout are a subsequence).
-_BASE_POSITION = [("x0", "base", "length"), ("y0", "base", "length"), ("z0", "base", "length")]
-_BASE_ROTATION = [("alpha0", "base", "angle"), ("beta0", "base", "angle"), ("gamma0", "base", "angle")]
-_TOOL_FRAME = [(f"{c}T", "tool frame", "length") for c in "xyz"] + [(f"{c}T", "tool frame", "angle") for c in ("alpha", "beta", "gamma")]
-_SENSOR_FRAME = [(f"{c}S", "sensor frame", "length") for c in "xyz"] + [(f"{c}S", "sensor frame", "angle") for c in ("alpha", "beta", "gamma")]
-_GRAVITY = [("xG", "gravity", "length"), ("yG", "gravity", "length"), ("zG", "gravity", "length"), ("m", "gravity", "mass")]
+_Row = tuple[str, str, Kind]
+_BASE_POSITION: list[_Row] = [("x0", "base", "length"), ("y0", "base", "length"), ("z0", "base", "length")]
+_BASE_ROTATION: list[_Row] = [("alpha0", "base", "angle"), ("beta0", "base", "angle"), ("gamma0", "base", "angle")]
+_TOOL_FRAME: list[_Row] = [(f"{c}T", "tool frame", "length") for c in "xyz"] + [(f"{c}T", "tool frame", "angle") for c in ("alpha", "beta", "gamma")]
+_SENSOR_FRAME: list[_Row] = [(f"{c}S", "sensor frame", "length") for c in "xyz"] + [(f"{c}S", "sensor frame", "angle") for c in ("alpha", "beta", "gamma")]
+_GRAVITY: list[_Row] = [("xG", "gravity", "length"), ("yG", "gravity", "length"), ("zG", "gravity", "length"), ("m", "gravity", "mass")]
 
 #: Names of the sensor position, the centre of gravity and the mass (every layout has them).
 SENSOR_POSITION: tuple[str, str, str] = ("xS", "yS", "zS")
@@ -77,7 +78,7 @@ class CoreLayout:
     world_frame: bool
     tool_frame: bool
 
-    def table(self) -> list[tuple[str, str, str]]:
+    def table(self) -> list[tuple[str, str, Kind]]:
         """``(name, group, kind)`` of the core parameters of this layout, in order."""
         rows = (_BASE_POSITION if self.world_frame else []) + _BASE_ROTATION
         rows += _TOOL_FRAME if self.tool_frame else []
@@ -95,7 +96,7 @@ def core_parameters(layout: CoreLayout, nominal: Mapping[str, float]) -> list[Pa
     unknown = sorted(set(nominal) - {name for name, _, _ in layout.table()})
     if unknown:
         raise ValueError(f"not core parameters of this layout: {', '.join(unknown)}")
-    return [Parameter(name, group, kind, float(nominal.get(name, 0.0))) for name, group, kind in layout.table()]  # type: ignore[arg-type]
+    return [Parameter(name, group, kind, float(nominal.get(name, 0.0))) for name, group, kind in layout.table()]
 
 
 def gravity_direction_angles(gravity: Array) -> tuple[float, float]:

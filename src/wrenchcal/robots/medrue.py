@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from wrenchcal import autodiff as ad
 from wrenchcal.autodiff import Dual
-from wrenchcal.params import Parameter, ParameterSpec
+from wrenchcal.params import Kind, Parameter, ParameterSpec
 from wrenchcal.robots.base import Array, FlangeResult, GravityRobot, JointSpec, speeds_from_table
 from wrenchcal.robots.core import GRAVITY as GRAVITY, WORLD_LAYOUT, GravityCore, core_parameters, rotation_vee
 from wrenchcal.rotations import euler_xyz_angles
@@ -53,7 +53,7 @@ _DEG = math.pi / 180.0
 
 def _medrue_parameters() -> list[Parameter]:
     """The 49 parameters of paper §3 with Table 1's nominal values (DESIGN.md #1)."""
-    table: list[tuple[str, str, str, float]] = []
+    table: list[tuple[str, str, Kind, float]] = []
     for i in (1, 2):
         group = f"five-bar {i}"
         table += [
@@ -76,7 +76,7 @@ def _medrue_parameters() -> list[Parameter]:
         ("d5", "tool part", "length", 0.0),
     ]
     to_si = {"length": _MM, "angle": _DEG, "mass": 1.0}
-    kinematic = [Parameter(name, group, kind, value * to_si[kind]) for name, group, kind, value in table]  # type: ignore[arg-type]
+    kinematic = [Parameter(name, group, kind, value * to_si[kind]) for name, group, kind, value in table]
     core_nominal = {
         "x0": 109.0, "y0": 139.0, "z0": -31.0,
         "zT": 134.6, "alphaT": 67.512,
@@ -222,8 +222,8 @@ def _five_bar(geometry: Sequence[ad.Scalar], q_a: Array, q_b: Array) -> _FiveBar
         "A": (v["half"], zero), "C": (-v["half"], zero),
         "B": (v["bx"], v["by"]), "D": (v["dx"], v["dy"]), "E": (v["ex"], v["ey"]),
     }
-    plane = tuple(ad.value(x) for x in (sin_t, cos_t, mid_y, mid_z))
-    return _FiveBar(rot_y + mid_y, rot_z + mid_z, q_de, closes, *_five_bar_angles(*v.values()), local, plane)  # type: ignore[arg-type]
+    plane = (ad.value(sin_t), ad.value(cos_t), ad.value(mid_y), ad.value(mid_z))
+    return _FiveBar(rot_y + mid_y, rot_z + mid_z, q_de, closes, *_five_bar_angles(*v.values()), local, plane)
 
 
 def _angle_between(ux: Array, uy: Array, vx: Array, vy: Array) -> Array:
