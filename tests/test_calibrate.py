@@ -199,7 +199,7 @@ def test_validate_recording_is_what_the_cli_writes(loop_files, tmp_path) -> None
 
 
 @pytest.mark.slow
-def test_make_plan_and_calibrate_recording_are_what_the_cli_writes(loop_files, tmp_path) -> None:
+def test_make_plan_simulate_plan_and_calibrate_recording_are_what_the_cli_writes(loop_files, tmp_path) -> None:
     from wrenchcal.calibrate import calibrate_recording
     from wrenchcal.cli import calibration_side_files
     from wrenchcal.io import atomic_write, write_json, write_table
@@ -212,6 +212,20 @@ def test_make_plan_and_calibrate_recording_are_what_the_cli_writes(loop_files, t
     write_table(tmp_path / "plan.csv", plan.columns(), comments=plan.comments())
     assert (tmp_path / "plan.csv").read_bytes() == (loop_files / "plan.csv").read_bytes()
     assert json.loads(json.dumps(plan.as_dict()))["n"] == 40
+
+    from wrenchcal.recording import write_recording
+    from wrenchcal.simulate import simulate_plan
+
+    from wrenchcal.io import read_table
+
+    # the fixture's `simulate-recording --seed 2`, on the plan as read back from its file (deg, rounded)
+    numbers, texts, _ = read_table(loop_files / "plan.csv", ("config_id",) + robot.joints.columns, text_columns=("config_id",))
+    q_file = np.column_stack([numbers[c] for c in robot.joints.columns]) * robot.joints.to_si
+    sim = simulate_plan(robot, q_file, tuple(texts["config_id"]), seed=2)
+    write_recording(tmp_path / "rec.csv", sim.recording, robot, comments=[f"robot: {robot.name}", f"simulated recording of {loop_files / 'plan.csv'} (seed 2)"])
+    write_json(tmp_path / "truth.json", sim.truth_document(robot, description="simulated robot behind rec.csv (seed 2)"))
+    for name in ("rec.csv", "truth.json"):
+        assert (tmp_path / name).read_bytes() == (loop_files / name).read_bytes(), name
 
     result = calibrate_recording(robot, read_recording(loop_files / "rec.csv", robot), data_path=loop_files / "rec.csv")
     assert result.success and result.status.startswith("CONVERGED") and result.outcome.as_dict()["success"]

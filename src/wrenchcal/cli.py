@@ -39,7 +39,6 @@ from wrenchcal.io import (
     read_table,
     staged_folder,
     write_json,
-    write_parameters,
     write_table,
 )
 from wrenchcal.robots import get_robot
@@ -503,14 +502,8 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
             raise InputError(f"--actual {actual_path}: this robot's gravity wrench exceeds ±{MAX_WRENCH:g} N (check m_kg and the centre of gravity)")
         actual = (p_actual, bias)
     sim = simulate_plan(robot, q, ids, samples=samples, seed=seed, actual=actual)  # after the checks of --actual: they fail fast
-    mean_bias = sim.mean_bias
     if truth_path is not None:
-        write_parameters(
-            truth_path, robot.params, robot.name, sim.p_actual, description=f"simulated robot behind {Path(out_path).name} (seed {seed})",
-            extra={"sensor_bias": {c: float(v) for c, v in zip(WRENCH_COLUMNS, mean_bias)},
-                   "calibration": {"bias_at_start": [float(v) for v in sim.bias], "bias_drift_per_s": [float(v) for v in sim.drift],
-                                   "spike_samples": int(sim.spikes.sum()), "pulled_configurations": [ids[k] for k in sim.pulled]}},
-        )
+        write_json(truth_path, sim.truth_document(robot, description=f"simulated robot behind {Path(out_path).name} (seed {seed})"))
     write_recording(out_path, sim.recording, robot, comments=[f"robot: {robot.name}", f"simulated recording of {plan_path} (seed {seed})"])
     click.echo(f"wrote {out_path}: {len(q)} configurations x {samples} samples", err=True)
 

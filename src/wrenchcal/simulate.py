@@ -271,6 +271,28 @@ class SimulatedRecording:
         t = self.recording.t
         return self.bias + self.drift * (float(np.mean(t)) if t is not None else 0.0)
 
+    def truth_document(self, robot: Robot, description: str = "") -> dict[str, object]:
+        """The simulated robot as a parameter file (``simulate-recording --truth-out``; ``--actual`` reads it back).
+
+        Its ``sensor_bias`` is :attr:`mean_bias`; ``calibration`` holds the bias at
+        the start and its drift, the number of spike samples and the pulled
+        configurations (by id).
+        """
+        from wrenchcal.io import parameter_document
+        from wrenchcal.robots.base import WRENCH_COLUMNS
+
+        ids = self.recording.config_ids
+        extra = {
+            "sensor_bias": {c: float(v) for c, v in zip(WRENCH_COLUMNS, self.mean_bias)},
+            "calibration": {
+                "bias_at_start": [float(v) for v in self.bias],
+                "bias_drift_per_s": [float(v) for v in self.drift],
+                "spike_samples": int(self.spikes.sum()),
+                "pulled_configurations": [ids[k] for k in self.pulled],
+            },
+        }
+        return parameter_document(robot.params, robot.name, self.p_actual, description=description, extra=extra)
+
 
 def simulate_plan(
     robot: Robot,
