@@ -65,9 +65,9 @@ def main() -> None:
         outcome = calibrate(robot, data, free=selection.free)
         stages["fits (GN, robust, final)"] = time.perf_counter() - t
         t = time.perf_counter()
-        from wrenchcal.cli import _predicted_accuracy
+        from wrenchcal.calibrate import predicted_accuracy
 
-        _predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, 0)
+        predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, 0)
         stages["predicted accuracy"] = time.perf_counter() - t
         for name, seconds in stages.items():
             print(f"    {name:28s} {seconds:6.2f} s")

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from wrenchcal.identifiability import IdentifiabilityResult, identifiable_parameters
 from wrenchcal.identify import Prediction
 from wrenchcal.robots.base import Robot
-from wrenchcal.scaling import pool_block_scale
+from wrenchcal.scaling import column_norms, pool_block_scale
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
@@ -138,7 +138,7 @@ def identifiability_with_ties(
     order = [k for k in range(len(names)) if k not in last] + last
     if groups is not None:
         with np.errstate(divide="ignore"):
-            strength = np.floor(np.log2(np.linalg.norm(np.asarray(jacobian, dtype=float), axis=0)))
+            strength = np.floor(np.log2(column_norms(np.asarray(jacobian, dtype=float))))  # Eq. 27's D_j
         head = order[: len(order) - len(last)]
         for group in sorted(set(groups)):
             slots = [i for i, k in enumerate(head) if groups[k] == group]
