@@ -80,3 +80,14 @@ def test_cli_loop_on_a_ur5e(tmp_path) -> None:
     val = json.loads((d / "val.json").read_text())
     assert val["torque_Nm"]["after"]["mean"] < 0.2 * val["torque_Nm"]["before"]["mean"]
     run("forward", "--robot", "ur5e", "--joints", str(d / "plan.csv"), "--params", str(d / "cal.json"), "--out", str(d / "fwd.csv"))
+
+
+def test_plan_for_a_payload_fit_needs_only_a_handful_of_poses(tmp_path) -> None:
+    runner = CliRunner()
+    args = ["plan", "--robot", "ur5e", "--n", "3", "--pool-size", "600", "--seed", "2"]
+    full = runner.invoke(main, args + ["--out", str(tmp_path / "all.csv")])
+    assert full.exit_code == 2 and "too small: 24 parameters" in full.output and not (tmp_path / "all.csv").exists()
+    payload = runner.invoke(main, args + ["--fit", "payload", "--out", str(tmp_path / "payload.csv")])
+    assert payload.exit_code == 0, payload.output
+    rows = [line for line in (tmp_path / "payload.csv").read_text().splitlines() if not line.startswith("#")]
+    assert rows[0].startswith("config_id,q1_deg") and len(rows) == 4

@@ -429,11 +429,15 @@ plan_index_option = click.option("--index", "index_name", default="O1", show_def
 @plan_index_option
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Plan CSV: config_id and joint targets, in visiting order.")
 @click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Choose from the configurations of this joint CSV instead of sampling Ω.")
+@click.option(
+    "--fit", "fit", type=click.Choice(["all", "payload"]), default="all", show_default=True,
+    help="What the recording is for (as calibrate --fit): payload plans for bias, tool mass and CoG and mounting tilt only (a handful of poses).",
+)
 @robot_option
 @pool_size_option
 @seed_option
 @reports_input_errors
-def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, robot_name: str, pool_size: int | None, seed: int) -> None:
+def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, fit: str, robot_name: str, pool_size: int | None, seed: int) -> None:
     """The calibration configurations to visit, ordered to keep joint travel short.
 
     DETMAX on the chosen index over the parameters a recorded calibration
@@ -445,7 +449,7 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     robot = get_robot(robot_name)
     progress = _Progress()
     pool = None if pool_path is None else _pool(robot, pool_size, seed, pool_path, progress).q
-    result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True))
+    result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit)
     write_table(out_path, result.columns(), comments=result.comments())
     click.echo(f"wrote {out_path}: {result.message}", err=True)
 

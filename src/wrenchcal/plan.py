@@ -230,6 +230,7 @@ def make_plan(
     progress: Progress | None = None,
     *,
     log: Callable[[str], None] | None = None,
+    fit: str = "all",
 ) -> PlanResult:
     """The calibration configurations to visit on a real robot, ordered to keep joint travel short.
 
@@ -256,6 +257,10 @@ def make_plan(
         ``progress(label, done, total, note)`` during sampling and DETMAX.
     log : callable, optional
         ``log(line)`` for one-line notes of what is being done.
+    fit : {"all", "payload"}
+        The parameters the recording is for (``calibrate --fit``): ``"payload"``
+        plans for the bias, tool mass and centre of gravity and mounting tilt
+        only, which a handful of poses identify.
 
     Returns
     -------
@@ -267,7 +272,7 @@ def make_plan(
         If ``n`` is larger than the pool, or too small to identify the parameters
         (the messages name the CLI's ``--n``).
     """
-    from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, identifiable_set
+    from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, select_parameters
     from wrenchcal.jacobian import scaled_blocks
     from wrenchcal.study import make_pools
 
@@ -280,11 +285,12 @@ def make_plan(
         from wrenchcal.checks import check_joint_array
 
         whole_q = check_joint_array(pool, len(robot.joints.columns), "pool")
-    free = identifiable_set(robot, CalibrateSettings(seed=seed))
+    free = select_parameters(robot, CalibrateSettings(seed=seed), fit, explain=False).free
+    what = "kinematics, bias, mass, centre of gravity" if fit == "all" else "bias, mass, centre of gravity, mounting tilt"
     if n > len(whole_q):
         raise InputError(f"--n {n} is larger than the pool ({len(whole_q)} configurations)")
     if n * 6 <= len(free):
-        raise InputError(f"--n {n} is too small: {len(free)} parameters (kinematics, bias, mass, centre of gravity) need at least {len(free) // 6 + 1} configurations")
+        raise InputError(f"--n {n} is too small: {len(free)} parameters ({what}) need at least {len(free) // 6 + 1} configurations")
     x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
     jac = augmented_predictor(robot, whole_q)(x0).jacobian.reshape(len(whole_q), 6, -1)
     blocks = scaled_blocks(jac, free)
