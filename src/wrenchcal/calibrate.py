@@ -36,7 +36,7 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, cast
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -558,7 +558,7 @@ def predicted_accuracy(robot: Robot, p: Array, free: NDArray[np.intp], covarianc
     whole, target = make_pools(robot, 4000, np.random.default_rng(seed))
     kin = free < len(p)
     cov = covariance[np.ix_(kin, kin)]
-    return {name: cast(Array, predicted_position_rms(robot, pool.q, p, free[kin], cov)) for name, pool in (("whole", whole), ("target", target))}  # one covariance: one array
+    return {name: predicted_position_rms(robot, pool.q, p, free[kin], cov) for name, pool in (("whole", whole), ("target", target))}
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ import re
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Mapping, NoReturn, TypeVar
+from typing import Any, Callable, Mapping, NoReturn, TypedDict, TypeVar, Unpack
 
 import click
 import numpy as np
@@ -617,7 +617,16 @@ def bag2csv(bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str
     click.echo(f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples", err=True)
 
 
-def _stillness_settings(**options: float):
+class _StillnessOptions(TypedDict, total=False):
+    """The :class:`~wrenchcal.recording.StillnessSettings` fields set from the command line."""
+
+    min_still_s: float
+    settle_s: float
+    max_gap_s: float
+    speed_span_s: float
+
+
+def _stillness_settings(**options: Unpack[_StillnessOptions]):
     """:class:`~wrenchcal.recording.StillnessSettings` from command-line options; a bad value is an :class:`InputError`."""
     from wrenchcal.recording import StillnessSettings
 

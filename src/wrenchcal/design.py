@@ -135,7 +135,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -508,13 +508,15 @@ def _greedy_start(
     chosen: list[int] = []
     evaluations = 0
     for _ in range(n):
-        whitener = np.linalg.inv(np.linalg.cholesky(info))
+        whitener = cast(NDArray[np.float64], np.linalg.inv(np.linalg.cholesky(info)))  # numpy's stubs widen float64 to floating
 
         def gains(candidates: NDArray[np.intp], whitener: NDArray[np.float64] = whitener) -> NDArray[np.float64]:
             forms = _whitened_forms(packed, blocks, candidates, whitener)
             return packed.logdet(packed.identity_plus(forms, 1.0))
 
         best, count = _argmax_by_bounds(upper, gains, settings.screen_batch, settings.screen_growth)
+        if best is None:  # n <= N leaves a candidate at every step
+            raise RuntimeError("greedy start: every candidate is excluded")
         evaluations += count
         chosen.append(best)
         upper[best] = -np.inf
@@ -733,7 +735,7 @@ class _Spectral:
         block = self.pool.blocks[candidates]
         updated = self.info + sign * (block.transpose(0, 2, 1) @ block)
         self.evaluations += candidates.shape[0]
-        return _spectral_value(self.index, np.linalg.eigvalsh(updated))
+        return _spectral_value(self.index, cast(NDArray[np.float64], np.linalg.eigvalsh(updated)))
 
     def _basis(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Eigenvalues and eigenvectors of ``M``, and the transposed eigenvectors of bound B2.
@@ -797,7 +799,7 @@ class _Spectral:
 
 def _score(pool: _Pool, index: str, design: NDArray[np.intp], singular_rtol: float) -> float:
     """``log`` of the index of ``design``, from scratch; ``-inf`` if its ``M`` is singular."""
-    lam = np.linalg.eigvalsh(pool.information(design))
+    lam = cast(NDArray[np.float64], np.linalg.eigvalsh(pool.information(design)))  # numpy's stubs widen float64 to floating
     if lam[0] <= singular_rtol * lam[-1]:
         return -np.inf
     if index == "O1":
@@ -911,7 +913,7 @@ def select_configurations(
 
     def excursion(length: int, add_first: bool) -> NDArray[np.intp] | None:
         """Run one excursion on ``engine``/``in_design``; the new design or None if blocked."""
-        current = list(np.flatnonzero(in_design))
+        current: list[int] = np.flatnonzero(in_design).tolist()
         for adding in (add_first, not add_first):
             for _ in range(length):
                 if adding:
@@ -942,7 +944,7 @@ def select_configurations(
             trial = excursion(length, add_first)
             score = -np.inf if trial is None else _score(pool, index, trial, settings.singular_rtol)
             improved = score > best_score + tolerance
-            if improved:
+            if improved and trial is not None:  # a blocked excursion scores -inf: never an improvement
                 design, best_score = trial, score
             else:
                 engine.restore(saved)

@@ -99,7 +99,7 @@ import enum
 import itertools
 import numbers
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, Literal
+from typing import Callable, Iterator, Literal, cast
 
 import numpy as np
 import scipy.optimize
@@ -746,7 +746,7 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
             message = f"iteration {iteration}: {lin.singular_message}"
             break
         rhs = current.weighted_residuals
-        gn_step = np.linalg.lstsq(lin.scaled, rhs, rcond=None)[0]  # Eq. 26
+        gn_step = cast(NDArray[np.float64], np.linalg.lstsq(lin.scaled, rhs, rcond=None)[0])  # Eq. 26; numpy's stubs widen float64 to floating
         gn_rmse = _rms(gn_step)
         predicted_decrease = float(np.sum((lin.scaled @ gn_step) ** 2))
         step_small = gn_rmse <= term.step_tolerance

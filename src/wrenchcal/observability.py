@@ -38,7 +38,7 @@ lives in :mod:`wrenchcal.scaling` (re-exported here: ``column_scale``,
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -116,7 +116,7 @@ def singular_values_of(jacobian: ArrayLike) -> NDArray[np.float64]:
     jac = _check_matrix(jacobian)
     rows, m = jac.shape
     if rows > m:
-        jac = np.linalg.qr(jac, mode="r")
+        jac = cast(NDArray[np.float64], np.linalg.qr(jac, mode="r"))  # numpy's stubs type every mode as QRResult; "r" returns R alone
     sigma = np.linalg.svd(jac, compute_uv=False)
     return np.concatenate([sigma, np.zeros(m - sigma.shape[0])])
 

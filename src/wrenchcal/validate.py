@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -83,6 +83,16 @@ def errors_between(believed: ForwardResult, actual: ForwardResult) -> Errors:
     dx = believed.position - actual.position
     dw = believed.wrench - actual.wrench
     return Errors(dx, np.linalg.norm(dx, axis=1), np.linalg.norm(dw[:, :3], axis=1), np.linalg.norm(dw[:, 3:], axis=1))
+
+
+@overload
+def predicted_position_rms(robot: Robot, q: Array, p: Array, free: NDArray[np.intp], covariance: Array, chunk: int = 8192) -> Array: ...  # noqa: E704
+
+
+@overload
+def predicted_position_rms(  # noqa: E704
+    robot: Robot, q: Array, p: Array, free: NDArray[np.intp], covariance: dict[str, Array], chunk: int = 8192
+) -> dict[str, Array]: ...
 
 
 def predicted_position_rms(
