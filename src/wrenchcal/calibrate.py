@@ -401,7 +401,7 @@ def calibrate(
     plain = identify(predict, measured, start, free, weights=1.0 / sigma_mean.reshape(-1))
     if not plain.success:
         raise CalibrationFailed(f"did not converge: {plain.message}")
-    robust_settings = IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale))  # type: ignore[arg-type]
+    robust_settings = IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale))  # type: ignore[arg-type]  # robust_loss is a str: ScipySettings checks it against the losses
     robust = identify(predict, measured, plain.p, free, weights=1.0 / sigma_mean.reshape(-1), settings=robust_settings)
     if not robust.success:
         raise CalibrationFailed(f"robust fit did not converge: {robust.message}")

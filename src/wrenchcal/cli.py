@@ -21,7 +21,7 @@ import re
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Mapping, NoReturn, TypedDict, TypeVar, Unpack
+from typing import Any, Callable, Literal, Mapping, NoReturn, Sequence, TypedDict, TypeVar, Unpack
 
 import click
 import numpy as np
@@ -227,7 +227,8 @@ def forward(joints_path: str, params_path: str | None, out_path: str, robot_name
     as_read, labels, _ = read_table(joints_path, robot.joints.columns, optional=("config_id",), text_columns=("config_id",))  # a plan file reads too
     q = np.column_stack([as_read[c] for c in robot.joints.columns]) * robot.joints.to_si
     result = robot.forward(q, p)
-    columns: dict[str, object] = ({"config_id": labels["config_id"]} if "config_id" in labels else {}) | {c: as_read[c] for c in robot.joints.columns}
+    columns: dict[str, Sequence[object] | np.ndarray] = {"config_id": labels["config_id"]} if "config_id" in labels else {}
+    columns.update((c, as_read[c]) for c in robot.joints.columns)
     for k, c in enumerate(POSITION_COLUMNS):
         columns[c] = _cells(result.position[:, k] * 1e3, result.assembled)
     assert result.rotation is not None
@@ -238,7 +239,7 @@ def forward(joints_path: str, params_path: str | None, out_path: str, robot_name
     for k, c in enumerate(WRENCH_COLUMNS):
         columns[c] = _cells(result.wrench[:, k], result.assembled)
     columns["valid"] = result.valid
-    write_table(out_path, columns)  # type: ignore[arg-type]
+    write_table(out_path, columns)
     click.echo(f"wrote {out_path}: {len(q)} configurations, {int(result.valid.sum())} valid", err=True)
 
 
@@ -693,8 +694,8 @@ def reproduce(
     bound_sigmas: float = 3.0,
     samples: int | None = None,
     weighted: bool = False,
-    method: str = "gauss-newton",
-    errors_on: str = "identifiable",
+    method: Literal["gauss-newton", "scipy"] = "gauss-newton",  # click.Choice
+    errors_on: Literal["identifiable", "all"] = "identifiable",  # click.Choice
     poses: int | None = None,
     pool_size: int | None = None,
     robot_name: str = "medrue",
@@ -730,8 +731,8 @@ def reproduce(
         monte_carlo=settings.monte_carlo if monte_carlo is None else monte_carlo,
         noise=replace(settings.noise, bound_sigmas=bound_sigmas, samples=samples),
         weighted=weighted,
-        identify=IdentifySettings(method=method),  # type: ignore[arg-type]
-        errors=replace(settings.errors, which=errors_on),  # type: ignore[arg-type]
+        identify=IdentifySettings(method=method),
+        errors=replace(settings.errors, which=errors_on),
     )
     start = time.perf_counter()
 

@@ -549,7 +549,7 @@ def read_table(
 
 def write_table(
     path: str | os.PathLike[str],
-    columns: Mapping[str, Sequence[object] | Array],
+    columns: Mapping[str, Sequence[object] | NDArray[Any]],
     comments: Sequence[str] = (),
 ) -> None:
     """Write columns to a CSV atomically.

@@ -274,6 +274,7 @@ def make_plan(
     """
     from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, select_parameters
     from wrenchcal.jacobian import scaled_blocks
+    from wrenchcal.robots.base import GravityRobot
     from wrenchcal.study import make_pools
 
     if pool is None:
@@ -298,7 +299,9 @@ def make_plan(
         log(f"DETMAX on {index}: {n} of {len(whole_q)} configurations, {len(free)} parameters")
     selection = run_detmax(blocks.blocks, n, index, seed, progress)
     chosen_q = whole_q[np.asarray(selection.indices)]
-    speeds = robot.joint_speeds  # type: ignore[attr-defined]
+    if not isinstance(robot, GravityRobot):
+        raise TypeError(f"{robot.name}: no joint speeds to order the plan by")
+    speeds = robot.joint_speeds
     order = order_configurations(chosen_q, speeds)
     times = move_times(chosen_q, speeds)
     total = path_length(order, times)

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.recording import Recording
-from wrenchcal.robots.base import Robot
+from wrenchcal.robots.base import GravityRobot, Robot
 
 Array = NDArray[np.float64]
 
@@ -335,7 +335,9 @@ def simulate_plan(
 
     q = np.asarray(q, dtype=float)
     ids = tuple(f"c{k + 1:03d}" for k in range(len(q))) if config_ids is None else tuple(config_ids)
-    speeds = robot.joint_speeds  # type: ignore[attr-defined]
+    if not isinstance(robot, GravityRobot):
+        raise TypeError(f"{robot.name}: no joint speeds to time the moves between configurations")
+    speeds = robot.joint_speeds
     moves = np.concatenate([[0.0], consecutive_move_times(q, speeds)])  # O(n): not the (n, n) table of move_times
     model = replace(RecordingModel(), samples=samples)
     free = identifiable_set(robot, CalibrateSettings())
