@@ -223,9 +223,12 @@ class GravityCore:
         n = rotation.shape[0]
         out = np.zeros((n_params, 3, n))
         lever = (rotation @ frames.tool_in_flange).T  # (3, N)
-        for j in range(omega.shape[0]):  # R0 (v + ω × lever), skipping ω = 0 (translations)
-            d_flange = velocity[j] + _cross_columns(omega[j], lever) if omega[j].any() else velocity[j]
-            out[j] = frames.r0 @ d_flange if self.layout.world_frame else d_flange
+        # R0 (v + ω × lever) = R0 v + (R0 L) ω with L = −[lever]× per configuration
+        outer_r = frames.r0 if self.layout.world_frame else np.eye(3)
+        k = omega.shape[0]
+        l_map = np.einsum("ij,jkn->ikn", outer_r, -_skew_columns(lever), optimize=True)  # (3, 3, N)
+        np.einsum("ijn,kjn->kin", l_map, omega, out=out[:k])
+        out[:k] += np.einsum("ij,kjn->kin", outer_r, velocity, optimize=True) if self.layout.world_frame else velocity
         idx = self.index
         outer = frames.r0 @ rotation if self.layout.world_frame else rotation  # (N, 3, 3)
         if self.layout.world_frame:
@@ -260,10 +263,7 @@ class GravityCore:
         # changes by M ω with M = W R_fᵀ [h]× (6, 3) per configuration
         r_h = np.einsum("nji,jk->nik", rotation, skew(gravity_base), optimize=True)  # R_fᵀ [h]×, (N, 3, 3)
         m = np.ascontiguousarray(np.einsum("ij,njk->ikn", wrench_map, r_h, optimize=True))  # (6, 3, N)
-        for j in range(omega.shape[0]):
-            w = omega[j]
-            if w.any():  # translations (ω = 0) leave the wrench alone
-                out[j] = m[:, 0] * w[0] + m[:, 1] * w[1] + m[:, 2] * w[2]
+        np.einsum("ijn,kjn->kin", m, omega, out=out[: omega.shape[0]])
         _, da, db, dg = euler_xyz_with_derivatives(*(p[idx[n_]] for n_ in MOUNTING_ROTATION))
         for name, dr in zip(MOUNTING_ROTATION, (da, db, dg)):
             df = np.einsum("nij,i->jn", rotation, dr.T @ frames.gravity_world)
@@ -284,9 +284,10 @@ class GravityCore:
         return out
 
 
-def _cross_columns(a: Array, b: Array) -> Array:
-    """Cross product of two (3, N) arrays, column by column."""
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+def _skew_columns(v: Array) -> Array:
+    """The cross-product matrices ``[v_n]×`` (3, 3, N) of the columns of ``v`` (3, N)."""
+    zero = np.zeros_like(v[0])
+    return np.array([[zero, -v[2], v[1]], [v[2], zero, -v[0]], [-v[1], v[0], zero]])
 
 
 def rotation_vee(d_rotation: Array, rotation: Array) -> Array:
