@@ -55,7 +55,8 @@ from wrenchcal.robots.base import ForwardResult, GravityRobot
 from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_POSITION, SENSOR_ROTATION
 from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives, quaternion_from_rotation
 from wrenchcal.simulate import RecordingModel, simulate_recording
-from wrenchcal.study import StageTimes, make_pools
+from wrenchcal.study import StageTimes
+from wrenchcal.workspace import make_pools
 from wrenchcal.validate import predicted_position_rms
 from wrenchcal.workspace import ConfigurationPool
 

@@ -321,7 +321,7 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
         For an unknown ``fit``.
     """
     from wrenchcal.explain import explain_eliminated
-    from wrenchcal.study import make_pools
+    from wrenchcal.workspace import make_pools
 
     if fit not in FIT_CHOICES:
         raise ValueError(f"fit must be one of {', '.join(FIT_CHOICES)}, got {fit!r}")
@@ -552,7 +552,7 @@ def predicted_accuracy(robot: Robot, p: Array, free: NDArray[np.intp], covarianc
     dict of str to ndarray
         ``"whole"`` and ``"target"``: the error at each configuration of the pool, m.
     """
-    from wrenchcal.study import make_pools
+    from wrenchcal.workspace import make_pools
     from wrenchcal.validate import predicted_position_rms
 
     whole, target = make_pools(robot, 4000, np.random.default_rng(seed))

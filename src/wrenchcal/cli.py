@@ -270,7 +270,7 @@ class _Progress:
 
 def _pool(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None, progress: _Progress):
     """Ω: sampled from the robot's workspace data, or the configurations of ``pool_path`` (all valid at nominal)."""
-    from wrenchcal.study import make_pools
+    from wrenchcal.workspace import make_pools
     from wrenchcal.workspace import ConfigurationPool
 
     if pool_path is None:

@@ -275,7 +275,7 @@ def make_plan(
     from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, select_parameters
     from wrenchcal.jacobian import scaled_blocks
     from wrenchcal.robots.base import GravityRobot
-    from wrenchcal.study import make_pools
+    from wrenchcal.workspace import make_pools
 
     if pool is None:
         if log is not None:

@@ -41,10 +41,10 @@ from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
 from wrenchcal.jacobian import ScaledBlocks, identifiability_with_ties, pool_wrench_jacobian, scaled_blocks, tie_groups, wrench_predictor
 from wrenchcal.observability import INDEX_NAMES
-from wrenchcal.robots.base import GravityRobot, Robot
+from wrenchcal.robots.base import Robot
 from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
 from wrenchcal.validate import Errors, errors_between, predicted_position_rms
-from wrenchcal.workspace import ConfigurationPool
+from wrenchcal.workspace import ConfigurationPool, make_pools
 
 Array = NDArray[np.float64]
 
@@ -292,15 +292,6 @@ def calibrate_simulated(
         predicted_whole=predicted["whole"],
         predicted_target=predicted["target"],
     )
-
-
-def make_pools(
-    robot: Robot, pool_size: int | None, rng: np.random.Generator, progress: Callable[[int, int], None] | None = None
-) -> tuple[ConfigurationPool, ConfigurationPool]:
-    """Ω (``pool_size`` configurations, or the robot's workspace data) and Ω_t, from one generator."""
-    if not isinstance(robot, GravityRobot):
-        raise TypeError(f"{robot.name}: no workspace sampler to draw pools from")
-    return robot.workspace.pools(robot, pool_size, rng, progress)
 
 
 def analyse_pool(

@@ -345,3 +345,20 @@ class JointBoxWorkspace:
         """Ω (``pool_size`` configurations, default ``whole_size``) and Ω_t, from one generator."""
         whole = self.sample(robot, self.whole_size if pool_size is None else pool_size, rng, "whole", progress)
         return whole, self.sample(robot, self.target_size, rng, "target")
+
+
+def make_pools(
+    robot: object, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None
+) -> tuple[ConfigurationPool, ConfigurationPool]:
+    """Ω (``pool_size`` configurations, or the robot's workspace data) and Ω_t, from one generator.
+
+    Raises
+    ------
+    TypeError
+        For a robot without a workspace sampler (one not on the generic core).
+    """
+    from wrenchcal.robots.base import GravityRobot
+
+    if not isinstance(robot, GravityRobot):
+        raise TypeError(f"{getattr(robot, 'name', robot)!r}: no workspace sampler to draw pools from")
+    return robot.workspace.pools(robot, pool_size, rng, progress)
