@@ -127,6 +127,16 @@ def log_files(tmp_path_factory, logs) -> dict[str, tuple[Path, Path]]:
     return {"units": write_logs(folder / "units", logs), "raw": write_logs(folder / "raw", logs, raw=True)}
 
 
+@pytest.fixture(scope="module")
+def small_log_files(tmp_path_factory, valid_q) -> dict[str, tuple[Path, Path]]:
+    """Shorter logs (three poses, wrench at 100 Hz) for the bad-input cases, which do not depend on the rates."""
+    small = make_logs(valid_q[:3], np.random.default_rng(7), wrench_hz=100.0)
+    folder = tmp_path_factory.mktemp("small_logs")
+    (folder / "units").mkdir()
+    (folder / "raw").mkdir()
+    return {"units": write_logs(folder / "units", small), "raw": write_logs(folder / "raw", small, raw=True)}
+
+
 def _copy(files: tuple[Path, Path], folder: Path) -> tuple[Path, Path]:
     copies = []
     for path in files:
@@ -238,8 +248,8 @@ BAD = [
 @pytest.mark.parametrize(("which", "change", "message"), BAD, ids=[
     "no-time", "time-unit", "two-times", "joint-order", "wrench-order", "nan", "text", "unknown-column", "joint-unit", "missing-column", "no-overlap", "empty", "no-rows",
 ])
-def test_cli_still_bad_input(tmp_path, log_files, which, change, message) -> None:
-    joints, wrench = _copy(log_files["units"], tmp_path)
+def test_cli_still_bad_input(tmp_path, small_log_files, which, change, message) -> None:
+    joints, wrench = _copy(small_log_files["units"], tmp_path)
     _edit(joints if which == "joints" else wrench, change)
     out = tmp_path / "rec.csv"
     result = CliRunner().invoke(main, ["still", "--joints", str(joints), "--wrench", str(wrench), "--out", str(out)])
@@ -262,8 +272,8 @@ def test_cli_still_bad_input(tmp_path, log_files, which, change, message) -> Non
     ],
     ids=["column-count", "unknown-joint-column", "settings", "no-window", "quantisation", "bad-option"],
 )
-def test_cli_still_bad_arguments(tmp_path, log_files, args, message) -> None:
-    joints, wrench = log_files["raw" if "--joint-columns" in args else "units"]
+def test_cli_still_bad_arguments(tmp_path, small_log_files, args, message) -> None:
+    joints, wrench = small_log_files["raw" if "--joint-columns" in args else "units"]
     out = tmp_path / "rec.csv"
     result = CliRunner().invoke(main, ["still", "--joints", str(joints), "--wrench", str(wrench), "--out", str(out), *args])
     assert result.exit_code == 2, result.output
