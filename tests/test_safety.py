@@ -456,7 +456,10 @@ def test_ctrl_c_exits_130_with_one_line(work, monkeypatch) -> None:
 
 @pytest.mark.slow
 def test_sigint_in_a_real_process_exits_130(tmp_path) -> None:
-    process = subprocess.Popen([sys.executable, "-c", "from wrenchcal.cli import main; main()", "reproduce", "--quick", "--out", str(tmp_path / "rep")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    # a shell running this suite in the background starts children with SIGINT ignored (and Python then
+    # installs no handler): restore the default, as an interactive terminal has it
+    child = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); from wrenchcal.cli import main; main()"
+    process = subprocess.Popen([sys.executable, "-c", child, "reproduce", "--quick", "--out", str(tmp_path / "rep")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     time.sleep(4.0)
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
