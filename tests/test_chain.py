@@ -20,7 +20,7 @@ import pytest
 
 from wrenchcal.robots.chain import Chain, FixedTransform, Motion, dh_chain, evaluate_chain
 
-MM, DEG = 1e-3, math.pi / 180.0
+from chain_helpers import DEG, MM, random_p, random_q, skew
 
 UR5E_A_MM = [0.0, -425.0, -392.2, 0.0, 0.0, 0.0]
 UR5E_D_MM = [162.5, 0.0, 0.0, 133.3, 99.7, 99.6]
@@ -79,23 +79,10 @@ def panda_reference(q: np.ndarray) -> np.ndarray:
     return t @ flange
 
 
-def random_q(chain: Chain, count: int, rng: np.random.Generator) -> np.ndarray:
-    lo = np.array([j.lower if math.isfinite(j.lower) else -3 * math.pi for j in chain.joints])
-    hi = np.array([j.upper if math.isfinite(j.upper) else 3 * math.pi for j in chain.joints])
-    return rng.uniform(lo, hi, size=(count, len(chain.joints)))
 
 
-def random_p(chain: Chain, rng: np.random.Generator) -> np.ndarray:
-    """Non-zero parameter errors, ±2 mm on lengths and ±1° on angles."""
-    scale = np.array([2 * MM if p.kind == "length" else 1 * DEG for p in chain.parameters])
-    return rng.uniform(-1.0, 1.0, size=scale.shape) * scale
 
 
-def skew(w: np.ndarray) -> np.ndarray:
-    out = np.zeros(w.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
-    return out
 
 
 def check_jacobian_fd(chain: Chain, q: np.ndarray, p: np.ndarray, step: float = 1e-6, tol: float = 1e-7) -> None:

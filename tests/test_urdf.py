@@ -21,7 +21,7 @@ from wrenchcal.robots import urdf as urdf_module
 from wrenchcal.robots.chain import Chain, FixedTransform, Motion, evaluate_chain
 from wrenchcal.robots.urdf import chain_from_urdf, rpy_matrix
 
-MM, DEG = 1e-3, math.pi / 180.0
+from chain_helpers import random_p, random_q, skew
 
 
 def robots_dir() -> Path:
@@ -47,23 +47,10 @@ def pin():
     return pytest.importorskip("pinocchio", reason="pinocchio (PyPI 'pin', test extra) is the independent reference")
 
 
-def random_q(chain: Chain, count: int, rng: np.random.Generator) -> np.ndarray:
-    """Joints within limits; continuous joints over ±3π (beyond ±π)."""
-    lo = np.array([j.lower if math.isfinite(j.lower) else -3 * math.pi for j in chain.joints])
-    hi = np.array([j.upper if math.isfinite(j.upper) else 3 * math.pi for j in chain.joints])
-    return rng.uniform(lo, hi, size=(count, len(chain.joints)))
 
 
-def random_p(chain: Chain, rng: np.random.Generator) -> np.ndarray:
-    scale = np.array([2 * MM if p.kind == "length" else 1 * DEG for p in chain.parameters])
-    return rng.uniform(-1.0, 1.0, size=scale.shape) * scale
 
 
-def skew(w: np.ndarray) -> np.ndarray:
-    out = np.zeros(w.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
-    return out
 
 
 def pin_pose(pin, model, data, chain: Chain, q: np.ndarray, base_link: str | None, sensor_link: str):
