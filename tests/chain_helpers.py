@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from wrenchcal.robots.chain import Chain
+from wrenchcal.robots.chain import Chain, evaluate_chain
 
 MM, DEG = 1e-3, math.pi / 180.0
 
@@ -30,3 +30,20 @@ def skew(w: np.ndarray) -> np.ndarray:
     out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
     out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
     return out
+
+
+def check_jacobian_fd(chain: Chain, q: np.ndarray, p: np.ndarray, step: float = 1e-6, tol: float = 1e-7) -> None:
+    """Twist Jacobian against central differences: ∂R/∂p_k = [ω_k]× R, ∂t/∂p_k = v_k."""
+    pose = evaluate_chain(chain, q, p, jacobian=True)
+    assert pose.omega is not None and pose.velocity is not None
+    assert pose.omega.shape == pose.velocity.shape == (len(q), 3, len(p))
+    for k in range(len(p)):
+        e = np.zeros_like(p)
+        e[k] = step
+        plus, minus = evaluate_chain(chain, q, p + e), evaluate_chain(chain, q, p - e)
+        d_rot = (plus.rotation - minus.rotation) / (2 * step)
+        d_t = (plus.translation - minus.translation) / (2 * step)
+        predicted = skew(pose.omega[:, :, k]) @ pose.rotation
+        scale = max(1.0, float(np.abs(d_rot).max()), float(np.abs(d_t).max()))
+        assert np.abs(d_rot - predicted).max() <= tol * scale, chain.parameters[k].name
+        assert np.abs(d_t - pose.velocity[:, :, k]).max() <= tol * scale, chain.parameters[k].name

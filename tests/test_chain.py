@@ -20,7 +20,7 @@ import pytest
 
 from wrenchcal.robots.chain import Chain, FixedTransform, Motion, dh_chain, evaluate_chain
 
-from chain_helpers import DEG, MM, random_p, random_q, skew
+from chain_helpers import DEG, MM, check_jacobian_fd, random_p, random_q
 
 UR5E_A_MM = [0.0, -425.0, -392.2, 0.0, 0.0, 0.0]
 UR5E_D_MM = [162.5, 0.0, 0.0, 133.3, 99.7, 99.6]
@@ -83,23 +83,6 @@ def panda_reference(q: np.ndarray) -> np.ndarray:
 
 
 
-
-
-def check_jacobian_fd(chain: Chain, q: np.ndarray, p: np.ndarray, step: float = 1e-6, tol: float = 1e-7) -> None:
-    """Twist Jacobian against central differences: ∂R/∂p_k = [ω_k]× R, ∂t/∂p_k = v_k."""
-    pose = evaluate_chain(chain, q, p, jacobian=True)
-    assert pose.omega is not None and pose.velocity is not None
-    assert pose.omega.shape == pose.velocity.shape == (len(q), 3, len(p))
-    for k in range(len(p)):
-        e = np.zeros_like(p)
-        e[k] = step
-        plus, minus = evaluate_chain(chain, q, p + e), evaluate_chain(chain, q, p - e)
-        d_rot = (plus.rotation - minus.rotation) / (2 * step)
-        d_t = (plus.translation - minus.translation) / (2 * step)
-        predicted = skew(pose.omega[:, :, k]) @ pose.rotation
-        scale = max(1.0, float(np.abs(d_rot).max()), float(np.abs(d_t).max()))
-        assert np.abs(d_rot - predicted).max() <= tol * scale, chain.parameters[k].name
-        assert np.abs(d_t - pose.velocity[:, :, k]).max() <= tol * scale, chain.parameters[k].name
 
 
 # -- UR5e, standard DH ------------------------------------------------------------

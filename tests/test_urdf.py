@@ -21,7 +21,7 @@ from wrenchcal.robots import urdf as urdf_module
 from wrenchcal.robots.chain import Chain, FixedTransform, Motion, evaluate_chain
 from wrenchcal.robots.urdf import chain_from_urdf, rpy_matrix
 
-from chain_helpers import random_p, random_q, skew
+from chain_helpers import check_jacobian_fd, random_p, random_q
 
 
 def robots_dir() -> Path:
@@ -143,18 +143,7 @@ def test_jacobian_matches_finite_differences(arm):
     rel, base, sensor, _ = REAL_ARMS[arm]
     chain = chain_from_urdf(robots_dir() / rel, base, sensor, name_for_errors=rel)
     rng = np.random.default_rng(17)
-    q, p = random_q(chain, 6, rng), random_p(chain, rng)
-    pose = evaluate_chain(chain, q, p, jacobian=True)
-    step = 1e-6
-    for k in range(len(p)):
-        e = np.zeros_like(p)
-        e[k] = step
-        plus, minus = evaluate_chain(chain, q, p + e), evaluate_chain(chain, q, p - e)
-        d_rot = (plus.rotation - minus.rotation) / (2 * step)
-        d_t = (plus.translation - minus.translation) / (2 * step)
-        scale = max(1.0, float(np.abs(d_rot).max()), float(np.abs(d_t).max()))
-        assert np.abs(d_rot - skew(pose.omega[:, :, k]) @ pose.rotation).max() <= 1e-7 * scale, chain.parameters[k].name
-        assert np.abs(d_t - pose.velocity[:, :, k]).max() <= 1e-7 * scale, chain.parameters[k].name
+    check_jacobian_fd(chain, random_q(chain, 6, rng), random_p(chain, rng))
 
 
 # -- conventions -------------------------------------------------------------------
