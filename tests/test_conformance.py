@@ -44,7 +44,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from wrenchcal.calibrate import BIAS_NAMES, augmented_predictor
-from wrenchcal.jacobian import identifiability_with_ties
+from wrenchcal.jacobian import robot_identifiability
 from wrenchcal.robots import GravityRobot, get_robot
 from wrenchcal.robots.core import GRAVITY
 
@@ -409,7 +409,7 @@ def test_identifiability_rank_of_the_augmented_model(name: str, rank: int, colum
     jac = augmented_predictor(robot, whole.q)(np.concatenate([robot.params.nominal, np.zeros(6)])).jacobian
     names = robot.params.names + BIAS_NAMES
     assert jac.shape[1] == len(names) == columns
-    ident = identifiability_with_ties(jac, names, robot.tie_preference)
+    ident = robot_identifiability(robot, jac, names)
     assert ident.rank == rank
     kept = set(ident.identifiable_names)
     kinds = dict(zip(robot.params.names, robot.params.kinds))
@@ -431,7 +431,7 @@ SAME_RANK = {"ur5e": 24, "urdf-ur5": 24, "dh-wall": 24, "panda": 26, "urdf-panda
 def test_identifiability_rank_does_not_depend_on_the_description(arm: Case):
     robot = arm.robot
     jac = augmented_predictor(robot, arm.q)(np.concatenate([robot.params.nominal, np.zeros(6)])).jacobian
-    ident = identifiability_with_ties(jac, robot.params.names + BIAS_NAMES, robot.tie_preference)
+    ident = robot_identifiability(robot, jac, robot.params.names + BIAS_NAMES)
     assert ident.rank == SAME_RANK[arm.name]
     lengths = {n for n, k in zip(robot.params.names, robot.params.kinds) if k == "length"} - {"xG", "yG", "zG"}
     assert not lengths & set(ident.identifiable_names)

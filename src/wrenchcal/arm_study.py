@@ -50,7 +50,7 @@ from wrenchcal.calibrate import BIAS_NAMES, CalibrationOutcome, PreparedData, ca
 from wrenchcal.design import select_configurations
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import Prediction, identify
-from wrenchcal.jacobian import ScaledBlocks, identifiability_with_ties, scaled_blocks, tie_groups
+from wrenchcal.jacobian import ScaledBlocks, robot_identifiability, scaled_blocks
 from wrenchcal.robots.base import ForwardResult, GravityRobot
 from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_POSITION, SENSOR_ROTATION
 from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives, quaternion_from_rotation
@@ -220,7 +220,7 @@ def analyse(robot: GravityRobot, whole: ConfigurationPool) -> Analysis:
     """Identifiable set of ``(p, b)`` over Ω at nominal, its scaled blocks and the reasons."""
     names = robot.params.names + BIAS_NAMES
     jac = augmented_jacobian(robot, whole.q, robot.params.nominal)
-    ident = identifiability_with_ties(jac.reshape(-1, jac.shape[2]), names, robot.tie_preference, tie_groups(robot, tuple(names)))
+    ident = robot_identifiability(robot, jac.reshape(-1, jac.shape[2]), names)
     free = np.asarray(ident.identifiable, dtype=np.intp)
     blocks = scaled_blocks(jac, free)
     return Analysis(names, ident, free, blocks, explain(robot, whole.q, ident, names, jac))

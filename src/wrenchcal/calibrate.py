@@ -44,7 +44,7 @@ from scipy import special
 
 from wrenchcal.errors import CalibrationFailed, InputError
 from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
-from wrenchcal.jacobian import identifiability_with_ties, tie_groups
+from wrenchcal.jacobian import robot_identifiability
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
 from wrenchcal.scaling import DEFAULT_RANK_RTOL, column_norms, numerical_rank, singular_values
@@ -330,7 +330,7 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
     names = robot.params.names + BIAS_NAMES
     columns = list(range(len(names))) if fit == "all" else _payload_candidates(robot)
     kept_names = tuple(names[c] for c in columns)
-    ident = identifiability_with_ties(jac[:, columns], kept_names, robot.tie_preference, tie_groups(robot, kept_names))
+    ident = robot_identifiability(robot, jac[:, columns], kept_names)
     free = np.array(sorted(columns[k] for k in ident.identifiable), dtype=np.intp)
     fixed: dict[str, str] = {}
     if explain:

@@ -107,6 +107,14 @@ def tie_groups(robot: Robot, names: tuple[str, ...]) -> tuple[str, ...] | None:
     return tuple(kinds.get(name, name[:6]) for name in names)
 
 
+def robot_identifiability(robot: Robot, jacobian: Array, names: tuple[str, ...]) -> IdentifiabilityResult:
+    """:func:`identifiability_with_ties` with ``robot``'s own tie rules (``tie_preference``, :func:`tie_groups`).
+
+    ``names`` are the Jacobian's columns: robot parameters, then any extra columns (the biases).
+    """
+    return identifiability_with_ties(jacobian, names, robot.tie_preference, tie_groups(robot, names))
+
+
 def identifiability_with_ties(
     jacobian: Array, names: tuple[str, ...], eliminate_first: tuple[str, ...] = (), groups: tuple[str, ...] | None = None
 ) -> IdentifiabilityResult:

@@ -39,7 +39,7 @@ from wrenchcal import stats
 from wrenchcal.design import select_configurations
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
-from wrenchcal.jacobian import ScaledBlocks, identifiability_with_ties, pool_wrench_jacobian, scaled_blocks, tie_groups, wrench_predictor
+from wrenchcal.jacobian import ScaledBlocks, pool_wrench_jacobian, robot_identifiability, scaled_blocks, wrench_predictor
 from wrenchcal.observability import INDEX_NAMES
 from wrenchcal.robots.base import Robot
 from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
@@ -299,7 +299,7 @@ def analyse_pool(
 ) -> tuple[IdentifiabilityResult, ScaledBlocks]:
     """Identifiable parameters of the wrench Jacobian over Ω at nominal, and the scaled blocks for DETMAX."""
     jacobian = pool_wrench_jacobian(robot, whole.q, robot.params.nominal, progress=progress)
-    ident = identifiability_with_ties(jacobian.reshape(-1, jacobian.shape[2]), robot.params.names, robot.tie_preference, tie_groups(robot, robot.params.names))
+    ident = robot_identifiability(robot, jacobian.reshape(-1, jacobian.shape[2]), robot.params.names)
     return ident, scaled_blocks(jacobian, np.asarray(ident.identifiable, dtype=np.intp))
 
 
