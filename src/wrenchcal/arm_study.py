@@ -203,16 +203,11 @@ def augmented_jacobian(robot: GravityRobot, q: Array, p: Array, chunk: int = 100
     return out
 
 
-def explain(robot: GravityRobot, q: Array, ident: IdentifiabilityResult, names: tuple[str, ...], jacobian: Array, count: int = 500) -> dict[str, str]:
-    """A physical reason for every eliminated parameter (:func:`wrenchcal.explain.explain_eliminated`).
-
-    ``jacobian`` (N, 6, P + 6) is the augmented Jacobian over ``q`` (N, n_joints);
-    the reasons are computed on its first ``count`` configurations.
-    """
+def explain(robot: GravityRobot, q: Array, ident: IdentifiabilityResult, names: tuple[str, ...], count: int = 500) -> dict[str, str]:
+    """A physical reason for every eliminated parameter (:func:`wrenchcal.explain.explain_eliminated`), on ``count`` configurations of ``q``."""
     from wrenchcal.explain import explain_eliminated
 
-    sub = jacobian[:count]
-    reasons = dict(explain_eliminated(robot, q[:count], ident, names, sub.reshape(-1, sub.shape[2])))
+    reasons = explain_eliminated(robot, q, ident, names, configurations=count)
     return {e.name: reasons.get(e.name, e.reason) for e in ident.eliminated}
 
 
@@ -223,7 +218,7 @@ def analyse(robot: GravityRobot, whole: ConfigurationPool) -> Analysis:
     ident = robot_identifiability(robot, jac.reshape(-1, jac.shape[2]), names)
     free = np.asarray(ident.identifiable, dtype=np.intp)
     blocks = scaled_blocks(jac, free)
-    return Analysis(names, ident, free, blocks, explain(robot, whole.q, ident, names, jac))
+    return Analysis(names, ident, free, blocks, explain(robot, whole.q, ident, names))
 
 
 # -- stage 4: simulated robots ---------------------------------------------------------

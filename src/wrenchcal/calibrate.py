@@ -339,9 +339,7 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
             identifiable=tuple(columns[k] for k in ident.identifiable),
             eliminated=tuple(dataclasses.replace(e, index=columns[e.index]) for e in ident.eliminated),
         )
-        sub = np.linspace(0, len(whole) - 1, min(200, len(whole))).astype(int)
-        rows = (sub[:, None] * 6 + np.arange(6)).ravel()
-        fixed = explain_eliminated(robot, whole.q[sub], full, names, jac[rows])
+        fixed = explain_eliminated(robot, whole.q, full, names, configurations=200)
     for k, name in enumerate(names):
         if k not in columns:
             fixed[name] = "fixed by --fit payload (the kinematics keep their start values)"

@@ -312,16 +312,6 @@ def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, 
     return run_detmax(blocks, n_configs, index_name, seed, progress)
 
 
-def _physical_reasons(robot: Robot, q: np.ndarray, ident) -> dict[str, str]:
-    """Why each eliminated parameter is invisible (:func:`wrenchcal.explain.explain_eliminated`) on up to 300 of the configurations ``q``."""
-    from wrenchcal.explain import explain_eliminated
-    from wrenchcal.jacobian import pool_wrench_jacobian
-
-    sub = q[np.linspace(0, len(q) - 1, min(300, len(q))).astype(int)]
-    jacobian = pool_wrench_jacobian(robot, sub, robot.params.nominal).reshape(-1, len(robot.params))
-    return explain_eliminated(robot, sub, ident, robot.params.names, jacobian)
-
-
 def _print_arm_table(mc: dict) -> None:
     """The arm study's headline on stdout: each error class before and after, and what gravity cannot correct."""
     click.echo(f"over {mc['robots']} simulated robots (mean of each robot's RMS over the target poses):")
@@ -368,7 +358,9 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
     """
     robot = get_robot(robot_name)
     whole, ident, _ = _pool_and_identifiability(robot, pool_size, seed, pool_path, _Progress())
-    why = _physical_reasons(robot, whole.q, ident)
+    from wrenchcal.explain import explain_eliminated
+
+    why = explain_eliminated(robot, whole.q, ident, robot.params.names)
     document = _identifiability_document(robot, ident, len(whole), why)
     click.echo(f"{ident.rank} of {len(robot.params)} parameters identifiable; condition number of the scaled Jacobian {ident.condition_after:.4g}")
     click.echo("identifiable: " + " ".join(ident.identifiable_names))

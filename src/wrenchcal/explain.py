@@ -76,7 +76,13 @@ def _up(robot: Robot, p: Array) -> Array:
     return up / np.linalg.norm(up)
 
 
-def explain_eliminated(robot: Robot, q: Array, ident: IdentifiabilityResult, names: tuple[str, ...], jacobian: Array) -> dict[str, str]:
+#: Configurations the reasons are computed on (evenly spaced over those given): a few hundred suffice.
+CONFIGURATIONS = 300
+
+
+def explain_eliminated(
+    robot: Robot, q: Array, ident: IdentifiabilityResult, names: tuple[str, ...], configurations: int = CONFIGURATIONS
+) -> dict[str, str]:
     """A one-line physical reason for every parameter ``ident`` eliminates.
 
     Parameters
@@ -84,22 +90,29 @@ def explain_eliminated(robot: Robot, q: Array, ident: IdentifiabilityResult, nam
     robot : Robot
         A robot on the generic core (its forward model reports orientations).
     q : ndarray, shape (N, n_joints)
-        Configurations the analysis ran on (a few hundred suffice), SI.
+        Configurations the analysis ran on, SI.
     ident : IdentifiabilityResult
         The analysis, with indices into ``names``.
     names : tuple of str
-        Names of the Jacobian's columns: the robot's parameters, then any
-        extra columns (e.g. the six sensor biases).
-    jacobian : ndarray, shape (6 N, len(names))
-        The wrench Jacobian at nominal over ``q``.
+        The analysed columns: the robot's parameters, then optionally the six
+        sensor biases (additive, identity columns of the wrench).
+    configurations : int
+        The reasons are computed on this many configurations of ``q``, evenly spaced.
 
     Returns
     -------
     dict of str to str
         Eliminated parameter name → reason.
     """
-    p = robot.params.nominal.copy()
     n_params = len(robot.params)
+    if len(names) not in (n_params, n_params + 6):
+        raise ValueError(f"names must be the robot's {n_params} parameters, optionally followed by 6 biases, got {len(names)}")
+    q = q[np.linspace(0, len(q) - 1, min(configurations, len(q))).astype(int)]
+    d_wrench = robot.jacobians(q).d_wrench  # (N, 6, P) at nominal
+    if len(names) > n_params:
+        d_wrench = np.concatenate([d_wrench, np.broadcast_to(np.eye(6), (len(q), 6, 6))], axis=2)
+    jacobian = d_wrench.reshape(-1, len(names))
+    p = robot.params.nominal.copy()
     up = _up(robot, p)
     scale = column_scale(jacobian, zero_atol=0.0).scale  # Eq. 27; exactly-zero columns keep 1
     kept = list(ident.identifiable)
