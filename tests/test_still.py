@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import shutil
 from dataclasses import dataclass
@@ -315,3 +316,17 @@ def test_too_few_wrench_samples(tmp_path, logs, log_files) -> None:
     rec = logs_to_recording(joints, wrench, ROBOT)
     assert len(rec.config_ids) == len(logs.poses) - 2
     assert sum(c.startswith("left out: still window") for c in rec.comments) == 2
+
+
+def test_cli_stillness_thresholds_reach_the_recording(tmp_path, small_log_files) -> None:
+    """--max-speed-mm-s, --max-speed-deg-s and --min-samples (as bag2csv's) are the thresholds used and written in the header."""
+    joints, wrench = small_log_files["units"]
+    out = tmp_path / "rec.csv"
+    args = ["still", "--joints", str(joints), "--wrench", str(wrench), "--out", str(out)]
+    result = CliRunner().invoke(main, [*args, "--max-speed-mm-s", "2", "--max-speed-deg-s", "0.5", "--min-samples", "7"])
+    assert result.exit_code == 0, result.output
+    stillness = next(c for c in read_recording(out, ROBOT).comments if c.startswith("stillness:"))
+    assert f"length {2e-3!r} m/s, angle {math.radians(0.5)!r} rad/s" in stillness and "min_samples 7;" in stillness
+    result = CliRunner().invoke(main, [*args, "--max-speed-deg-s", "0.001"])  # below the encoder flicker: never still
+    errors = result.stderr.splitlines()
+    assert result.exit_code == 2 and len(errors) == 1 and "no still window" in errors[0], result.stderr

@@ -16,6 +16,7 @@ collide with an input or with each other.
 from __future__ import annotations
 
 import errno
+import math
 import os
 import re
 import sys
@@ -32,17 +33,17 @@ from wrenchcal.io import (
     atomic_write,
     check_paths,
     output_transaction,
+    read_joint_table,
     read_joints,
     read_parameters,
     read_sensor_bias,
     read_start_bias,
-    read_table,
     staged_folder,
     write_json,
     write_table,
 )
-from wrenchcal.robots import get_robot
-from wrenchcal.robots.base import POSITION_COLUMNS, QUATERNION_COLUMNS, WRENCH_COLUMNS, Robot
+from wrenchcal.robots import BUILTIN_ROBOTS, get_robot
+from wrenchcal.robots.base import POSITION_COLUMNS, QUATERNION_COLUMNS, WRENCH_COLUMNS, GravityRobot, Robot
 from wrenchcal.rotations import quaternion_from_rotation
 
 F = TypeVar("F", bound=Callable[..., object])
@@ -189,7 +190,8 @@ def load_robot_and_params(robot_name: str, params_path: str | None) -> tuple[Rob
 
 
 robot_option = click.option(
-    "--robot", "robot_name", default="medrue", show_default=True, help="Robot: a built-in name (medrue, ur5e, panda) or a robot file (.toml naming a URDF or a DH table; docs/robots.md)."
+    "--robot", "robot_name", default="medrue", show_default=True, metavar="NAME|FILE",
+    help=f"Robot: one of the built-in names {', '.join(BUILTIN_ROBOTS)}, or the path of a robot file (.toml naming a URDF or a DH table; docs/robots.md).",
 )
 seed_option = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random generator; the same seed gives the same files.")
 
@@ -203,6 +205,11 @@ def main(ctx: click.Context) -> None:
     Without a command, runs `wrenchcal reproduce` on the built-in MedRUE default.
     """
     if ctx.invoked_subcommand is None:
+        click.echo(
+            f"wrenchcal: no command given: running the MedRUE study (`wrenchcal reproduce`, a few minutes, about 25 MB) into "
+            f"{Path('wrenchcal-report').absolute()}; `wrenchcal --help` lists the commands",
+            err=True,
+        )
         with reproduce.make_context("reproduce", [], parent=ctx) as sub:
             reproduce.invoke(sub)
 
@@ -224,11 +231,13 @@ def forward(joints_path: str, params_path: str | None, out_path: str, robot_name
     cannot close, the position, orientation and wrench cells are empty.
     """
     robot, p = load_robot_and_params(robot_name, params_path)
-    as_read, labels, _ = read_table(joints_path, robot.joints.columns, optional=("config_id",), text_columns=("config_id",))  # a plan file reads too
+    as_read, extras, _ = read_joint_table(joints_path, robot.joints.columns)  # a plan, pool or forward output reads too
     q = np.column_stack([as_read[c] for c in robot.joints.columns]) * robot.joints.to_si
     result = robot.forward(q, p)
-    columns: dict[str, Sequence[object] | np.ndarray] = {"config_id": labels["config_id"]} if "config_id" in labels else {}
+    computed = {*POSITION_COLUMNS, *QUATERNION_COLUMNS, *WRENCH_COLUMNS, "valid"}
+    columns: dict[str, Sequence[object] | np.ndarray] = {"config_id": extras["config_id"]} if "config_id" in extras else {}
     columns.update((c, as_read[c]) for c in robot.joints.columns)
+    columns.update((c, text) for c, text in extras.items() if c not in computed and c != "config_id")  # passed through as read
     for k, c in enumerate(POSITION_COLUMNS):
         columns[c] = _cells(result.position[:, k] * 1e3, result.assembled)
     assert result.rotation is not None
@@ -270,13 +279,12 @@ class _Progress:
 
 def _pool(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None, progress: _Progress):
     """Ω: sampled from the robot's workspace data, or the configurations of ``pool_path`` (all valid at nominal)."""
-    from wrenchcal.workspace import make_pools
-    from wrenchcal.workspace import ConfigurationPool
+    from wrenchcal.workspace import ConfigurationPool, make_pools, pool_generator
 
     if pool_path is None:
-        click.echo(f"sampling the pool Ω (seed {seed})", err=True)
-        return make_pools(robot, pool_size, np.random.default_rng(seed), lambda d, t: progress("pool", d, t))[0]
-    q, _ = read_joints(pool_path, robot.joints.columns, robot.joints.to_si, optional=POOL_EXTRA_COLUMNS)
+        click.echo(f"sampling the pool Ω (seed {seed}, the pool `reproduce --seed {seed}` draws)", err=True)
+        return make_pools(robot, pool_size, pool_generator(seed), lambda d, t: progress("pool", d, t))[0]
+    q, _ = read_joints(pool_path, robot.joints.columns, robot.joints.to_si)
     _, first, counts = np.unique(q, axis=0, return_index=True, return_counts=True)
     if np.any(counts > 1):  # a repeated configuration adds no information and DETMAX would pick it again
         repeated = np.sort(first[counts > 1])
@@ -299,10 +307,6 @@ def _pool_and_identifiability(robot: Robot, pool_size: int | None, seed: int, po
     click.echo(f"identification Jacobian and identifiability over {len(whole)} configurations", err=True)
     ident, blocks = analyse_pool(robot, whole, lambda d, t: progress("jacobian", d, t))
     return whole, ident, blocks
-
-
-#: Columns of a pool file besides the joints (written by `select --pool-out` and `reproduce`).
-POOL_EXTRA_COLUMNS = ("x_mm", "y_mm", "z_mm", "alpha_deg", "beta_deg", "gamma_deg", "layer", "pool_row")
 
 
 def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress):
@@ -413,12 +417,11 @@ def select(
     click.echo(f"{result.message}; wrote {out_path}", err=True)
 
 
-
 plan_index_option = click.option("--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5"]), help="Observability index to maximise.")
 
 
 @main.command()
-@click.option("--n", "n_configs", default=100, show_default=True, type=click.IntRange(min=1), help="Configurations to visit.")
+@click.option("--n", "n_configs", default=60, show_default=True, type=click.IntRange(min=1), help="Configurations to visit (the README's examples use 60).")
 @plan_index_option
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Plan CSV: config_id and joint targets, in visiting order.")
 @click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Choose from the configurations of this joint CSV instead of sampling Ω.")
@@ -435,7 +438,13 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
 
     DETMAX on the chosen index over the parameters a recorded calibration
     identifies (kinematics, sensor bias, tool mass and centre of gravity), then a
-    nearest-neighbour + 2-opt order on the move time (slowest joint).
+    nearest-neighbour + 2-opt order on the move time.
+
+    Move times are in seconds: between two configurations, the slowest joint's
+    |Δq| / speed, with the joint speeds of the robot's workspace data ([motion]
+    in its robot file; MedRUE: q1 50 mm/s, q2–q5 30 °/s, q6 60 °/s; ur5e and
+    panda: 60 °/s every joint). The speeds used are printed with the total move
+    time, which the plan's comments also give.
     """
     from wrenchcal.plan import make_plan
 
@@ -444,6 +453,9 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     pool = None if pool_path is None else _pool(robot, pool_size, seed, pool_path, progress).q
     result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit)
     write_table(out_path, result.columns(), comments=result.comments())
+    if isinstance(robot, GravityRobot):
+        speeds = robot.joint_speeds / robot.joints.to_si
+        click.echo("move times use the joint speeds " + ", ".join(f"{c.rsplit('_', 1)[0]} {v:g} {c.rsplit('_', 1)[-1]}/s" for c, v in zip(robot.joints.columns, speeds)), err=True)
     click.echo(f"wrote {out_path}: {result.message}", err=True)
 
 
@@ -473,7 +485,7 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     from wrenchcal.simulate import simulate_plan
 
     robot = get_robot(robot_name)
-    numbers, texts, _ = read_table(plan_path, ("config_id",) + robot.joints.columns, text_columns=("config_id",))
+    numbers, texts, _ = read_joint_table(plan_path, robot.joints.columns, required=("config_id",))
     q = np.column_stack([numbers[c] for c in robot.joints.columns]) * robot.joints.to_si
     ids = tuple(texts["config_id"])
     if len(set(ids)) != len(ids):
@@ -525,7 +537,11 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
     help="all: everything the recording can identify; payload: the kinematics stay, only bias, tool mass and CoG and mounting tilt are fitted (a few poses suffice).",
 )
 @robot_option
-@seed_option
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True,
+    help="Seed of the configurations drawn from the robot's workspace: the 2,000-configuration reference pool that decides what the recording can "
+    "identify, and the pools (4,000 and Ω_t) the predicted accuracy is computed over. The fit itself draws nothing; the same seed gives the same files.",
+)
 @reports_input_errors
 def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, fit: str, robot_name: str, seed: int) -> None:
     """Identify the robot's parameters, the sensor bias and the tool's mass and CoG from a recording.
@@ -586,6 +602,17 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
         write_json(json_path, result.as_dict())
 
 
+def _stillness_speed_options(command: F) -> F:
+    """``--max-speed-mm-s``, ``--max-speed-deg-s`` and ``--min-samples`` of ``bag2csv`` and ``still`` (StillnessSettings' defaults)."""
+    for option in (
+        click.option("--min-samples", type=click.IntRange(min=1), default=10, show_default=True, help="Fewest wrench samples a still window needs to become a configuration."),
+        click.option("--max-speed-deg-s", type=float, default=None, help="Speed below which a revolute joint is still, °/s.  [default: 0.2865, i.e. 5 mrad/s]"),
+        click.option("--max-speed-mm-s", type=float, default=None, help="Speed below which a prismatic joint is still, mm/s.  [default: 1]"),
+    ):
+        command = option(command)
+    return command
+
+
 @main.command()
 @click.option("--bag", "bag_path", required=True, type=click.Path(), help="ROS 1 .bag file or ROS 2 bag folder.")
 @click.option("--joint-topic", required=True, help="sensor_msgs/JointState topic, e.g. /joint_states.")
@@ -593,19 +620,32 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
 @click.option("--joint-names", help="Comma-separated JointState names of the robot's joints, in robot order (default: the robot's controller names, robot.joints.message_names).")
 @click.option("--settle-s", type=float, default=0.5, show_default=True, help="Time skipped at the start of each still window, s.")
 @click.option("--min-still-s", type=float, default=1.0, show_default=True, help="Shortest still window, s.")
+@click.option("--max-gap-s", type=float, default=math.inf, show_default=True, help="Longest gap between JointState messages inside a still window, s (inf: no limit).")
+@click.option("--speed-span-s", type=float, default=0.1, show_default=True, help="Time span over which joint speed is measured, s.")
+@_stillness_speed_options
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV to write.")
 @robot_option
 @reports_input_errors
-def bag2csv(bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str | None, settle_s: float, min_still_s: float, out_path: str, robot_name: str) -> None:
-    """Convert a ROS bag to the recorded-data CSV: one configuration per window where the robot stands still."""
+def bag2csv(
+    bag_path: str, joint_topic: str, wrench_topic: str, joint_names: str | None, settle_s: float, min_still_s: float, max_gap_s: float,
+    speed_span_s: float, max_speed_mm_s: float | None, max_speed_deg_s: float | None, min_samples: int, out_path: str, robot_name: str,
+) -> None:
+    """Convert a ROS bag to the recorded-data CSV: one configuration per window where the robot stands still.
+
+    A window is still while every joint moves slower than --max-speed-mm-s /
+    --max-speed-deg-s (measured over --speed-span-s) for at least --min-still-s;
+    its first --settle-s are skipped. The thresholds used are written in the
+    output's `# stillness:` comment line.
+    """
     from wrenchcal.recording import bag_to_recording, write_recording
 
     robot = get_robot(robot_name)
     names = None if joint_names is None else tuple(name.strip() for name in joint_names.split(","))
-    recording = bag_to_recording(
-        bag_path, robot, joint_topic=joint_topic, wrench_topic=wrench_topic, joint_names=names,
-        settings=_stillness_settings(min_still_s=min_still_s, settle_s=settle_s),
+    settings = _stillness_settings(
+        min_still_s=min_still_s, settle_s=settle_s, max_gap_s=max_gap_s, speed_span_s=speed_span_s, min_samples=min_samples,
+        max_joint_speed=_still_speeds(max_speed_mm_s, max_speed_deg_s),
     )
+    recording = bag_to_recording(bag_path, robot, joint_topic=joint_topic, wrench_topic=wrench_topic, joint_names=names, settings=settings)
     write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from ROS bag {Path(bag_path).name}: {joint_topic}, {wrench_topic}"])
     click.echo(f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples", err=True)
 
@@ -617,6 +657,20 @@ class _StillnessOptions(TypedDict, total=False):
     settle_s: float
     max_gap_s: float
     speed_span_s: float
+    min_samples: int
+    max_joint_speed: dict[str, float]
+
+
+def _still_speeds(max_speed_mm_s: float | None, max_speed_deg_s: float | None) -> dict[str, float]:
+    """``StillnessSettings.max_joint_speed`` (SI: m/s, rad/s) from the options in mm/s and °/s; None keeps the default (1 mm/s, 5 mrad/s)."""
+    from wrenchcal.recording import StillnessSettings
+
+    speeds = dict(StillnessSettings().max_joint_speed)
+    if max_speed_mm_s is not None:
+        speeds["length"] = max_speed_mm_s * 1e-3
+    if max_speed_deg_s is not None:
+        speeds["angle"] = math.radians(max_speed_deg_s)
+    return speeds
 
 
 def _stillness_settings(**options: Unpack[_StillnessOptions]):
@@ -626,7 +680,7 @@ def _stillness_settings(**options: Unpack[_StillnessOptions]):
     try:
         return StillnessSettings(**options)
     except ValueError as exc:
-        names = ", ".join("--" + name.replace("_", "-") for name in options)
+        names = ", ".join("--max-speed-mm-s, --max-speed-deg-s" if name == "max_joint_speed" else "--" + name.replace("_", "-") for name in options)
         raise InputError(f"{names}: {exc}") from None
 
 
@@ -639,19 +693,27 @@ def _stillness_settings(**options: Unpack[_StillnessOptions]):
 @click.option("--min-still-s", type=float, default=1.0, show_default=True, help="Shortest still window, s.")
 @click.option("--max-gap-s", type=float, default=0.5, show_default=True, help="Longest gap between joint samples inside a still window, s.")
 @click.option("--speed-span-s", type=float, default=0.1, show_default=True, help="Time span over which joint speed is measured, s.")
+@_stillness_speed_options
 @robot_option
 @reports_input_errors
 def still(
     joints_path: str, wrench_path: str, out_path: str, joint_columns: str | None, settle_s: float, min_still_s: float,
-    max_gap_s: float, speed_span_s: float, robot_name: str,
+    max_gap_s: float, speed_span_s: float, max_speed_mm_s: float | None, max_speed_deg_s: float | None, min_samples: int, robot_name: str,
 ) -> None:
-    """Cut a joint log and a wrench log (CSV, own clocks, one time base) into the recorded-data CSV: one configuration per still window."""
+    """Cut a joint log and a wrench log (CSV, own clocks, one time base) into the recorded-data CSV: one configuration per still window.
+
+    Stillness as bag2csv: every joint slower than --max-speed-mm-s / --max-speed-deg-s
+    for at least --min-still-s; the thresholds are written in the `# stillness:` comment.
+    """
     from wrenchcal.recording import write_recording
     from wrenchcal.timeseries import logs_to_recording
 
     robot = get_robot(robot_name)
     columns = None if joint_columns is None else tuple(name.strip() for name in joint_columns.split(","))
-    settings = _stillness_settings(min_still_s=min_still_s, settle_s=settle_s, max_gap_s=max_gap_s, speed_span_s=speed_span_s)
+    settings = _stillness_settings(
+        min_still_s=min_still_s, settle_s=settle_s, max_gap_s=max_gap_s, speed_span_s=speed_span_s, min_samples=min_samples,
+        max_joint_speed=_still_speeds(max_speed_mm_s, max_speed_deg_s),
+    )
     recording = logs_to_recording(joints_path, wrench_path, robot, joint_columns=columns, settings=settings)
     write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from logs {Path(joints_path).name}, {Path(wrench_path).name}"])
     left_out = sum(c.startswith("left out: still window") for c in recording.comments)

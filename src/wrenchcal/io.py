@@ -584,18 +584,64 @@ def write_table(
         writer.writerows(zip(*cells))
 
 
-def read_joints(path: str | os.PathLike[str], columns: Sequence[str], to_si: Array, optional: Sequence[str] = ()) -> tuple[Array, dict[str, Array]]:
-    """Read a joint CSV (columns as ``forward``).
+#: Columns wrenchcal itself writes beside the joints in the files that hold joints — plans
+#: (``config_id``), ``select``/``chosen_*.csv`` (``pool_row``), pools (``x_mm … gamma_deg``, ``layer``),
+#: ``forward``'s output (``x_mm … valid``) and recordings (``t_s``, the wrench): every joint-file
+#: reader accepts them (README "Files", ``docs/recording.md``), so one command's output reads as
+#: another's input. Any other column is refused with its name.
+JOINT_FILE_EXTRA_COLUMNS: tuple[str, ...] = (
+    "config_id", "pool_row", "t_s",
+    "x_mm", "y_mm", "z_mm", "alpha_deg", "beta_deg", "gamma_deg", "layer",
+    "qw", "qx", "qy", "qz",
+    "Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm",
+    "valid",
+)
+
+
+def read_joint_table(
+    path: str | os.PathLike[str], columns: Sequence[str], required: Sequence[str] = ()
+) -> tuple[dict[str, Array], dict[str, list[str]], list[str]]:
+    """Read a joint file: the joint ``columns`` (and ``required``) plus any of :data:`JOINT_FILE_EXTRA_COLUMNS`.
+
+    Parameters
+    ----------
+    path : path
+    columns : sequence of str
+        The robot's joint columns, file units (mm, deg); parsed as finite numbers.
+    required : sequence of str
+        Further columns that must be present (``config_id`` for a plan).
+
+    Returns
+    -------
+    numbers : dict of str to ndarray, shape (N,)
+        The joint columns as read, file units.
+    texts : dict of str to list of str
+        Every other column present, as the file's text (in the file's order), so
+        that it can be copied through unchanged.
+    comments : list of str
+        Comment lines before the header, without the leading ``#``.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_table`: a column that is neither a joint nor an extra, a
+        missing joint or ``required`` column, a joint cell that is not a finite number.
+    """
+    optional = [c for c in JOINT_FILE_EXTRA_COLUMNS if c not in columns and c not in required]
+    return read_table(path, [*columns, *required], optional=optional, text_columns=[*required, *optional])
+
+
+def read_joints(path: str | os.PathLike[str], columns: Sequence[str], to_si: Array) -> tuple[Array, dict[str, Array]]:
+    """Read a joint file (:func:`read_joint_table`) into joints.
 
     Returns
     -------
     q : ndarray, shape (N, n_joints)
         Joints, SI (m, rad).
     numbers : dict of str to ndarray, shape (N,)
-        Every numeric column as read, file units (joints included, so that they
-        can be written back exactly).
+        The joint columns as read, file units (so that they can be written back exactly).
     """
-    numbers, _, _ = read_table(path, columns, optional)
+    numbers, _, _ = read_joint_table(path, columns)
     q = np.column_stack([numbers[c] for c in columns]) * to_si
     return q, numbers
 

@@ -347,6 +347,17 @@ class JointBoxWorkspace:
         return whole, self.sample(robot, self.target_size, rng, "target")
 
 
+def pool_generator(seed: int) -> np.random.Generator:
+    """The generator Ω and Ω_t are drawn from for ``seed``.
+
+    The first child of ``SeedSequence(seed)``: the ``pools`` stream of both
+    studies (``reproduce``, MedRUE and arm) and the pool of ``identifiability``
+    and ``select``, so one seed and pool size give one Ω — and one identifiability
+    analysis, eliminated parameters in one order — everywhere.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+
+
 def make_pools(
     robot: object, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None
 ) -> tuple[ConfigurationPool, ConfigurationPool]:
