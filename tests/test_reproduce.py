@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import jsonschema
@@ -93,3 +94,15 @@ def test_report_shows_the_paper_beside_ours(quick_runs) -> None:
     assert verdict in text
     assert f"{ours:.3f} mm for this robot" in text
     assert "--quick study" in text
+
+
+def test_report_figures_exist_and_say_what_they_show(quick_runs) -> None:
+    """Every figure report.md links is a file of the run; Fig. 6 names the index that chose the red points; Figs 7-8 mark the paper's values."""
+    out = quick_runs[0]
+    markdown = (out / "report.md").read_text()
+    linked = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", markdown)
+    assert len(linked) >= 6 and all((out / name).is_file() for name in linked), linked
+    results = json.loads((out / "results.json").read_text())
+    assert f"DETMAX chose on {results['settings']['selection_index']}" in markdown
+    assert markdown.count("the paper's mean and max (Table 3)") == 4  # Figs 7 and 8, each as alt text and caption
+    assert "one point per robot" in markdown

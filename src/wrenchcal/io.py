@@ -1,6 +1,6 @@
 """Files: joint and result CSVs, parameter JSON. The only module besides the CLI that touches disk.
 
-Conventions (DESIGN.md "Conventions"):
+Conventions (README "Files"):
 
 * CSV files have one header row of unit-suffixed column names (``q1_mm``,
   ``q2_deg``, ``x_mm``, ``Fx_N``, ``Tx_Nm``, ...); lines starting with ``#``

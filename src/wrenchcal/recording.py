@@ -4,7 +4,7 @@ A *recording* is what the robot measured: ``n`` configurations, each a joint
 vector, and ``M >= n`` wrench samples read by the F/T sensor (sensor frame,
 ``[Fx, Fy, Fz, Tx, Ty, Tz]``), each sample belonging to one configuration. It
 is the measured counterpart of the simulated wrenches of :mod:`wrenchcal.simulate`
-(DESIGN.md "The pipeline": measurements, recorded on the robot).
+(the measurements of the pipeline, recorded on the robot rather than simulated).
 
 The recording CSV (``docs/recording.md``) has one row per sample::
 

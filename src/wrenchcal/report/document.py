@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,8 +82,8 @@ class Document:
             '<html lang="en"><head><meta charset="utf-8">',
             f"<title>{html.escape(self.title)}</title>",
             "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em;line-height:1.4}"
-            "table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}"
-            "th{background:#eee}td:first-child,th:first-child{text-align:left}figure{margin:1em 0}img{max-width:100%}"
+            "table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #bbb;padding:2px 8px;text-align:left;vertical-align:top}"
+            "th{background:#eee}.num{text-align:right;font-variant-numeric:tabular-nums}figure{margin:1em 0}img{max-width:100%}"
             "figcaption,caption{font-style:italic;color:#444}code{background:#f4f4f4}</style>",
             "</head><body>",
             f"<h1>{html.escape(self.title)}</h1>",
@@ -96,8 +97,9 @@ class Document:
                 out.append("<table>")
                 if block.caption:
                     out.append(f"<caption>{_inline(block.caption)}</caption>")
-                out.append("<tr>" + "".join(f"<th>{_inline(h)}</th>" for h in block.header) + "</tr>")
-                out += ["<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in row) + "</tr>" for row in block.rows]
+                numeric = numeric_columns(block)
+                out.append("<tr>" + "".join(_cell("th", h, k in numeric) for k, h in enumerate(block.header)) + "</tr>")
+                out += ["<tr>" + "".join(_cell("td", c, k in numeric and is_number(c)) for k, c in enumerate(row)) + "</tr>" for row in block.rows]
                 out.append("</table>")
             else:
                 data = base64.b64encode(block.path.read_bytes()).decode("ascii")
@@ -107,6 +109,31 @@ class Document:
                 )
         out.append("</body></html>")
         return "\n".join(out) + "\n"
+
+
+#: A number cell: digits with sign, point, exponent, %, ×, ≤ / ≥, ± spreads and " / " lists of them; "–" (none) and "∞".
+_NUMBER = re.compile(r"^[\s+\-−≤≥<>~]*(\d[\d,]*(\.\d*)?([eE][+\-−]?\d+)?|\.\d+|–|∞|inf)\s*(%|×|\*)?$")
+
+
+def is_number(cell: str) -> bool:
+    """Whether a table cell reads as a number (or a few, joined by `` ± `` or `` / ``): right-aligned in HTML."""
+    parts = re.split(r"\s*(?:±|/)\s*", cell.strip().strip("*"))
+    return bool(cell.strip()) and all(_NUMBER.match(part) for part in parts)
+
+
+def numeric_columns(table: Table) -> set[int]:
+    """Columns whose every body cell is a number (:func:`is_number`), not only dashes: their header is right-aligned too."""
+    columns = set()
+    for k in range(len(table.header)):
+        cells = [row[k] for row in table.rows if k < len(row)]
+        if cells and all(is_number(c) for c in cells) and any(c.strip() not in ("–", "") for c in cells):
+            columns.add(k)
+    return columns
+
+
+def _cell(tag: str, text: str, number: bool) -> str:
+    """One HTML table cell: numbers right-aligned (class ``num``), text left-aligned."""
+    return f'<{tag} class="num">{_inline(text)}</{tag}>' if number else f"<{tag}>{_inline(text)}</{tag}>"
 
 
 def _inline(text: str) -> str:

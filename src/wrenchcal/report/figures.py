@@ -29,24 +29,29 @@ def _save(fig: plt.Figure, path: Path) -> Path:
 
 
 def index_history(histories: dict[str, Array], path: Path) -> Path:
-    """Figure 4: the observability index at every DETMAX iteration (one panel per index)."""
+    """Figure 4: the observability index at every DETMAX iteration (one panel per index, each with its own y label).
+
+    ``histories`` maps an index name (``O1`` … ``O5``) to its value after every
+    iteration, shape (iterations + 1,), on the scaled Jacobian (dimensionless).
+    """
     fig, axes = plt.subplots(1, len(histories), figsize=(3.2 * len(histories), 3.0), squeeze=False)
     for ax, (name, history) in zip(axes[0], histories.items()):
         ax.plot(np.arange(len(history)), history, marker=".", lw=1)
-        ax.set_title(name)
+        ax.set_title(f"DETMAX maximising {name}", fontsize=9)
         ax.set_xlabel("iteration")
+        ax.set_ylabel(f"{name} of the chosen set (scaled Jacobian)", fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("index value (scaled Jacobian)")
     return _save(fig, path)
 
 
-def pools(whole_mm: Array, target_mm: Array, chosen_mm: Array, path: Path) -> Path:
-    """Figure 6: tool positions of Ω, Ω_t and the chosen calibration configurations, mm."""
+def pools(whole_mm: Array, target_mm: Array, chosen_mm: Array, path: Path, index_name: str) -> Path:
+    """Figure 6: tool positions of Ω, Ω_t and the calibration configurations DETMAX chose on ``index_name``, mm, each (N, 3)."""
+    chosen_label = f"chosen by DETMAX on {index_name}"
     fig = plt.figure(figsize=(9, 4.2))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     step = max(1, len(whole_mm) // 4000)
     ax.scatter(*whole_mm[::step].T, s=1, alpha=0.3, label="Ω (whole)")
-    ax.scatter(*chosen_mm.T, s=12, c="red", label="chosen")
+    ax.scatter(*chosen_mm.T, s=12, c="red", label=chosen_label)
     ax.scatter(*target_mm.T, s=4, c="green", label="Ω_t (target)")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
@@ -58,30 +63,69 @@ def pools(whole_mm: Array, target_mm: Array, chosen_mm: Array, path: Path) -> Pa
     ax2.scatter(chosen_mm[:, 1], chosen_mm[:, 2], s=12, c="red")
     ax2.set_xlabel("y (mm)")
     ax2.set_ylabel("z (mm)")
-    ax2.set_title("side view (layers)")
+    ax2.set_title(f"side view (layers); red: {chosen_label}", fontsize=9)
     return _save(fig, path)
 
 
-def error_histograms(panels: dict[str, Array], path: Path, xlabel: str = "composed position error (mm)") -> Path:
-    """Figures 7–8: histograms of composed errors, one panel per entry."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.2), squeeze=False)
-    for ax, (title, values) in zip(axes[0], panels.items()):
-        ax.hist(values, bins=40, color="tab:blue", alpha=0.8)
+def error_histograms(
+    panels: dict[str, Array], paper: dict[str, tuple[float, float]], path: Path, xlabel: str = "composed position error (mm)"
+) -> Path:
+    """Figures 7–8: histograms of composed errors, one panel per entry, on the same axes.
+
+    Parameters
+    ----------
+    panels : dict of str to ndarray, shape (N,)
+        Panel title → errors (e.g. before and after calibration), mm.
+    paper : dict of str to (float, float)
+        Panel title → the paper's (mean, max) for that panel, mm, drawn as
+        vertical lines beside this run's mean.
+    path : Path
+        PNG to write.
+    xlabel : str
+        Label of the shared x axis.
+    """
+    values = [np.asarray(v, dtype=float) for v in panels.values()]
+    top = max([float(np.max(v)) for v in values] + [m for pair in paper.values() for m in pair])
+    bins = np.linspace(0.0, top * 1.02, 61)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharex=True, sharey=True)
+    for ax, (title, errors) in zip(axes[0], zip(panels, values)):
+        ax.hist(errors, bins=bins, color="tab:blue", alpha=0.8, label="wrenchcal, one robot")
+        ax.axvline(float(np.mean(errors)), color="tab:blue", lw=1.5, label=f"wrenchcal mean {np.mean(errors):.3g} mm")
+        if title in paper:
+            mean, largest = paper[title]
+            ax.axvline(mean, color="tab:red", ls="--", lw=1.5, label=f"paper mean {mean:g} mm")
+            ax.axvline(largest, color="tab:red", ls=":", lw=1.5, label=f"paper max {largest:g} mm")
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("frequency")
+        ax.set_ylabel("configurations")
+        ax.legend(fontsize=7)
     return _save(fig, path)
 
 
-def predicted_vs_achieved(predicted_mm: Array, achieved_mm: Array, path: Path, title: str) -> Path:
-    """Achieved composed error against the predicted (estimator) RMS error per configuration, mm."""
-    fig, ax = plt.subplots(figsize=(4.5, 4.0))
-    ax.scatter(predicted_mm, achieved_mm, s=2, alpha=0.4)
-    top = float(max(np.max(predicted_mm), np.max(achieved_mm)))
-    ax.plot([0, top], [0, top], "k--", lw=1, label="achieved = predicted RMS")
-    ax.set_xlabel("predicted RMS error (mm)")
-    ax.set_ylabel("achieved error, one robot (mm)")
-    ax.set_title(title, fontsize=9)
+def predicted_vs_achieved(predicted_mm: dict[str, Array], achieved_mm: dict[str, Array], path: Path) -> Path:
+    """Achieved against predicted RMS position error after calibration, one point per Monte Carlo robot, mm.
+
+    Parameters
+    ----------
+    predicted_mm, achieved_mm : dict of str to ndarray, shape (K,)
+        Series label (a workspace, e.g. ``"Ω_t"``) → each robot's RMS error
+        predicted by the estimator's covariance, and achieved, mm.
+    path : Path
+        PNG to write.
+    """
+    fig, ax = plt.subplots(figsize=(4.8, 4.2))
+    top = 0.0
+    for (label, predicted), marker in zip(predicted_mm.items(), "os^"):
+        achieved = achieved_mm[label]
+        ax.scatter(predicted, achieved, s=22, marker=marker, alpha=0.8, label=f"{label} ({len(achieved)} robots)")
+        top = max(top, float(np.max(predicted)), float(np.max(achieved)))
+    ax.plot([0, top * 1.05], [0, top * 1.05], "k--", lw=1, label="achieved = predicted")
+    ax.set_xlim(0, top * 1.05)
+    ax.set_ylim(0, top * 1.05)
+    ax.set_xlabel("predicted RMS error after calibration (mm)")
+    ax.set_ylabel("achieved RMS error after calibration (mm)")
+    ax.set_title("Monte Carlo robots: achieved vs predicted", fontsize=9)
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     return _save(fig, path)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from wrenchcal.report.document import Document
 
-#: Physical reason behind each kind of eliminated MedRUE parameter (DESIGN.md, "What physics says").
+#: Physical reason behind each kind of eliminated MedRUE parameter (docs/model.md, docs/identification.md).
 INVARIANCE_TEXT = [
     ("no effect", "the gravity wrench depends on the kinematics only through the direction of gravity in the sensor frame: "
      "a translation of the base (`x0, y0, z0`), the linear guide offset `dq1`, `d5` (a shift of the wrist along its own x axis) "
@@ -59,7 +59,7 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
     target_after = head["target"]["position_mm"]
     whole_after = head["whole"]["position_mm"]
     doc.paragraph(
-        f"Simulated calibration of the MedRUE from its gravity wrench alone, as in Joubair et al. "
+        f"Simulated calibration of the MedRUE from its gravity wrench alone, as in Joubair et al. ({paper['source']}). "
         f"Pool Ω: {s['pool_size']} configurations; Ω_t: {s['target_size']}; {s['n_calibration']} calibration configurations chosen by "
         f"DETMAX on {s['selection_index']}; noise ±{s['noise']['force_bound_N']:g} N / ±{s['noise']['torque_bound_Nm']:g} N·m read as "
         f"{s['noise']['bound_sigmas']:g}σ bounds, {s['noise']['samples_per_configuration']} readings per configuration; "
@@ -133,7 +133,11 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
         f"Ω_t: grid {target['grid']} in x ∈ {target['x_mm']}, y ∈ {target['y_mm']}, z ∈ {target['z_mm']} mm, probe down within α, β ∈ {target['alpha_deg']}°, "
         f"γ ∈ {target['gamma_deg']}°."
     )
-    doc.figure(figures["pools"], "Tool positions of Ω (blue), Ω_t (green) and the chosen calibration configurations (red).")
+    doc.figure(
+        figures["pools"],
+        f"Tool positions of Ω (blue), Ω_t (green) and the {s['n_calibration']} calibration configurations DETMAX chose on "
+        f"{s['selection_index']} (red; the headline calibration's set).",
+    )
 
     # -- identifiability ---------------------------------------------------------
     doc.heading("Identifiability (paper §4.1)")
@@ -171,7 +175,7 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
         [[name] + [f"{v['final_indices'][k]:.4g}" for k in ("O1", "O2", "O3", "O4", "O5")] + [str(len(v["history"]) - 1)] for name, v in sel.items()],
         caption="Observability indices of each chosen set (scaled Jacobian of the identifiable parameters).",
     )
-    doc.figure(figures["index_history"], "The maximised index at every DETMAX iteration (paper Figure 4).")
+    doc.figure(figures["index_history"], "Each panel: the index DETMAX maximises (its y axis), at every iteration of that index's own selection (paper Figure 4).")
 
     # -- table 1 -----------------------------------------------------------------
     doc.heading("Parameters (paper Table 1)")
@@ -226,9 +230,22 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
         ],
         caption="Distribution of the position errors after calibration (paper §5). The paper's target shares are multiples of 1/420, not of 1/336.",
     )
-    doc.figure(figures["whole_errors"], "Position errors in the whole workspace Ω_w before and after calibration (paper Figure 7).")
-    doc.figure(figures["target_errors"], "Position errors in the target workspace Ω_t before and after calibration (paper Figure 8).")
-    doc.figure(figures["predicted_vs_achieved"], "Achieved error of this robot against the predicted RMS error, per configuration of Ω_w.")
+    doc.figure(
+        figures["whole_errors"],
+        "Position errors in the whole workspace Ω_w before and after calibration, same axes (paper Figure 7); solid: this robot's mean, "
+        "dashed and dotted: the paper's mean and max (Table 3).",
+    )
+    doc.figure(
+        figures["target_errors"],
+        "Position errors in the target workspace Ω_t before and after calibration, same axes (paper Figure 8); solid: this robot's mean, "
+        "dashed and dotted: the paper's mean and max (Table 3).",
+    )
+    doc.figure(
+        figures["predicted_vs_achieved"],
+        f"Achieved against predicted RMS position error after calibration, one point per robot (the headline robot and the {mc['robots']} "
+        "Monte Carlo robots), in Ω_t and Ω_w. The prediction is the first-order error of the estimator's covariance; points on the dashed line "
+        "are robots whose error is where the noise and the geometry put it.",
+    )
 
     # -- table 4 / 5 --------------------------------------------------------------------
     doc.heading("The five observability indices compared (paper Tables 4–5)")

@@ -387,20 +387,26 @@ def write_study(study: Study, out_dir: Path) -> dict:
     write_table(out_dir / "errors_target.csv", _errors_columns(head.before_target, head.after_target, study.target.q / to_file, joints.columns, head.predicted_target))
     files["errors"] = {"whole": "errors_whole.csv", "target": "errors_target.csv"}
 
+    paper = paper_values()
+    index_name = settings.selection_index
+
+    def errors_panels(where: str, label: str, before: Errors, after: Errors) -> tuple[dict[str, np.ndarray], dict[str, tuple[float, float]]]:
+        titles = (f"{label} before calibration", f"{label} after calibration")
+        marks = {title: (paper["table3"][where][when]["mean"], paper["table3"][where][when]["max"]) for title, when in zip(titles, ("before", "after"))}
+        return {titles[0]: before.position_norm * MM, titles[1]: after.position_norm * MM}, marks
+
+    robots = [head, *study.monte_carlo]  # the headline robot, then the Monte Carlo robots
     figs = {
         "index_history": figures.index_history({n: s.history for n, s in study.selections.items()}, out_dir / "fig4_index_history.png"),
-        "pools": figures.pools(study.whole.position * MM, study.target.position * MM, study.whole.position[head.chosen] * MM, out_dir / "fig6_pools.png"),
-        "whole_errors": figures.error_histograms(
-            {"Ω_w before calibration": head.before_whole.position_norm * MM, "Ω_w after calibration": head.after_whole.position_norm * MM}, out_dir / "fig7_whole_errors.png"
-        ),
-        "target_errors": figures.error_histograms(
-            {"Ω_t before calibration": head.before_target.position_norm * MM, "Ω_t after calibration": head.after_target.position_norm * MM}, out_dir / "fig8_target_errors.png"
-        ),
+        "pools": figures.pools(study.whole.position * MM, study.target.position * MM, study.whole.position[head.chosen] * MM, out_dir / "fig6_pools.png", index_name),
+        "whole_errors": figures.error_histograms(*errors_panels("whole", "Ω_w", head.before_whole, head.after_whole), out_dir / "fig7_whole_errors.png"),
+        "target_errors": figures.error_histograms(*errors_panels("target", "Ω_t", head.before_target, head.after_target), out_dir / "fig8_target_errors.png"),
         "predicted_vs_achieved": figures.predicted_vs_achieved(
-            head.predicted_whole["estimator"] * MM, head.after_whole.position_norm * MM, out_dir / "fig_predicted_vs_achieved.png", "Ω_w, after calibration"
+            {where: np.array([_rms(getattr(c, f"predicted_{key}")["estimator"]) * MM for c in robots]) for where, key in (("Ω_t", "target"), ("Ω_w", "whole"))},
+            {where: np.array([_rms(getattr(c, f"after_{key}").position_norm) * MM for c in robots]) for where, key in (("Ω_t", "target"), ("Ω_w", "whole"))},
+            out_dir / "fig_predicted_vs_achieved.png",
         ),
     }
-    paper = paper_values()
     levels = np.array(list(study.by_noise))
     if len(levels):
         figs["noise_levels"] = figures.noise_levels(
