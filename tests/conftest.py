@@ -1,14 +1,33 @@
-"""Shared fixtures: the MedRUE model and random valid configurations."""
+"""Shared fixtures: the MedRUE model and random valid configurations; a cache folder of the test run's own."""
 
 from __future__ import annotations
 
 import copy
+import os
+import shutil
+import tempfile
 
 import numpy as np
 import pytest
 
 from wrenchcal.robots.medrue import MedRUE
 from wrenchcal.workspace import whole_workspace_pool
+
+_TEST_CACHE: str | None = None
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Point WRENCHCAL_CACHE at a fresh folder of this process (each xdist worker has its own), before any test
+    module is imported: the tests, and the commands they start, never read or write the user's cache."""
+    global _TEST_CACHE
+    _TEST_CACHE = tempfile.mkdtemp(prefix="wrenchcal-test-cache-")
+    os.environ["WRENCHCAL_CACHE"] = _TEST_CACHE
+    os.environ.pop("WRENCHCAL_NO_CACHE", None)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if _TEST_CACHE is not None:
+        shutil.rmtree(_TEST_CACHE, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

@@ -262,6 +262,18 @@ pool_size_option = click.option(
 )
 
 
+def _set_cache(ctx: click.Context, param: click.Parameter, no_cache: bool) -> None:
+    from wrenchcal import cache
+
+    cache.set_enabled(False if no_cache else None)  # None: WRENCHCAL_NO_CACHE decides
+
+
+no_cache_option = click.option(
+    "--no-cache", is_flag=True, expose_value=False, is_eager=True, callback=_set_cache,
+    help="Sample the pools and compute their Jacobians afresh, without reading or writing the cache (also: WRENCHCAL_NO_CACHE=1; the folder is $WRENCHCAL_CACHE or the user cache folder).",
+)
+
+
 class _Progress:
     """Progress lines on stderr, at most one per ``interval`` seconds per label."""
 
@@ -279,7 +291,8 @@ class _Progress:
 
 def _pool(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None, progress: _Progress):
     """Ω: sampled from the robot's workspace data, or the configurations of ``pool_path`` (all valid at nominal)."""
-    from wrenchcal.workspace import ConfigurationPool, make_pools, pool_generator
+    from wrenchcal.cache import make_pools
+    from wrenchcal.workspace import ConfigurationPool, pool_generator
 
     if pool_path is None:
         click.echo(f"sampling the pool Ω (seed {seed}, the pool `reproduce --seed {seed}` draws)", err=True)
@@ -300,8 +313,8 @@ def _pool(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None,
 
 
 def _pool_and_identifiability(robot: Robot, pool_size: int | None, seed: int, pool_path: str | None, progress: _Progress):
-    """Ω (see :func:`_pool`) with its identifiability analysis and scaled blocks."""
-    from wrenchcal.study import analyse_pool
+    """Ω (see :func:`_pool`) with its identifiability analysis and scaled blocks (both kept in the cache)."""
+    from wrenchcal.cache import analyse_pool
 
     whole = _pool(robot, pool_size, seed, pool_path, progress)
     click.echo(f"identification Jacobian and identifiability over {len(whole)} configurations", err=True)
@@ -348,6 +361,7 @@ def _identifiability_document(robot: Robot, ident, n_configs: int, why: dict[str
 @main.command()
 @robot_option
 @pool_size_option
+@no_cache_option
 @seed_option
 @click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Use the configurations of this joint CSV as Ω instead of sampling.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the analysis as JSON.")
@@ -384,6 +398,7 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 @click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Choose from the configurations of this joint CSV instead of sampling Ω.")
 @robot_option
 @pool_size_option
+@no_cache_option
 @seed_option
 @reports_input_errors
 def select(
@@ -431,6 +446,7 @@ plan_index_option = click.option("--index", "index_name", default="O1", show_def
 )
 @robot_option
 @pool_size_option
+@no_cache_option
 @seed_option
 @reports_input_errors
 def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, fit: str, robot_name: str, pool_size: int | None, seed: int) -> None:
@@ -537,6 +553,7 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
     help="all: everything the recording can identify; payload: the kinematics stay, only bias, tool mass and CoG and mounting tilt are fitted (a few poses suffice).",
 )
 @robot_option
+@no_cache_option
 @click.option(
     "--seed", type=click.IntRange(min=0), default=0, show_default=True,
     help="Seed of the configurations drawn from the robot's workspace: the 2,000-configuration reference pool that decides what the recording can "

@@ -102,7 +102,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterator, Literal, cast
 
 import numpy as np
-import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
 from wrenchcal.errors import format_items
@@ -886,6 +885,8 @@ def _solve_scipy(problem: _Problem) -> IdentificationResult:
         if not evaluation.valid:
             return np.zeros((problem.n_measurements, problem.free.size))
         return evaluation.weighted_jacobian
+
+    import scipy.optimize  # here, not at the top: importing it costs ~0.4 s of every command's start
 
     solution = scipy.optimize.least_squares(
         fun,

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +22,9 @@ from wrenchcal.identifiability import IdentifiabilityResult, identifiable_parame
 from wrenchcal.identify import Prediction
 from wrenchcal.robots.base import Robot
 from wrenchcal.scaling import column_norms, pool_block_scale
+
+if TYPE_CHECKING:
+    from wrenchcal.workspace import ConfigurationPool
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
@@ -81,6 +84,31 @@ def scaled_blocks(jacobian: Array, free: NDArray[np.intp]) -> ScaledBlocks:
     if np.any(scale <= 0.0):
         raise ValueError("an identifiable parameter has a zero column over the pool")
     return ScaledBlocks(sub / scale, np.asarray(free, dtype=np.intp), scale)
+
+
+def analyse_pool(robot: Robot, whole: ConfigurationPool, progress: Progress | None = None) -> tuple[IdentifiabilityResult, ScaledBlocks]:
+    """Identifiable parameters of the wrench Jacobian over Ω at nominal, and the scaled blocks for DETMAX.
+
+    :func:`wrenchcal.cache.analyse_pool` is the same, kept in the cache.
+
+    Parameters
+    ----------
+    robot : Robot
+    whole : ConfigurationPool
+        Ω, ``q`` of shape (N, n_joints), SI.
+    progress : callable(done, total), optional
+        Called as the Jacobian's chunks are done.
+
+    Returns
+    -------
+    IdentifiabilityResult
+        Of the ``(6N, P)`` Jacobian, with the robot's tie rules (:func:`robot_identifiability`).
+    ScaledBlocks
+        The ``(N, 6, m)`` blocks on the identifiable parameters.
+    """
+    jacobian = pool_wrench_jacobian(robot, whole.q, robot.params.nominal, progress=progress)
+    ident = robot_identifiability(robot, jacobian.reshape(-1, jacobian.shape[2]), robot.params.names)
+    return ident, scaled_blocks(jacobian, np.asarray(ident.identifiable, dtype=np.intp))
 
 
 def wrench_predictor(robot: Robot, q: Array) -> Callable[[Array], Prediction]:

@@ -272,10 +272,9 @@ def make_plan(
         If ``n`` is larger than the pool, or too small to identify the parameters
         (the messages name the CLI's ``--n``).
     """
-    from wrenchcal.calibrate import CalibrateSettings, augmented_predictor, select_parameters
-    from wrenchcal.jacobian import scaled_blocks
+    from wrenchcal.cache import make_pools, recording_blocks
+    from wrenchcal.calibrate import CalibrateSettings, select_parameters
     from wrenchcal.robots.base import GravityRobot
-    from wrenchcal.workspace import make_pools
 
     if pool is None:
         if log is not None:
@@ -292,12 +291,10 @@ def make_plan(
         raise InputError(f"--n {n} is larger than the pool ({len(whole_q)} configurations)")
     if n * 6 <= len(free):
         raise InputError(f"--n {n} is too small: {len(free)} parameters ({what}) need at least {len(free) // 6 + 1} configurations")
-    x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
-    jac = augmented_predictor(robot, whole_q)(x0).jacobian.reshape(len(whole_q), 6, -1)
-    blocks = scaled_blocks(jac, free)
+    blocks = recording_blocks(robot, whole_q, free)
     if log is not None:
         log(f"DETMAX on {index}: {n} of {len(whole_q)} configurations, {len(free)} parameters")
-    selection = run_detmax(blocks.blocks, n, index, seed, progress)
+    selection = run_detmax(blocks, n, index, seed, progress)
     chosen_q = whole_q[np.asarray(selection.indices)]
     if not isinstance(robot, GravityRobot):
         raise TypeError(f"{robot.name}: no joint speeds to order the plan by")

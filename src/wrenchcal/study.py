@@ -39,7 +39,7 @@ from wrenchcal import stats
 from wrenchcal.design import select_configurations
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
-from wrenchcal.jacobian import ScaledBlocks, pool_wrench_jacobian, robot_identifiability, scaled_blocks, wrench_predictor
+from wrenchcal.jacobian import ScaledBlocks, analyse_pool, wrench_predictor  # analyse_pool: re-exported, its home is jacobian
 from wrenchcal.observability import INDEX_NAMES
 from wrenchcal.robots.base import Robot
 from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
@@ -292,15 +292,6 @@ def calibrate_simulated(
         predicted_whole=predicted["whole"],
         predicted_target=predicted["target"],
     )
-
-
-def analyse_pool(
-    robot: Robot, whole: ConfigurationPool, progress: Callable[[int, int], None] | None = None
-) -> tuple[IdentifiabilityResult, ScaledBlocks]:
-    """Identifiable parameters of the wrench Jacobian over Ω at nominal, and the scaled blocks for DETMAX."""
-    jacobian = pool_wrench_jacobian(robot, whole.q, robot.params.nominal, progress=progress)
-    ident = robot_identifiability(robot, jacobian.reshape(-1, jacobian.shape[2]), robot.params.names)
-    return ident, scaled_blocks(jacobian, np.asarray(ident.identifiable, dtype=np.intp))
 
 
 def run_study(
