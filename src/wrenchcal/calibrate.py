@@ -45,11 +45,17 @@ from scipy import special
 from wrenchcal.errors import CalibrationFailed, InputError
 from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
 from wrenchcal.jacobian import robot_identifiability
+from wrenchcal.plausibility import Finding
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
 from wrenchcal.scaling import DEFAULT_RANK_RTOL, column_norms, numerical_rank, singular_values
+from wrenchcal.verdict import Verdict
+from wrenchcal.workspace import ConfigurationPool
 
 Array = NDArray[np.float64]
+
+#: A configuration with at least this many samples whose channel never changes is frozen (or saturated).
+FROZEN_MIN_SAMPLES = 3
 
 #: Names of the six bias parameters, in the order of the wrench.
 BIAS_NAMES: tuple[str, ...] = tuple(f"bias_{c}" for c in WRENCH_COLUMNS)
@@ -111,6 +117,13 @@ class PreparedData:
         Samples kept per configuration.
     dropped : ndarray of int, shape (n,)
         Samples dropped as outliers per configuration.
+    frozen : ndarray of bool, shape (n, 6), or None
+        Channels whose samples do not vary at all within a configuration of at
+        least :data:`FROZEN_MIN_SAMPLES` samples (a frozen or saturated channel).
+    excluded : ndarray of bool, shape (n,), or None
+        Configurations left out of the fit: those with a frozen channel, when
+        fewer than half are (more is a frozen sensor: kept, and the verdict is
+        ``inconsistent``).
     """
 
     config_ids: tuple[str, ...]
@@ -120,6 +133,8 @@ class PreparedData:
     sigma: Array | None
     counts: NDArray[np.int_]
     dropped: NDArray[np.int_]
+    frozen: NDArray[np.bool_] | None = None
+    excluded: NDArray[np.bool_] | None = None
 
 
 def prepare(recording: Recording, robot: Robot, settings: CalibrateSettings = CalibrateSettings()) -> PreparedData:
@@ -138,11 +153,13 @@ def prepare(recording: Recording, robot: Robot, settings: CalibrateSettings = Ca
     wrench = np.empty((n, 6))
     counts = np.zeros(n, dtype=int)
     dropped = np.zeros(n, dtype=int)
-    residual_sq = np.zeros(6)
-    dof = 0
+    frozen = np.zeros((n, 6), dtype=bool)
+    kept_samples: list[Array] = []
     for k in range(n):
         samples = recording.wrench[recording.sample_config == k]
         keep = samples
+        if len(samples) >= FROZEN_MIN_SAMPLES:
+            frozen[k] = np.ptp(samples, axis=0) == 0.0
         if len(samples) >= settings.min_samples_to_filter:
             median = np.median(samples, axis=0)
             mad = 1.4826 * np.median(np.abs(samples - median), axis=0)
@@ -152,15 +169,22 @@ def prepare(recording: Recording, robot: Robot, settings: CalibrateSettings = Ca
                 keep = kept
         counts[k], dropped[k] = len(keep), len(samples) - len(keep)
         wrench[k] = keep.mean(axis=0)
-        if len(keep) > 1:
+        kept_samples.append(keep)
+    frozen_pose = np.any(frozen, axis=1)
+    excluded = frozen_pose if 0 < frozen_pose.sum() < 0.5 * n else None
+    residual_sq = np.zeros(6)
+    dof = 0
+    for k, keep in enumerate(kept_samples):
+        if len(keep) > 1 and not frozen_pose[k]:
             residual_sq += np.sum((keep - wrench[k]) ** 2, axis=0)
             dof += len(keep) - 1
+    frozen_out = frozen if np.any(frozen) else None
     if dof == 0:
-        return PreparedData(recording.config_ids, recording.q, wrench, None, None, counts, dropped)
+        return PreparedData(recording.config_ids, recording.q, wrench, None, None, counts, dropped, frozen_out, excluded)
     sigma = np.sqrt(residual_sq / dof)
     if np.any(sigma <= 0):
         raise InputError("the recorded wrench does not vary within any configuration on some axis: cannot estimate the sensor noise")
-    return PreparedData(recording.config_ids, recording.q, wrench, sigma / np.sqrt(counts)[:, None], sigma, counts, dropped)
+    return PreparedData(recording.config_ids, recording.q, wrench, sigma / np.sqrt(counts)[:, None], sigma, counts, dropped, frozen_out, excluded)
 
 
 @dataclass(frozen=True)
@@ -201,6 +225,19 @@ class CalibrationOutcome:
     inflation : ndarray, shape (2,)
         Factor (≥ 1) applied to the noise of forces and of torques for the errors
         that vary between configurations but not within them.
+    identifiable : ndarray of int
+        The entries of ``(p, bias)`` the data identify on their own (the rank
+        analysis); ``free`` is what the fit estimated (with a prior, more).
+    prior_sigma : ndarray, shape (P + 6,), or None
+        The prior's σ (None: a plain least-squares fit).
+    start : ndarray, shape (P + 6,)
+        The prior's centre: the drawing (start parameters, bias 0).
+    effective_parameters : float
+        ``k_eff``, the number of parameters the data determine (``len(free)`` without a prior).
+    sigma_eff : ndarray, shape (n, 6)
+        The noise of each configuration's mean wrench used in the final weights, N and N·m.
+    correlation : ndarray, shape (k, k)
+        Correlation matrix of the entries ``free``.
     """
 
     p: Array
@@ -218,6 +255,12 @@ class CalibrationOutcome:
     result: IdentificationResult
     noise_sigma: Array
     inflation: Array
+    identifiable: NDArray[np.intp]
+    prior_sigma: Array | None
+    start: Array
+    effective_parameters: float
+    sigma_eff: Array
+    correlation: Array
 
     @property
     def kinematic_free(self) -> NDArray[np.intp]:
@@ -357,11 +400,23 @@ def calibrate(
     p_start: Array | None = None,
     settings: CalibrateSettings = CalibrateSettings(),
     free: NDArray[np.intp] | None = None,
+    prior_sigma: Array | None = None,
+    fitted: NDArray[np.intp] | None = None,
+    prior_centre: Array | None = None,
 ) -> CalibrationOutcome:
     """Identify ``(p, bias)`` from prepared data (see the module docstring).
 
     ``free`` (indices into ``(p, bias)``) skips :func:`identifiable_set` when the
-    caller already has it.
+    caller already has it. With ``prior_sigma`` the fit is maximum a posteriori
+    (:mod:`wrenchcal.priors`): the entries ``fitted`` (default ``free``) are
+    estimated with one extra residual row each, ``(start_j − x_j)/σ_j``, and
+    the covariance is the posterior's, ``(J_dᵀ W J_d / s² + Λ)⁻¹`` with
+    ``Λ = diag(σ⁻²)`` and ``s²`` the data's reduced χ² over
+    ``n_data − k_eff`` degrees of freedom (``k_eff = tr(A (A + Λ)⁻¹)``,
+    ``A = J_dᵀ W J_d``, the number of parameters the data determine); the prior
+    is centred on ``prior_centre`` (``(P + 6,)``, default the start, bias 0).
+    Without a prior the fit estimates ``free`` only. Configurations
+    ``data.excluded`` (frozen channels) are left out like flagged ones.
 
     Raises
     ------
@@ -374,11 +429,13 @@ def calibrate(
     n_params = len(robot.params)
     names = robot.params.names + BIAS_NAMES
     free = identifiable_set(robot, settings) if free is None else np.asarray(free, dtype=np.intp)
+    fit_set = free if (prior_sigma is None or fitted is None) else np.asarray(fitted, dtype=np.intp)
     n = data.q.shape[0]
     if n * 6 <= len(free):
         # too few configurations is a rank deficiency like any other: exit status 3, as for 6–12 poses that do not identify
         raise CalibrationFailed(f"rank-deficient: {n} configurations cannot identify {len(free)} parameters (kinematics, bias, mass, centre of gravity): record at least {len(free) // 6 + 1}, better {len(free)}")
     start = np.concatenate([robot.params.nominal if p_start is None else p_start, np.zeros(6)])
+    centre = start.copy() if prior_centre is None else np.asarray(prior_centre, dtype=float)
     predict = augmented_predictor(robot, data.q)
     check = predict(start)
     if not check.valid:
@@ -396,28 +453,40 @@ def calibrate(
         # one sample per configuration: noise from the residuals, robustly (scaled MAD)
         mad = 1.4826 * np.median(np.abs(first.residuals.reshape(n, 6)), axis=0) * np.sqrt(6 * n / (6 * n - len(free)))
         sigma_mean = np.broadcast_to(np.maximum(mad, np.finfo(float).tiny), (n, 6)).copy()
-    plain = identify(predict, measured, start, free, weights=1.0 / sigma_mean.reshape(-1))
+
+    def fit(q_rows: NDArray[np.bool_], x0: Array, sigma: Array, method: IdentifySettings = IdentifySettings()) -> IdentificationResult:
+        """One fit of the rows ``q_rows`` from ``x0``, the data weighted by ``1/sigma`` (plus the prior rows)."""
+        rows_predict = predict if np.all(q_rows) else augmented_predictor(robot, data.q[q_rows])
+        y, w = data.wrench[q_rows].reshape(-1), 1.0 / sigma[q_rows].reshape(-1)
+        if prior_sigma is None:
+            return identify(rows_predict, y, x0, fit_set, weights=w, settings=method)
+        return identify(_with_prior(rows_predict, fit_set), np.concatenate([y, centre[fit_set]]), x0, fit_set, weights=np.concatenate([w, 1.0 / prior_sigma[fit_set]]), settings=method)
+
+    every = np.ones(n, dtype=bool)
+    plain = fit(every, start, sigma_mean)
     if not plain.success:
         raise CalibrationFailed(f"did not converge: {plain.message}")
     robust_settings = IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale))  # type: ignore[arg-type]  # robust_loss is a str: ScipySettings checks it against the losses
-    robust = identify(predict, measured, plain.p, free, weights=1.0 / sigma_mean.reshape(-1), settings=robust_settings)
+    robust = fit(every, plain.p, sigma_mean, robust_settings)
     if not robust.success:
         raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
     # errors that repeat within a configuration but not across them (deflection,
     # hysteresis, temperature) are not in the within-configuration noise: inflate
     # σ per group (forces, torques) by the median standardised residual of the
     # robust fit, never below 1, and fit again
-    residual = robust.residuals.reshape(n, 6) / sigma_mean
+    residual = robust.residuals[: n * 6].reshape(n, 6) / sigma_mean
     half = _chi2_quantile(0.5, 3)
     inflation = np.array([max(1.0, float(np.sqrt(np.median(np.sum(residual[:, g] ** 2, axis=1)) / half))) for g in (slice(0, 3), slice(3, 6))])
     sigma_eff = sigma_mean * np.repeat(inflation, 3)
     if np.any(inflation > 1.0):
-        robust = identify(predict, measured, robust.p, free, weights=1.0 / sigma_eff.reshape(-1), settings=robust_settings)
+        robust = fit(every, robust.p, sigma_eff, robust_settings)
         if not robust.success:
             raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
-    standardised = np.sum((robust.residuals.reshape(n, 6) / sigma_eff) ** 2, axis=1)
+    standardised = np.sum((robust.residuals[: n * 6].reshape(n, 6) / sigma_eff) ** 2, axis=1)
     flagged = standardised > _chi2_quantile(settings.outlier_quantile, 6)
     used = ~flagged if settings.exclude_flagged else np.ones(n, dtype=bool)
+    if data.excluded is not None:
+        used &= ~data.excluded
     flagged_ids = ", ".join(data.config_ids[k] for k in np.flatnonzero(flagged)[:8])
     if used.sum() * 6 <= len(free):
         raise CalibrationFailed(f"{int(flagged.sum())} of {n} configurations flagged as outliers ({flagged_ids}): too few left to calibrate")
@@ -427,26 +496,70 @@ def calibrate(
         f"without the {int(flagged.sum())} flagged configuration(s) ({flagged_ids}) the other {int(used.sum())} do not identify the {len(free)} parameters "
         "(--keep-outliers keeps them)",
     )
-    final = identify(final_predict, data.wrench[used].reshape(-1), robust.p, free, weights=1.0 / sigma_eff[used].reshape(-1), settings=IdentifySettings(covariance="estimated"))
+    final = fit(used, robust.p, sigma_eff, IdentifySettings(covariance="estimated"))
     if not final.success:
         raise CalibrationFailed(f"final fit did not converge: {final.message}")
     residuals = data.wrench - (predict(final.p).values.reshape(n, 6))
     standardised = np.sum((residuals / sigma_eff) ** 2, axis=1)
-    dof = int(used.sum()) * 6 - len(free)
+    if prior_sigma is None:
+        cov, effective = final.covariance, float(len(fit_set))
+        se = final.standard_errors
+    else:
+        jac = final_predict(final.p).jacobian[:, fit_set] / sigma_eff[used].reshape(-1, 1)
+        chi2 = float(np.sum((residuals[used] / sigma_eff[used]) ** 2))
+        cov, effective = _posterior_covariance(jac, chi2, prior_sigma[fit_set])
+        se = np.zeros(n_params + 6)
+        se[fit_set] = np.sqrt(np.diag(cov))
+    dof = max(int(used.sum()) * 6 - int(round(effective)), 1)
     t = float(special.stdtrit(dof, 0.975))
-    se = final.standard_errors
     interval = np.column_stack([final.p - t * se, final.p + t * se])
-    cov = final.covariance
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd)
-    pairs = [(names[free[a]], names[free[b]], float(corr[a, b])) for a in range(len(free)) for b in range(a + 1, len(free))]
+    pairs = [(names[fit_set[a]], names[fit_set[b]], float(corr[a, b])) for a in range(len(fit_set)) for b in range(a + 1, len(fit_set))]
     pairs.sort(key=lambda item: -abs(item[2]))
     noise = data.sigma if data.sigma is not None else sigma_mean[0]
     return CalibrationOutcome(
-        p=final.p[:n_params], bias=final.p[n_params:], names=names, free=free, standard_errors=se, interval_95=interval,
+        p=final.p[:n_params], bias=final.p[n_params:], names=names, free=fit_set, standard_errors=se, interval_95=interval,
         correlations=pairs[:10], covariance=cov, residuals=residuals, standardised=standardised, flagged=flagged, used=used,
         result=final, noise_sigma=np.asarray(noise, dtype=float), inflation=inflation,
+        identifiable=free, prior_sigma=prior_sigma, start=centre, effective_parameters=effective,
+        sigma_eff=sigma_eff, correlation=corr,
     )
+
+
+def _with_prior(predict: Callable[[Array], Prediction], fitted: NDArray[np.intp]) -> Callable[[Array], Prediction]:
+    """``predict`` with one more row per entry of ``fitted``: the entry itself (the prior's rows, measured = the prior's centre)."""
+
+    def predict_with_prior(x: Array) -> Prediction:
+        prediction = predict(x)
+        rows = np.zeros((len(fitted), x.shape[0]))
+        rows[np.arange(len(fitted)), fitted] = 1.0
+        return Prediction(np.concatenate([prediction.values, x[fitted]]), np.vstack([prediction.jacobian, rows]), prediction.valid)
+
+    return predict_with_prior
+
+
+def _posterior_covariance(weighted_jacobian: Array, chi2: float, prior_sigma: Array) -> tuple[Array, float]:
+    """The posterior covariance ``(A/s² + Λ)⁻¹`` and ``k_eff`` (see :func:`calibrate`).
+
+    Parameters
+    ----------
+    weighted_jacobian : ndarray, shape (M, k)
+        ``diag(1/σ) J_d`` of the data rows, at the estimate.
+    chi2 : float
+        ``Σ (r/σ)²`` of the data rows.
+    prior_sigma : ndarray, shape (k,)
+    """
+    a = weighted_jacobian.T @ weighted_jacobian
+    precision = np.diag(prior_sigma**-2.0)
+    scale = np.sqrt(np.diag(a) + np.diag(precision))  # symmetric column scaling (Eq. 27's idea) before inverting
+    inv_scaled = np.linalg.inv((a + precision) / np.outer(scale, scale))
+    effective = float(np.trace((a / np.outer(scale, scale)) @ inv_scaled))
+    m = weighted_jacobian.shape[0]
+    s2 = chi2 / max(m - effective, 1.0)
+    h = (a / s2 + precision) / np.outer(scale, scale)
+    cov = np.linalg.inv(h) / np.outer(scale, scale)
+    return 0.5 * (cov + cov.T), effective
 
 
 def _chi2_quantile(probability: float, dof: int) -> float:
@@ -467,13 +580,24 @@ def _check_rank(jacobian: Array, what: str) -> None:
 
 
 def outcome_document(
-    robot: Robot, outcome: CalibrationOutcome, data: PreparedData, data_name: str, predicted: dict[str, Array], selection: ParameterSelection | None = None
+    robot: Robot,
+    outcome: CalibrationOutcome,
+    data: PreparedData,
+    data_name: str,
+    predicted: dict[str, Array],
+    selection: ParameterSelection | None = None,
+    verdict: Verdict | None = None,
+    belief: CalibrationOutcome | None = None,
 ) -> dict:
     """The calibrated parameter file's optional entries (file units) for ``io.write_parameters``.
 
     ``predicted`` maps pool names to the predicted RMS position error per
     configuration (m); ``selection`` adds ``calibration.fit`` and
-    ``calibration.not_identified`` (file key → why it kept its start value).
+    ``calibration.not_identified`` (file key → why it kept its start value);
+    ``verdict`` adds ``calibration.verdict``, ``verdict_reason``,
+    ``verdict_details`` and ``plausibility``; ``belief`` (the posterior, the
+    outcome itself with a prior) adds ``calibration.prior`` (every entry's
+    drawing value, prior σ, posterior σ and whether the data informed it).
     """
     spec = robot.params
     n_params = len(spec)
@@ -484,13 +608,11 @@ def outcome_document(
     intervals = {keys[j]: [float(outcome.interval_95[j, 0] * factor[j]), float(outcome.interval_95[j, 1] * factor[j])] for j in sorted(free)}
     names = spec.names
     names_all = names + BIAS_NAMES
-    lever = np.array([x[names.index(a)] - x[names.index(b)] for a, b in (("xG", "xS"), ("yG", "yS"), ("zG", "zS"))])
-    from wrenchcal.rotations import euler_xyz
-
-    rs = euler_xyz(*(x[names.index(k)] for k in ("alphaS", "betaS", "gammaS")))
+    cog_sensor = _cog_sensor(robot, outcome.p)
     m_index = names.index("m")
     result = outcome.result
-    dof = max(int(outcome.used.sum()) * 6 - len(free), 1)
+    dof = max(int(outcome.used.sum()) * 6 - int(round(outcome.effective_parameters)), 1)
+    chi2 = float(np.sum((outcome.residuals[outcome.used] / outcome.sigma_eff[outcome.used]) ** 2))
     return {
         "sensor_bias": {c: float(v) for c, v in zip(WRENCH_COLUMNS, outcome.bias)},
         "sensor_bias_standard_errors": {c: float(v) for c, v in zip(WRENCH_COLUMNS, outcome.standard_errors[n_params:])},
@@ -506,13 +628,13 @@ def outcome_document(
             "samples": int(data.counts.sum() + data.dropped.sum()),
             "samples_dropped": int(data.dropped.sum()),
             "noise_sigma_per_sample": [float(v) for v in outcome.noise_sigma],
-            "reduced_chi2": float(result.cost / dof),
-            "identified": [keys[j] for j in sorted(free)],
+            "reduced_chi2": chi2 / dof,
+            "identified": [keys[j] for j in sorted(outcome.identifiable.tolist())],
             "strongest_correlations": [[a if a in BIAS_NAMES else spec.file_keys[spec.index[a]], b if b in BIAS_NAMES else spec.file_keys[spec.index[b]], r] for a, b, r in outcome.correlations],
             "tool": {
                 "mass_kg": float(x[m_index]),
                 "mass_standard_error_kg": float(outcome.standard_errors[m_index]),
-                "cog_sensor_frame_mm": [float(v) for v in (rs.T @ lever) * 1e3],
+                "cog_sensor_frame_mm": [float(v) for v in cog_sensor * 1e3],
             },
             "noise_inflation": {"force": float(outcome.inflation[0]), "torque": float(outcome.inflation[1])},
             **(
@@ -526,11 +648,77 @@ def outcome_document(
             "predicted_position_rms_mm": {
                 name: {"rms": float(np.sqrt(np.mean(v**2)) * 1e3), "max": float(np.max(v) * 1e3)} for name, v in predicted.items()
             },
+            "effective_parameters": float(outcome.effective_parameters),
+            "consistency": _consistency(outcome, data),
+            "poses": {"columns": list(robot.joints.columns), "config_id": list(data.config_ids), "joints": (data.q / robot.joints.to_si).tolist()},
+            "covariance": {"keys": [keys[j] for j in outcome.free], "matrix": (outcome.covariance * np.outer(factor[outcome.free], factor[outcome.free])).tolist()},
+            **({} if verdict is None else _verdict_entries(verdict)),
+            **({} if belief is None else {"prior": _prior_entries(keys, factor, outcome, belief)}),
         },
     }
 
 
-def predicted_accuracy(robot: Robot, p: Array, free: NDArray[np.intp], covariance: Array, seed: int) -> dict[str, Array]:
+def _verdict_entries(verdict: Verdict) -> dict[str, Any]:
+    """``calibration.verdict``, ``verdict_reason``, ``verdict_details`` and ``plausibility``."""
+    from wrenchcal.verdict import IMPROVES_PROBABILITY
+
+    return {
+        "verdict": verdict.verdict,
+        "verdict_reason": verdict.reason,
+        "verdict_details": {
+            "improves_probability": IMPROVES_PROBABILITY,
+            "target_configurations": VERDICT_CONFIGURATIONS,
+            "quantities": {q.name: q.as_dict() for q in verdict.quantities},
+        },
+        "plausibility": [f.as_dict() for f in verdict.findings],
+    }
+
+
+#: The data informed an entry when its posterior σ is below this share of its prior σ.
+INFORMED_RATIO = 0.5
+
+
+def _prior_entries(keys: tuple[str, ...], factor: Array, outcome: CalibrationOutcome, belief: CalibrationOutcome) -> dict[str, Any]:
+    """``calibration.prior``: was the fit MAP, and per entry (file units) the drawing, prior σ, posterior σ, informed."""
+    assert belief.prior_sigma is not None
+    posterior = np.zeros(len(keys))
+    posterior[belief.free] = np.sqrt(np.diag(belief.covariance))
+    fitted = np.zeros(len(keys), dtype=bool)
+    fitted[belief.free] = True
+    ratio = np.where(fitted, posterior / belief.prior_sigma, 1.0)
+    return {
+        "used": outcome.prior_sigma is not None,
+        "informed_ratio": INFORMED_RATIO,
+        "informed_by_data": [keys[j] for j in range(len(keys)) if fitted[j] and ratio[j] < INFORMED_RATIO],
+        "parameters": {
+            keys[j]: {
+                "drawing": float(belief.start[j] * factor[j]),
+                "prior_sigma": float(belief.prior_sigma[j] * factor[j]),
+                "posterior_sigma": float((posterior[j] if fitted[j] else belief.prior_sigma[j]) * factor[j]),
+                "posterior_to_prior": float(ratio[j]),
+            }
+            for j in range(len(keys))
+        },
+    }
+
+
+def _consistency(outcome: CalibrationOutcome, data: PreparedData) -> dict[str, Any]:
+    """``calibration.consistency``: residual RMS and lag-1 autocorrelation per channel (recording order), in units of σ."""
+    used = outcome.used
+    z = outcome.residuals[used] / outcome.sigma_eff[used]
+    n = z.shape[0]
+    lag1 = [float(np.sum(z[1:, k] * z[:-1, k]) / max(float(np.sum(z[:, k] ** 2)), 1e-300)) if n > 2 else 0.0 for k in range(6)]
+    return {
+        "residual_rms": {c: float(np.sqrt(np.mean(outcome.residuals[used, k] ** 2))) for k, c in enumerate(WRENCH_COLUMNS)},
+        "residual_lag1_autocorrelation": dict(zip(WRENCH_COLUMNS, lag1)),
+        "lag1_z_max": float(max(abs(r) for r in lag1) * np.sqrt(max(n, 1))),
+        "configurations_excluded_frozen": [data.config_ids[k] for k in np.flatnonzero(data.excluded)] if data.excluded is not None else [],
+    }
+
+
+def predicted_accuracy(
+    robot: Robot, p: Array, free: NDArray[np.intp], covariance: Array, seed: int, pools: tuple[ConfigurationPool, ConfigurationPool] | None = None
+) -> dict[str, Array]:
     """Predicted RMS position error (Cramér–Rao, :func:`wrenchcal.validate.predicted_position_rms`) over a 4,000-configuration Ω and over Ω_t, m.
 
     Parameters
@@ -544,19 +732,27 @@ def predicted_accuracy(robot: Robot, p: Array, free: NDArray[np.intp], covarianc
         Their covariance, SI.
     seed : int
         Seed of the two pools.
+    pools : (ConfigurationPool, ConfigurationPool), optional
+        :func:`accuracy_pools` ``(robot, seed)`` when the caller has them.
 
     Returns
     -------
     dict of str to ndarray
         ``"whole"`` and ``"target"``: the error at each configuration of the pool, m.
     """
-    from wrenchcal.workspace import make_pools
     from wrenchcal.validate import predicted_position_rms
 
-    whole, target = make_pools(robot, 4000, np.random.default_rng(seed))
+    whole, target = accuracy_pools(robot, seed) if pools is None else pools
     kin = free < len(p)
     cov = covariance[np.ix_(kin, kin)]
     return {name: predicted_position_rms(robot, pool.q, p, free[kin], cov) for name, pool in (("whole", whole), ("target", target))}
+
+
+def accuracy_pools(robot: Robot, seed: int) -> tuple[ConfigurationPool, ConfigurationPool]:
+    """The whole and target pools (4,000 configurations of the whole workspace, seed ``seed``) of the predicted accuracy and the verdict."""
+    from wrenchcal.workspace import make_pools
+
+    return make_pools(robot, 4000, np.random.default_rng(seed))
 
 
 @dataclass(frozen=True)
@@ -575,6 +771,11 @@ class RecordingCalibration:
         Predicted RMS position error over Ω (``"whole"``) and Ω_t (``"target"``) per configuration, m.
     document : dict
         The calibrated parameter file (``wrenchcal calibrate --out``), file units (:meth:`as_dict`).
+    verdict : Verdict
+        Better than the drawing or not, and why (:mod:`wrenchcal.verdict`).
+    belief : CalibrationOutcome
+        The posterior the verdict judges with: ``outcome`` itself with the prior
+        (the default), a second, MAP fit with ``prior=False``.
     """
 
     outcome: CalibrationOutcome = field(repr=False)
@@ -582,6 +783,8 @@ class RecordingCalibration:
     selection: ParameterSelection = field(repr=False)
     predicted: dict[str, Array] = field(repr=False)
     document: dict[str, Any] = field(repr=False)
+    verdict: Verdict = field(repr=False)
+    belief: CalibrationOutcome = field(repr=False)
 
     @property
     def p(self) -> Array:
@@ -605,10 +808,12 @@ class RecordingCalibration:
 
     @property
     def message(self) -> str:
-        """One line: parameters fitted, reduced χ², flags and the predicted position accuracy."""
+        """One line: the verdict first, then parameters fitted, reduced χ², flags and the predicted position accuracy."""
         cal = self.document["calibration"]
         return (
-            f"{len(self.outcome.free)} parameters, reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s); "
+            f"{self.verdict.verdict}: {self.verdict.reason}. "
+            f"{len(self.outcome.identifiable)} parameters identified ({len(self.outcome.free)} fitted{' with the prior' if self.outcome.prior_sigma is not None else ''}), "
+            f"reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s); "
             f"predicted RMS position error {cal['predicted_position_rms_mm']['target']['rms']:.3f} mm (target workspace)"
         )
 
@@ -643,8 +848,10 @@ def calibrate_recording(
     seed: int = 0,
     data_path: str | os.PathLike[str] | None = None,
     log: Callable[[str], None] | None = None,
+    prior: bool = True,
+    selection: ParameterSelection | None = None,
 ) -> RecordingCalibration:
-    """Calibrate a robot from a recording: select what it identifies, fit, predict the accuracy, build the parameter file.
+    """Calibrate a robot from a recording: check it, select what it identifies, fit, judge, build the parameter file.
 
     Parameters
     ----------
@@ -652,19 +859,25 @@ def calibrate_recording(
     recording : Recording
         Wrench samples in configurations (:func:`wrenchcal.recording.read_recording`).
     p_start : ndarray, shape (P,), optional
-        Start parameters, SI; default nominal.
+        Start parameters (the drawing, the prior's centre), SI; default nominal.
     fit : {"all", "payload"}
         Everything the recording can identify, or only the bias, tool mass and
         CoG and the mounting tilt (the kinematics stay at ``p_start``).
     keep_outliers : bool
         Keep flagged configurations in the final fit.
     seed : int
-        Seed of the reference pools (the identifiable set, the predicted accuracy).
+        Seed of the reference pools (the identifiable set, the predicted accuracy, the verdict's target).
     data_path : path, optional
         Where the recording came from: its file name goes into the document
         (``description``, ``calibration.data``).
     log : callable, optional
-        ``log(line)`` for one-line notes (samples kept and dropped).
+        ``log(line)`` for one-line notes (samples kept and dropped, plausibility findings).
+    prior : bool
+        Maximum a posteriori with the robot's tolerances (default); False: the
+        plain least-squares fit of the identifiable parameters (``--no-prior``).
+    selection : ParameterSelection, optional
+        :func:`select_parameters`'s result for this robot, ``fit`` and ``seed``,
+        when the caller already has it (a sweep calibrating many recordings).
 
     Returns
     -------
@@ -678,17 +891,104 @@ def calibrate_recording(
         If the recording does not fit the robot.
     """
     from wrenchcal.io import parameter_document
+    from wrenchcal.plausibility import check_lever_before_fit, check_mass_before_fit, check_samples
 
+    say = log if log is not None else (lambda line: None)
     p0 = robot.params.nominal.copy() if p_start is None else np.asarray(p_start, dtype=float)
+    n_params = len(robot.params)
     settings = CalibrateSettings(exclude_flagged=not keep_outliers, seed=seed)
     data = prepare(recording, robot, settings)
-    if log is not None:
-        log(f"{len(data.config_ids)} configurations, {int(data.counts.sum())} samples kept, {int(data.dropped.sum())} dropped as spikes")
-    selection = select_parameters(robot, settings, fit)
-    outcome = calibrate(robot, data, p0, settings, free=selection.free)
-    predicted = predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed)
+    say(f"{len(data.config_ids)} configurations, {int(data.counts.sum())} samples kept, {int(data.dropped.sum())} dropped as spikes")
+    m_index = robot.params.index["m"]
+    findings = check_samples(data.config_ids, data.frozen, data.wrench)
+    mass_findings, measured_mass = check_mass_before_fit(data.wrench, float(p0[m_index]))
+    findings += mass_findings
+    findings += check_lever_before_fit(data.wrench, _cog_sensor(robot, p0), robot.tolerances.cog_radius)
+    for finding in findings:
+        say(f"check: {finding.message}")
+    if selection is None:
+        selection = select_parameters(robot, settings, fit)
+    start = p0.copy()
+    if measured_mass is not None:
+        start[m_index] = measured_mass
+    centre = np.concatenate([p0, np.zeros(6)])
+    prior_sigma = _prior_sigma(robot, p0)
+    fitted = np.arange(n_params + 6, dtype=np.intp) if fit == "all" else np.array(sorted(_payload_candidates(robot)), dtype=np.intp)
+    with_prior = {"prior_sigma": prior_sigma, "fitted": fitted, "prior_centre": centre}
+    outcome = calibrate(robot, data, start, settings, free=selection.free, **(with_prior if prior else {}))
+    belief = outcome if prior else calibrate(robot, data, start, settings, free=selection.free, **with_prior)
+    pools = accuracy_pools(robot, seed)
+    predicted = predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed, pools)
+    verdict = assess(robot, outcome, belief, fit, pools[1].q, findings)
+    for finding in verdict.findings[len(findings):]:
+        say(f"check: {finding.message}")
     name = "recording" if data_path is None else Path(data_path).name
-    extra = outcome_document(robot, outcome, data, name, predicted, selection)
-    se = np.where(np.isin(np.arange(len(robot.params)), outcome.kinematic_free), outcome.standard_errors[: len(robot.params)], np.nan)
+    extra = outcome_document(robot, outcome, data, name, predicted, selection, verdict=verdict, belief=belief)
+    se = np.where(np.isin(np.arange(n_params), outcome.kinematic_free), outcome.standard_errors[:n_params], np.nan)
     document = parameter_document(robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {name}", extra=extra)
-    return RecordingCalibration(outcome=outcome, data=data, selection=selection, predicted=predicted, document=document)
+    return RecordingCalibration(outcome=outcome, data=data, selection=selection, predicted=predicted, document=document, verdict=verdict, belief=belief)
+
+
+def _prior_sigma(robot: Robot, p_start: Array) -> Array:
+    """The prior's σ of ``(p, bias)`` (:meth:`wrenchcal.priors.Tolerances.sigma`), the mass's widened to the start mass."""
+    sigma = robot.tolerances.sigma(robot.params)
+    m_index = robot.params.index["m"]
+    sigma[m_index] = max(sigma[m_index], float(p_start[m_index]))
+    return sigma
+
+
+def _full_covariance(outcome: CalibrationOutcome, n_params: int) -> Array:
+    """The covariance of every robot parameter ``(P, P)``: the fit's for the fitted entries, the prior's (diagonal) elsewhere."""
+    assert outcome.prior_sigma is not None
+    cov = np.diag(outcome.prior_sigma[:n_params] ** 2)
+    kin = outcome.free < n_params
+    index = outcome.free[kin]
+    cov[np.ix_(index, index)] = outcome.covariance[np.ix_(kin, kin)]
+    return cov
+
+
+#: Configurations of the target workspace the verdict averages over.
+VERDICT_CONFIGURATIONS = 1000
+
+
+def assess(robot: Robot, outcome: CalibrationOutcome, belief: CalibrationOutcome, fit: str, target_q: Array, findings: list[Finding]) -> Verdict:
+    """The verdict of a calibration (:mod:`wrenchcal.verdict`): ``outcome`` judged by the posterior ``belief``.
+
+    Adds the fit's plausibility findings (:func:`wrenchcal.plausibility.check_fit`)
+    to ``findings``; the target is the first :data:`VERDICT_CONFIGURATIONS`
+    configurations of ``target_q`` (n, n_joints), the robot's target workspace.
+    """
+    from wrenchcal.plausibility import check_fit
+    from wrenchcal.verdict import judge, mean_information, predict_quantity, quantity_jacobians
+    n_params = len(robot.params)
+    m_index = robot.params.index["m"]
+    cog_fit = _cog_sensor(robot, outcome.p)
+    cog_start = _cog_sensor(robot, outcome.start[:n_params])
+    all_findings = list(findings) + check_fit(
+        cog_fit, cog_start, float(outcome.p[m_index]), float(outcome.start[m_index]), outcome.residuals, outcome.used, outcome.flagged, robot.tolerances.cog_radius,
+        lever_checked=any(f.check == "cog_distance" for f in findings),
+    )
+    target = target_q[:VERDICT_CONFIGURATIONS]
+    mean = belief.p
+    cov = _full_covariance(belief, n_params)
+    assert belief.prior_sigma is not None
+    prior_cov = np.diag(belief.prior_sigma[:n_params] ** 2)
+    quantities = [
+        predict_quantity(name, unit, factor, mean_information(jac), outcome.start[:n_params], outcome.p, mean, cov, prior_cov)
+        for name, unit, factor, jac in quantity_jacobians(robot, target, mean, fit)
+    ]
+    extra = ""
+    position = next((q for q in quantities if q.name == "position"), None)
+    if position is not None and position.status != "improves":
+        extra = "gravity sees orientation only: translations and heading about gravity keep the drawing's error"
+    return judge(quantities, all_findings, extra)
+
+
+def _cog_sensor(robot: Robot, p: Array) -> Array:
+    """The tool's centre of gravity in the sensor frame, ``R_Sᵀ (p_G − p_S)``, m, (3,)."""
+    from wrenchcal.rotations import euler_xyz
+
+    names = robot.params.names
+    rs = euler_xyz(*(p[names.index(k)] for k in ("alphaS", "betaS", "gammaS")))
+    lever = np.array([p[names.index(a)] - p[names.index(b)] for a, b in (("xG", "xS"), ("yG", "yS"), ("zG", "zS"))])
+    return rs.T @ lever

@@ -28,7 +28,7 @@ import click
 import numpy as np
 
 from wrenchcal import __version__
-from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, InputError, WrenchcalError, one_line
+from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, InputError, VerdictError, WrenchcalError, one_line
 from wrenchcal.io import (
     atomic_write,
     check_paths,
@@ -491,7 +491,9 @@ MAX_SIMULATED_SAMPLES = 1_000_000
 def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | None, samples: int, actual_path: str | None, robot_name: str, seed: int) -> None:
     """A realistic recording from a simulated robot, to try the whole loop without hardware.
 
-    The simulated robot has errors on the parameters a calibration identifies,
+    The simulated robot is drawn from the robot's tolerances (every parameter,
+    normal with the tolerance as sigma: the prior calibrate assumes; the tool's
+    CoG within ±2 mm and mass within ±10 g),
     a sensor bias that drifts slowly, per-sample noise, a few spikes (a touch)
     and a few configurations offset by a constant pull (a cable).
     """
@@ -552,6 +554,8 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
     "--fit", "fit", type=click.Choice(["all", "payload"]), default="all", show_default=True,
     help="all: everything the recording can identify; payload: the kinematics stay, only bias, tool mass and CoG and mounting tilt are fitted (a few poses suffice).",
 )
+@click.option("--no-prior", "no_prior", is_flag=True, help="Plain least squares of the identifiable parameters, without the robot's tolerances as a prior (the verdict still judges it with the prior).")
+@click.option("--strict", is_flag=True, help="Exit with status 4 on an 'inconclusive' verdict too (default: only 'not_better' and 'inconsistent').")
 @robot_option
 @no_cache_option
 @click.option(
@@ -560,7 +564,7 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
     "identify, and the pools (4,000 and Ω_t) the predicted accuracy is computed over. The fit itself draws nothing; the same seed gives the same files.",
 )
 @reports_input_errors
-def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, fit: str, robot_name: str, seed: int) -> None:
+def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, fit: str, no_prior: bool, strict: bool, robot_name: str, seed: int) -> None:
     """Identify the robot's parameters, the sensor bias and the tool's mass and CoG from a recording.
 
     Gravity sees orientation only: translations, heading about gravity and the
@@ -572,6 +576,13 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     the fit's summary), OUT's stem + `_residuals.csv` (per configuration) and
     `_report.md` / `_report.html`. A fit that is rank-deficient or does not
     converge writes nothing and exits with status 3.
+
+    The fit is maximum a posteriori: the robot's tolerances (robot file
+    [tolerances]) are its prior (--no-prior: plain least squares). The verdict
+    (calibration.verdict) compares the predicted tool error of the drawing and of
+    the calibrated robot over the target workspace: improves, inconclusive (exit
+    0), not_better or inconsistent (plausibility checks failed: frozen sensor,
+    unit errors, implausible mass or CoG; exit 4, the files are still written).
     """
     from wrenchcal.calibrate import calibrate_recording
     from wrenchcal.recording import read_recording
@@ -579,7 +590,9 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     robot, p_start = load_robot_and_params(robot_name, params_path)
     recording = read_recording(data_path, robot)
     # CalibrationFailed: exit status 3, nothing written
-    result = calibrate_recording(robot, recording, p_start, fit=fit, keep_outliers=keep_outliers, seed=seed, data_path=data_path, log=lambda line: click.echo(line, err=True))
+    result = calibrate_recording(
+        robot, recording, p_start, fit=fit, keep_outliers=keep_outliers, seed=seed, data_path=data_path, log=lambda line: click.echo(line, err=True), prior=not no_prior
+    )
     sides = calibration_side_files(out_path)
     residual_path = sides["residuals"]
     write_table(residual_path, result.residual_columns(), comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
@@ -590,6 +603,9 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     with atomic_write(sides["report_html"]) as stream:
         stream.write(document.to_html())
     click.echo(f"calibrated: {result.message}; wrote {out_path}", err=True)
+    verdict = result.verdict
+    if verdict.fails or (strict and verdict.verdict == "inconclusive"):
+        raise VerdictError(f"{verdict.verdict}: {verdict.reason} (files written, marked)")
 
 
 @main.command()

@@ -59,10 +59,15 @@ class CalibrationFailed(WrenchcalError, RuntimeError):
 
 
 class VerdictError(WrenchcalError):
-    """A check ran to the end and its verdict is "fail" (reserved for acceptance checks)."""
+    """A command ran to the end and its verdict is "fail" (``calibrate``: not_better or inconsistent).
+
+    Its outputs are kept (``keeps_outputs``): they are complete, and they say
+    what the verdict is.
+    """
 
     exit_code = EXIT_VERDICT
     label = "verdict"
+    keeps_outputs = True
 
 
 def one_line(message: str, limit: int = MAX_MESSAGE) -> str:

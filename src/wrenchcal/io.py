@@ -119,7 +119,9 @@ def output_transaction() -> Iterator[OutputTransaction]:
     """Hold every :func:`atomic_write` and :func:`staged_folder` until the block ends without an exception.
 
     On success the outputs are renamed into place; on any exception (Ctrl-C
-    included) the temporaries are removed and no output appears. Nested blocks
+    included) the temporaries are removed and no output appears, except for an
+    exception with ``keeps_outputs`` (:class:`~wrenchcal.errors.VerdictError`:
+    the command finished, and its files say what the verdict is). Nested blocks
     join the outer one.
     """
     current = _TRANSACTION.get()
@@ -130,8 +132,15 @@ def output_transaction() -> Iterator[OutputTransaction]:
     token = _TRANSACTION.set(transaction)
     try:
         yield transaction
-    except BaseException:
-        transaction.rollback()
+    except BaseException as exc:
+        if getattr(exc, "keeps_outputs", False):  # a verdict: the outputs are complete, and marked
+            try:
+                transaction.commit()
+            except OSError:
+                transaction.rollback()
+                raise exc from None
+        else:
+            transaction.rollback()
         raise
     else:
         try:

@@ -118,6 +118,26 @@ def actual_parameters(
     return nominal + draw
 
 
+def tolerance_parameters(robot: Robot, cog_error: float, mass_error: float, rng: np.random.Generator) -> Array:
+    """A simulated actual robot drawn from its tolerances, shape ``(P,)``.
+
+    Every kinematic, mounting and sensor parameter is its nominal value plus a
+    normal error with the tolerance as σ (:meth:`wrenchcal.priors.Tolerances.sigma`:
+    the prior ``calibrate`` assumes); the tool's centre of gravity gets a
+    uniform error within ``±cog_error`` (m) per coordinate and its mass within
+    ``±mass_error`` (kg), not the wide prior of a tool nobody has weighed.
+    """
+    from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS
+
+    spec = robot.params
+    sigma = robot.tolerances.sigma(spec)[: len(spec)]
+    draw = rng.standard_normal(len(spec)) * sigma
+    for name in CENTRE_OF_GRAVITY:
+        draw[spec.index[name]] = rng.uniform(-1.0, 1.0) * cog_error
+    draw[spec.index[MASS]] = rng.uniform(-1.0, 1.0) * mass_error
+    return spec.nominal + draw
+
+
 @dataclass(frozen=True)
 class Measurements:
     """Simulated F/T readings at calibration configurations.
@@ -211,6 +231,10 @@ class RecordingModel:
         Half-width of the tool-mass error, kg.
     errors : ParameterErrorModel
         Errors of the actual robot on the identified parameters.
+    from_tolerances : bool
+        Draw the actual robot from the robot's tolerances instead
+        (:func:`tolerance_parameters`: every parameter, the calibration's prior);
+        ``errors`` then sets only the tool's centre of gravity (``length_error``).
     """
 
     samples: int = 50
@@ -228,6 +252,7 @@ class RecordingModel:
     pull_force: float = 1.5
     mass_error: float = 0.01
     errors: ParameterErrorModel = ParameterErrorModel()
+    from_tolerances: bool = False
 
     def __post_init__(self) -> None:
         if self.samples < 1 or self.rate <= 0 or self.settle < 0:
@@ -305,8 +330,9 @@ def simulate_plan(
 ) -> SimulatedRecording:
     """A realistic recording of a plan by a simulated robot (``wrenchcal simulate-recording``).
 
-    The simulated robot has errors on the parameters a calibration identifies
-    (:func:`wrenchcal.calibrate.identifiable_set`), a slowly drifting sensor bias,
+    The simulated robot is drawn from the robot's tolerances
+    (:func:`tolerance_parameters`: every parameter, seen by gravity or not; the
+    tool's CoG within ±2 mm, its mass within ±10 g), a slowly drifting sensor bias,
     per-sample noise, a few spikes and a few configurations offset by a constant
     pull (:class:`RecordingModel`); the time between configurations is the move
     time of the slowest joint.
@@ -330,7 +356,6 @@ def simulate_plan(
     -------
     SimulatedRecording
     """
-    from wrenchcal.calibrate import CalibrateSettings, identifiable_set
     from wrenchcal.plan import consecutive_move_times
 
     q = np.asarray(q, dtype=float)
@@ -339,9 +364,8 @@ def simulate_plan(
         raise TypeError(f"{robot.name}: no joint speeds to time the moves between configurations")
     speeds = robot.joint_speeds
     moves = np.concatenate([[0.0], consecutive_move_times(q, speeds)])  # O(n): not the (n, n) table of move_times
-    model = replace(RecordingModel(), samples=samples)
-    free = identifiable_set(robot, CalibrateSettings())
-    return simulate_recording(robot, q, ids, free[free < len(robot.params)], model, np.random.default_rng(seed), moves, actual)
+    model = replace(RecordingModel(), samples=samples, from_tolerances=True)
+    return simulate_recording(robot, q, ids, np.array([], dtype=np.intp), model, np.random.default_rng(seed), moves, actual)
 
 
 def simulate_recording(
@@ -368,7 +392,11 @@ def simulate_recording(
     """
     n = q.shape[0]
     nominal = robot.params.nominal
-    if actual is None:
+    if actual is None and model.from_tolerances:
+        p_actual = tolerance_parameters(robot, model.errors.length_error, model.mass_error, rng)
+        half = np.repeat([model.bias_force, model.bias_torque], 3)
+        bias = rng.uniform(-1, 1, 6) * half
+    elif actual is None:
         p_actual = actual_parameters(nominal, robot.params.kinds, identified, replace(model.errors, mass_error=model.mass_error), rng)
         half = np.repeat([model.bias_force, model.bias_torque], 3)
         bias = rng.uniform(-1, 1, 6) * half

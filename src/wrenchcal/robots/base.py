@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.params import FILE_UNIT, TO_SI, ParameterSpec
+from wrenchcal.priors import Tolerances
 from wrenchcal.robots.core import GravityCore
 
 if TYPE_CHECKING:
@@ -145,6 +146,8 @@ class Robot(abc.ABC):
     #: On other exact ties, keep the parameter of one kind the wrench sees best
     #: (:func:`wrenchcal.jacobian.tie_groups`); the MedRUE keeps the paper's order.
     tie_by_strength: bool = False
+    #: One-sigma manufacturing tolerances: the prior of a calibration (:mod:`wrenchcal.priors`).
+    tolerances: Tolerances = Tolerances()
 
     @abc.abstractmethod
     def forward(self, q: Array, p: Array | None = None) -> ForwardResult:

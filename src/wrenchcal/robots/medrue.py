@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from wrenchcal import autodiff as ad
 from wrenchcal.autodiff import Dual
 from wrenchcal.params import Kind, Parameter, ParameterSpec
+from wrenchcal.priors import MEDRUE_TOLERANCES
 from wrenchcal.robots.base import Array, FlangeResult, GravityRobot, JointSpec, speeds_from_table
 from wrenchcal.robots.core import GRAVITY as GRAVITY, WORLD_LAYOUT, GravityCore, core_parameters, rotation_vee
 from wrenchcal.rotations import euler_xyz_angles
@@ -311,6 +312,8 @@ class MedRUE(GravityRobot):
     #: centre of gravity; the bar length is d41 + d42 − d31 − d32, so identify d41
     #: (which also places the wrist), as the paper's Table 1 does.
     tie_preference = ("xS", "yS", "zS", "d42", "d31", "d32")
+    #: The paper's simulation errors (uniform ±2 mm, ±1°) as one-sigma tolerances.
+    tolerances = MEDRUE_TOLERANCES
 
     def __init__(self, limits: MedRUELimits | None = None) -> None:
         self.config = load_medrue_config()

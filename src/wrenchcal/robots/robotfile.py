@@ -29,6 +29,16 @@ The format (``docs/robots.md``)::
     min_height_mm = 50           # links and tool centre above the mounting plane
     [motion]                     # optional: joint speeds for ordering a plan
     speed_deg_per_s = 60         # every revolute joint (and speed_mm_per_s = 100)
+    [tolerances]                 # optional: one-sigma tolerances, the prior of a calibration
+    length_mm = 0.5              # defaults: wrenchcal.priors.Tolerances
+    angle_deg = 0.1
+    mounting_deg = 1.0           # the robot's mounting (direction of gravity)
+    cog_mm = 100                 # the tool: wide
+    mass_kg = 1.0                # σ of the mass: the larger of this and [tool] mass_kg
+    bias_force_N = 100
+    bias_torque_Nm = 10
+    [tolerances.parameters]      # optional: per parameter, by file key, in its unit
+    dtheta2_deg = 0.05
 
 Every error is one :class:`~wrenchcal.io.InputError` line naming the file and
 the key. Built-in robots (``ur5e``, ``panda``) are such files in this package.
@@ -36,6 +46,7 @@ the key. Built-in robots (``ur5e``, ``panda``) are such files in this package.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -46,6 +57,8 @@ from typing import Any
 import numpy as np
 
 from wrenchcal.io import InputError
+from wrenchcal.params import ParameterSpec
+from wrenchcal.priors import Tolerances
 from wrenchcal.robots.base import JointSpec
 from wrenchcal.robots.chain import Chain, FixedTransform, dh_chain
 from wrenchcal.robots.core import gravity_direction_angles
@@ -63,7 +76,8 @@ _KEYS: dict[str, set[str]] = {
     "robot": {"name", "urdf", "base_link", "sensor_link", "convention", "dh", "joint_limits_deg", "joint_names", "flange_xyz_mm", "flange_rpy_deg"},
     "sensor": {"xyz_mm", "rpy_deg"},
     "mounting": {"gravity"},
-    "tool": {"mass_kg", "cog_mm", "tcp_mm"},
+    "tool": {"mass_kg", "cog_mm", "tcp_mm", "cog_radius_mm"},
+    "tolerances": {"length_mm", "angle_deg", "mounting_deg", "cog_mm", "mass_kg", "bias_force_N", "bias_torque_Nm", "parameters"},
     "workspace": {"joint_ranges_deg", "pool_size", "target_size", "min_height_mm"},
     "motion": {"speed_deg_per_s", "speed_mm_per_s"},
 }
@@ -229,6 +243,43 @@ def _workspace(f: _File, chain: Chain, joints: JointSpec) -> JointBoxWorkspace:
     )
 
 
+def _tolerances(f: _File) -> Tolerances:
+    """``[tolerances]`` and ``[tool] cog_radius_mm`` (defaults: :class:`~wrenchcal.priors.Tolerances`)."""
+    default = Tolerances()
+
+    def sigma(key: str, factor: float, fallback: float) -> float:
+        return f.number("tolerances", key, fallback / factor, positive=True) * factor
+
+    return Tolerances(
+        length=sigma("length_mm", _MM, default.length),
+        angle=sigma("angle_deg", _DEG, default.angle),
+        mounting_angle=sigma("mounting_deg", _DEG, default.mounting_angle or default.angle),
+        cog=sigma("cog_mm", _MM, default.cog),
+        mass=sigma("mass_kg", 1.0, default.mass),
+        bias_force=sigma("bias_force_N", 1.0, default.bias_force),
+        bias_torque=sigma("bias_torque_Nm", 1.0, default.bias_torque),
+        cog_radius=f.number("tool", "cog_radius_mm", default.cog_radius / _MM, positive=True) * _MM,
+    )
+
+
+def _tolerance_overrides(f: _File, spec: ParameterSpec) -> dict[str, float]:
+    """``[tolerances.parameters]``: file key → σ in its unit, as parameter name → σ SI."""
+    table = f.get("tolerances", "parameters", {})
+    if not isinstance(table, dict):
+        raise f.fail("[tolerances] parameters", "must be a table of file key = tolerance")
+    keys = dict(zip(spec.file_keys, range(len(spec))))
+    out: dict[str, float] = {}
+    for key in table:
+        if key not in keys:
+            raise f.fail(f"[tolerances.parameters] {key}", f"no such parameter of this robot (e.g. {spec.file_keys[0]})")
+        j = keys[key]
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise f.fail(f"[tolerances.parameters] {key}", f"must be a positive number, got {value!r}")
+        out[spec.names[j]] = float(value) * float(spec.si_to_file_factor()[j]) ** -1
+    return out
+
+
 def load_robot_file(path: str | os.PathLike[str], name: str | None = None) -> SerialArm:
     """A :class:`SerialArm` from a robot file.
 
@@ -261,6 +312,7 @@ def load_robot_file(path: str | os.PathLike[str], name: str | None = None) -> Se
     mass = f.number("tool", "mass_kg", positive=True)
     cog = f.vector("tool", "cog_mm", 3, [0.0, 0.0, 0.0]) * _MM
     tcp = f.vector("tool", "tcp_mm", 3, [0.0, 0.0, 0.0]) * _MM
+    tolerances = _tolerances(f)
     cog_flange = sensor_t + sensor_r @ cog
     core_nominal = {
         "alpha0": 0.0, "beta0": beta0, "gamma0": gamma0,
@@ -273,6 +325,8 @@ def load_robot_file(path: str | os.PathLike[str], name: str | None = None) -> Se
     ])
     workspace = _workspace(f, chain, joints)
     try:
-        return SerialArm(robot_name, chain, joints, core_nominal, tcp, workspace, speeds, description=str(path))
+        robot = SerialArm(robot_name, chain, joints, core_nominal, tcp, workspace, speeds, description=str(path))
+        robot.tolerances = dataclasses.replace(tolerances, overrides=_tolerance_overrides(f, robot.params))
+        return robot
     except ValueError as exc:  # e.g. a URDF joint whose error-parameter names collide
         raise InputError(f"{f.path.name}: {exc}") from None

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.params import Parameter, ParameterSpec
+from wrenchcal.priors import Tolerances
 from wrenchcal.robots.base import Array, FlangeResult, GravityRobot, JointSpec
 from wrenchcal.robots.chain import Chain, evaluate_chain, joint_limits
 from wrenchcal.robots.core import ARM_LAYOUT, SENSOR_POSITION, GravityCore, core_parameters
@@ -47,6 +48,9 @@ class SerialArm(GravityRobot):
         Joint speeds for plan ordering, rad/s or m/s.
     description : str
         Where the robot comes from (built-in name or file path), for reports.
+    tolerances : Tolerances, optional
+        One-sigma manufacturing tolerances, the calibration's prior; default
+        :class:`~wrenchcal.priors.Tolerances` (0.5 mm, 0.1°).
     """
 
     #: The lever arm is p_G − p_S: keep the sensor position (a drawing value that
@@ -65,6 +69,7 @@ class SerialArm(GravityRobot):
         workspace: WorkspaceSampler,
         joint_speeds: Array,
         description: str = "",
+        tolerances: Tolerances | None = None,
     ) -> None:
         if len(joints) != len(chain.joints):
             raise ValueError("joint spec and chain disagree on the number of joints")
@@ -77,6 +82,8 @@ class SerialArm(GravityRobot):
         self.workspace = workspace
         self.joint_speeds = np.asarray(joint_speeds, dtype=float)
         self.description = description
+        if tolerances is not None:
+            self.tolerances = tolerances
         self.joint_min, self.joint_max = joint_limits(chain)
 
     def flange(self, q: Array, p_kinematic: Array, jacobian: bool = False) -> FlangeResult:
