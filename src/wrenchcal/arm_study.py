@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from wrenchcal.calibrate import BIAS_NAMES, CalibrationOutcome, PreparedData, calibrate, prepare
 from wrenchcal.design import select_configurations
+from wrenchcal.executor import map_tasks
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import Prediction, identify
 from wrenchcal.jacobian import ScaledBlocks, robot_identifiability, scaled_blocks
@@ -523,16 +524,40 @@ def streams(seed: int) -> dict[str, np.random.SeedSequence]:
     return dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS))))
 
 
+@dataclass(frozen=True)
+class ArmMonteCarloContext:
+    """What every Monte Carlo robot of the arm study shares (:func:`arm_monte_carlo_robot`; sent once to each worker)."""
+
+    robot: GravityRobot
+    target: ConfigurationPool
+    q_cal: Array
+    free: NDArray[np.intp]
+    settings: ArmStudySettings
+
+
+def arm_monte_carlo_robot(context: ArmMonteCarloContext, seeds: tuple[np.random.SeedSequence, np.random.SeedSequence]) -> RobotResult:
+    """Stages 4–5 for one robot: drawn from the first seed, recorded with the second, calibrated and evaluated."""
+    robot, settings = context.robot, context.settings
+    p_actual, bias = draw_robot(robot, settings.tolerances, np.random.default_rng(seeds[0]))
+    cal = calibrate_robot(robot, context.q_cal, context.free, p_actual, bias, settings.recording_model(), np.random.default_rng(seeds[1]))
+    return evaluate_robot(robot, context.target, context.q_cal, context.free, cal, settings)
+
+
 def run_arm_study(
     robot: GravityRobot,
     settings: ArmStudySettings,
     on_stage: Callable[[str], None] | None = None,
     on_progress: Callable[[str, int, int, str], None] | None = None,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> ArmStudy:
     """Run the study (see the module docstring).
 
     ``on_stage(name)`` is called at the start of each stage; ``on_progress(label,
-    done, total, note)`` during the long ones.
+    done, total, note)`` during the long ones. The Monte Carlo robots run through
+    :func:`wrenchcal.executor.map_tasks` on ``workers`` processes or a Dask
+    ``scheduler``; every robot has its own seeds, so the results do not depend on it.
     """
     if not isinstance(robot, GravityRobot) or robot.core.layout.world_frame or robot.core.layout.tool_frame:
         raise ValueError("the arm study needs a serial arm (orientations in the base frame, fixed tool centre point)")
@@ -561,13 +586,15 @@ def run_arm_study(
     model = settings.recording_model()
     robot_seeds = seeds["robots"].spawn(settings.robots)
     recording_seeds = seeds["recordings"].spawn(settings.robots)
-    results = []
-    for k in range(settings.robots):
-        p_actual, bias = draw_robot(robot, settings.tolerances, np.random.default_rng(robot_seeds[k]))
-        cal = calibrate_robot(robot, q_cal, free, p_actual, bias, model, np.random.default_rng(recording_seeds[k]))
-        results.append(evaluate_robot(robot, target, q_cal, free, cal, settings))
+    finished = [0]
+
+    def on_done(position: int) -> None:
+        finished[0] += 1
         if on_progress is not None:
-            on_progress("Monte Carlo", k + 1, settings.robots, "")
+            on_progress("Monte Carlo", finished[0], settings.robots, "")
+
+    context = ArmMonteCarloContext(robot, target, q_cal, free, settings)
+    results = map_tasks(arm_monte_carlo_robot, list(zip(robot_seeds, recording_seeds)), workers, scheduler, shared=context, on_done=on_done)
 
     stage("sensor calibration matrix")
     first = results[0].calibration

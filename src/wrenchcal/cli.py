@@ -257,6 +257,15 @@ def _cells(values: np.ndarray, defined: np.ndarray) -> list[object]:
     return [float(v) if ok else "" for v, ok in zip(values.tolist(), defined.tolist())]
 
 
+workers_option = click.option(
+    "--workers", type=click.IntRange(min=1), default=1, show_default=True,
+    help="Processes for the Monte Carlo: 1 runs in this process, N a local process pool; with --scheduler local the size of a Dask LocalCluster.",
+)
+scheduler_option = click.option(
+    "--scheduler", default=None, metavar="ADDRESS|local",
+    help="Run the Monte Carlo on Dask (pip install wrenchcal[dask]): a scheduler address such as tcp://host:8786, or local for a LocalCluster of --workers processes.",
+)
+
 pool_size_option = click.option(
     "--pool-size", type=click.IntRange(min=1), default=None, help="Configurations in the whole-workspace pool Ω (default: the robot's workspace data, 40,000 for the MedRUE)."
 )
@@ -770,6 +779,8 @@ def still(
 @click.option("--poses", type=click.IntRange(min=1), default=None, help="Arm study only: calibration poses chosen by DETMAX (default 60).")
 @click.option("--pool-size", "pool_size", type=click.IntRange(min=2), default=None, help="Arm study only: configurations of Ω (default 40,000; 4,000 with --quick).")
 @robot_option
+@workers_option
+@scheduler_option
 @reports_input_errors
 @click.pass_context
 def reproduce(
@@ -786,20 +797,28 @@ def reproduce(
     poses: int | None = None,
     pool_size: int | None = None,
     robot_name: str = "medrue",
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> None:
     """Run the simulation study and write the report to --out.
 
     With the default --robot medrue: the paper's study (MedRUE). With a serial arm
     (--robot ur5e, panda or a robot file): the arm study (docs/arm_study.md).
+    The Monte Carlo runs on --workers processes or a Dask --scheduler; the files
+    are the same, byte for byte, whatever runs it.
     """
     from dataclasses import replace
+
+    from wrenchcal.executor import check_executor
+
+    check_executor(workers, scheduler)
 
     given = {name for name in ctx.params if ctx.get_parameter_source(name) not in (click.core.ParameterSource.DEFAULT, None)}
     only_medrue = [f"--{name.replace('_', '-')}" for name in ("bound_sigmas", "weighted", "method", "errors_on") if name in given]
     if robot_name != "medrue":
         if only_medrue:
             fail(f"{', '.join(only_medrue)}: only for the MedRUE study (reproduce --robot medrue), not for --robot {robot_name}")
-        _reproduce_arm(robot_name, out_dir, seed, quick, monte_carlo, samples, poses, pool_size, given)
+        _reproduce_arm(robot_name, out_dir, seed, quick, monte_carlo, samples, poses, pool_size, given, workers, scheduler)
         return
     only_arm = [f"--{name.replace('_', '-')}" for name in ("poses", "pool_size") if name in given]
     if only_arm:
@@ -826,7 +845,7 @@ def reproduce(
     def on_stage(name: str) -> None:
         click.echo(f"[{time.perf_counter() - start:7.1f} s] {name}", err=True)
 
-    study = run_study(MedRUE(), settings, on_stage, _Progress())
+    study = run_study(MedRUE(), settings, on_stage, _Progress(), workers=workers, scheduler=scheduler)
     on_stage("writing report")
     with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
         write_study(study, staging)
@@ -837,7 +856,8 @@ def reproduce(
 
 
 def _reproduce_arm(
-    robot_name: str, out_dir: str, seed: int, quick: bool, monte_carlo: int | None, samples: int | None, poses: int | None, pool_size: int | None, given: set[str]
+    robot_name: str, out_dir: str, seed: int, quick: bool, monte_carlo: int | None, samples: int | None, poses: int | None, pool_size: int | None, given: set[str],
+    workers: int = 1, scheduler: str | None = None,
 ) -> None:
     """``reproduce --robot ARM``: the arm study (:mod:`wrenchcal.arm_study`), written by :mod:`wrenchcal.report.arm_report`."""
     from dataclasses import replace
@@ -875,7 +895,7 @@ def _reproduce_arm(
     def on_stage(name: str) -> None:
         click.echo(f"[{time.perf_counter() - start:7.1f} s] {name}", err=True)
 
-    study = run_arm_study(robot, settings, on_stage, _Progress())
+    study = run_arm_study(robot, settings, on_stage, _Progress(), workers=workers, scheduler=scheduler)
     on_stage("writing report")
     with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
         results = write_arm_study(study, staging, command, robot_name)
@@ -898,3 +918,85 @@ def _reproduce_arm(
     for name, seconds in study.times.seconds.items():
         click.echo(f"    {name:28s} {seconds:8.2f}", err=True)
     click.echo(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}", err=True)
+
+
+def _split_list(option: str, text: str) -> list[str]:
+    """The comma-separated items of an option's value (an empty item is refused)."""
+    items = [item.strip() for item in text.split(",")]
+    if not text.strip() or all(not item for item in items):
+        fail(f"{option}: empty list (give comma-separated values, e.g. {option} 20,40,60)")
+    if any(not item for item in items):
+        fail(f"{option}: empty item in {text!r}")
+    return items
+
+
+def _int_list(option: str, text: str) -> tuple[int, ...]:
+    """Comma-separated integers ``>= 1`` (ASCII digits)."""
+    values = []
+    for item in _split_list(option, text):
+        if not (item.isascii() and item.isdigit()) or int(item) < 1:
+            fail(f"{option}: {item!r} is not an integer >= 1")
+        values.append(int(item))
+    return tuple(values)
+
+
+def _float_list(option: str, text: str) -> tuple[float, ...]:
+    """Comma-separated finite numbers ``> 0`` (ASCII decimals)."""
+    from wrenchcal.io import parse_number
+
+    values = []
+    for item in _split_list(option, text):
+        try:
+            value = parse_number(item)
+        except ValueError:
+            fail(f"{option}: {item!r} is not a number")
+        if not (math.isfinite(value) and value > 0):
+            fail(f"{option}: {item!r} is not a finite factor > 0 (1.0 = simulate-recording's sensor noise)")
+        values.append(value)
+    return tuple(values)
+
+
+@main.command()
+@click.option("--n", "n_list", required=True, metavar="N1,N2,…", help="Calibration configurations per plan, comma-separated (e.g. 20,40,60).")
+@click.option("--index", "index_list", default="O1", show_default=True, metavar="I1,I2,…", help="Observability indices, comma-separated (those `wrenchcal.design` supports: O1–O5, …).")
+@click.option("--samples", "samples_list", default="50", show_default=True, metavar="S1,S2,…", help="Samples per configuration, comma-separated.")
+@click.option("--noise", "noise_list", default="1.0", show_default=True, metavar="F1,F2,…", help="Factors on simulate-recording's sensor noise σ, comma-separated (1.0 = that noise: the ATI Mini40 accuracy as 3σ).")
+@click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=1), default=20, show_default=True, help="Simulated robots K per cell.")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output folder: sweep.csv and sweep.png (replaced as a whole).")
+@robot_option
+@pool_size_option
+@seed_option
+@workers_option
+@scheduler_option
+def sweep(
+    n_list: str, index_list: str, samples_list: str, noise_list: str, monte_carlo: int, out_dir: str,
+    robot_name: str, pool_size: int | None, seed: int, workers: int, scheduler: str | None,
+) -> None:
+    """Design study before a recording session: predicted and achieved accuracy over a grid of plans (docs/sweep.md).
+
+    For every cell (n × index × samples × noise) and each of K simulated robots:
+    the plan `wrenchcal plan` makes, a recording `simulate-recording` would
+    simulate (noise scaled by the factor), `wrenchcal calibrate`, and the TCP
+    errors over the target workspace — predicted by the calibration, achieved
+    against the simulated truth, and the drawing's before calibration. Writes
+    OUT/sweep.csv (one row per cell and robot) and OUT/sweep.png. The files are the
+    same, byte for byte, whatever --workers or --scheduler.
+    """
+    from wrenchcal.executor import check_executor
+    from wrenchcal.report.sweep_report import write_sweep
+    from wrenchcal.sweep import SweepGrid, run_sweep
+
+    indices = tuple(_split_list("--index", index_list))
+    grid = SweepGrid(
+        n=_int_list("--n", n_list), indices=indices, samples=_int_list("--samples", samples_list), noise=_float_list("--noise", noise_list),
+        robots=monte_carlo, pool_size=pool_size, seed=seed,
+    )
+    check_executor(workers, scheduler)
+    robot = get_robot(robot_name)
+    if not isinstance(robot, GravityRobot):
+        fail(f"--robot {robot_name}: the sweep needs a robot with a workspace sampler and joint speeds")
+    start = time.perf_counter()
+    result = run_sweep(robot, grid, workers=workers, scheduler=scheduler, log=lambda line: click.echo(line, err=True), on_progress=_Progress())
+    with staged_folder(out_dir) as staging:  # a complete sweep replaces the folder at the end, or nothing does
+        write_sweep(result, staging)
+    click.echo(f"{result.message}; {time.perf_counter() - start:.1f} s; wrote {Path(out_dir) / 'sweep.csv'} and sweep.png", err=True)

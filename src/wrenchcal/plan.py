@@ -272,26 +272,68 @@ def make_plan(
         If ``n`` is larger than the pool, or too small to identify the parameters
         (the messages name the CLI's ``--n``).
     """
-    from wrenchcal.cache import make_pools, recording_blocks
+    from wrenchcal.cache import recording_blocks
     from wrenchcal.calibrate import CalibrateSettings, select_parameters
-    from wrenchcal.robots.base import GravityRobot
 
     if pool is None:
         if log is not None:
             log(f"sampling the pool Ω (seed {seed})")
-        pool_progress = None if progress is None else (lambda d, t: progress("pool", d, t, ""))
-        whole_q = make_pools(robot, pool_size, np.random.default_rng(seed), pool_progress)[0].q
+        whole_q = plan_pool(robot, pool_size, seed, progress)
     else:
         from wrenchcal.checks import check_joint_array
 
         whole_q = check_joint_array(pool, len(robot.joints.columns), "pool")
     free = select_parameters(robot, CalibrateSettings(seed=seed), fit, explain=False).free
+    check_plan_size(n, len(whole_q), len(free), fit)
+    return plan_from_blocks(robot, whole_q, free, recording_blocks(robot, whole_q, free), n, index, seed, progress, log=log, fit=fit)
+
+
+def plan_pool(robot: Robot, pool_size: int | None, seed: int, progress: Progress | None = None) -> Array:
+    """The pool Ω a plan of ``seed`` chooses from, joints (N, n_joints) SI (``pool_size`` configurations, default the robot's data; kept in the cache)."""
+    from wrenchcal.cache import make_pools
+
+    pool_progress = None if progress is None else (lambda d, t: progress("pool", d, t, ""))
+    return make_pools(robot, pool_size, np.random.default_rng(seed), pool_progress)[0].q
+
+
+def check_plan_size(n: int, pool_size: int, n_free: int, fit: str = "all") -> None:
+    """Refuse ``n`` larger than the pool or too small for ``n_free`` parameters (:class:`InputError` naming ``--n``)."""
     what = "kinematics, bias, mass, centre of gravity" if fit == "all" else "bias, mass, centre of gravity, mounting tilt"
-    if n > len(whole_q):
-        raise InputError(f"--n {n} is larger than the pool ({len(whole_q)} configurations)")
-    if n * 6 <= len(free):
-        raise InputError(f"--n {n} is too small: {len(free)} parameters ({what}) need at least {len(free) // 6 + 1} configurations")
-    blocks = recording_blocks(robot, whole_q, free)
+    if n > pool_size:
+        raise InputError(f"--n {n} is larger than the pool ({pool_size} configurations)")
+    if n * 6 <= n_free:
+        raise InputError(f"--n {n} is too small: {n_free} parameters ({what}) need at least {n_free // 6 + 1} configurations")
+
+
+def plan_from_blocks(
+    robot: Robot,
+    whole_q: Array,
+    free: NDArray[np.intp],
+    blocks: Array,
+    n: int,
+    index: str = "O1",
+    seed: int = 0,
+    progress: Progress | None = None,
+    *,
+    log: Callable[[str], None] | None = None,
+    fit: str = "all",
+) -> PlanResult:
+    """:func:`make_plan` on a pool whose scaled Jacobian blocks are already computed (several plans from one pool).
+
+    Parameters
+    ----------
+    whole_q : ndarray, shape (N, n_joints)
+        The pool Ω, SI.
+    free : ndarray of int, shape (k,)
+        The entries of ``(p, bias)`` the plan is for (:func:`wrenchcal.calibrate.select_parameters`).
+    blocks : ndarray, shape (N, 6, k)
+        The scaled Jacobian blocks of Ω on ``free`` (:func:`wrenchcal.jacobian.scaled_blocks`).
+    n, index, seed, progress, log, fit
+        As :func:`make_plan`.
+    """
+    from wrenchcal.robots.base import GravityRobot
+
+    check_plan_size(n, len(whole_q), len(free), fit)
     if log is not None:
         log(f"DETMAX on {index}: {n} of {len(whole_q)} configurations, {len(free)} parameters")
     selection = run_detmax(blocks, n, index, seed, progress)

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from wrenchcal import stats
 from wrenchcal.design import select_configurations
+from wrenchcal.executor import map_tasks
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
 from wrenchcal.jacobian import ScaledBlocks, analyse_pool, wrench_predictor  # analyse_pool: re-exported, its home is jacobian
@@ -294,13 +295,64 @@ def calibrate_simulated(
     )
 
 
+@dataclass(frozen=True)
+class MonteCarloContext:
+    """What every Monte Carlo robot's calibrations share (:func:`monte_carlo_robot`; sent once to each worker).
+
+    Attributes
+    ----------
+    robot : Robot
+    whole, target : ConfigurationPool
+    chosen : dict of str to ndarray of int
+        Each index's selection (indices into Ω).
+    free : ndarray of int
+        The identifiable parameters.
+    settings : StudySettings
+    """
+
+    robot: Robot
+    whole: ConfigurationPool
+    target: ConfigurationPool
+    chosen: dict[str, NDArray[np.intp]]
+    free: NDArray[np.intp]
+    settings: StudySettings
+
+
+def monte_carlo_robot(context: MonteCarloContext, draw: tuple[Array, Array]) -> tuple[Calibration, dict[str, IndexRun]]:
+    """One Monte Carlo robot: its calibration from the headline selection, and from every index's (paired).
+
+    ``draw`` is the robot ``p_actual`` (P,) and its unit noise pattern (n, samples, 6);
+    the other indices' selections reuse the noise pattern of the headline recording.
+    """
+    robot, whole, target, free, settings = context.robot, context.whole, context.target, context.free, context.settings
+    p_k, unit_noise = draw
+    unused = np.random.default_rng(0)  # every draw is given: calibrate_simulated draws nothing from it
+    head = settings.selection_index
+    cal = calibrate_simulated(robot, whole, target, context.chosen[head], free, p_k, settings.noise, settings, unused, unit_noise)
+    pattern = cal.measurements.unit_noise
+    runs = {
+        name: IndexRun.of(
+            cal if name == head else calibrate_simulated(robot, whole, target, chosen, free, p_k, settings.noise, settings, unused, pattern, predict_errors=False)
+        )
+        for name, chosen in context.chosen.items()
+    }
+    return cal, runs
+
+
 def run_study(
     robot: Robot,
     settings: StudySettings,
     on_stage: StageCallback | None = None,
     on_progress: ProgressCallback | None = None,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> Study:
-    """Run the whole simulation study (see the module docstring)."""
+    """Run the whole simulation study (see the module docstring).
+
+    The Monte Carlo's calibrations run through :func:`wrenchcal.executor.map_tasks`
+    on ``workers`` processes or a Dask ``scheduler``; the results do not depend on it.
+    """
     times = StageTimes()
     streams = _streams(settings.seed)
 
@@ -357,22 +409,24 @@ def run_study(
     all_parameters = calibrate_simulated(robot, whole, target, head_chosen, free, p_all, settings.noise, settings, streams["all_parameters"])
 
     stage("monte carlo")
-    monte_carlo = []
-    by_index_mc: dict[str, list[IndexRun]] = {name: [] for name in selections}
-    report = progress("Monte Carlo")
-    for k in range(settings.monte_carlo):
+    # every robot and its noise drawn here, in the order of one serial stream, so that
+    # the robots are the same whatever runs their calibrations (wrenchcal.executor)
+    draws = []
+    for _ in range(settings.monte_carlo):
         p_k = actual_parameters(nominal, robot.params.kinds, free, settings.errors, streams["monte_carlo"])
-        cal = calibrate_simulated(robot, whole, target, head_chosen, free, p_k, settings.noise, settings, streams["monte_carlo"])
-        monte_carlo.append(cal)
-        # the same robot and noise pattern calibrated from every index's selection (paired comparison)
-        pattern = cal.measurements.unit_noise
-        for name, sel in selections.items():
-            run = cal if name == settings.selection_index else calibrate_simulated(
-                robot, whole, target, sel.chosen, free, p_k, settings.noise, settings, streams["monte_carlo"], pattern, predict_errors=False
-            )
-            by_index_mc[name].append(IndexRun.of(run))
+        draws.append((p_k, streams["monte_carlo"].standard_normal((len(head_chosen), settings.noise.samples, 6))))
+    report = progress("Monte Carlo")
+    finished = [0]
+
+    def on_done(position: int) -> None:
+        finished[0] += 1
         if report is not None:
-            report(k + 1, settings.monte_carlo)
+            report(finished[0], settings.monte_carlo)
+
+    context = MonteCarloContext(robot, whole, target, {name: sel.chosen for name, sel in selections.items()}, free, settings)
+    runs = map_tasks(monte_carlo_robot, draws, workers, scheduler, shared=context, on_done=on_done)
+    monte_carlo = [cal for cal, _ in runs]
+    by_index_mc: dict[str, list[IndexRun]] = {name: [index_runs[name] for _, index_runs in runs] for name in selections}
     times.stop()
     return Study(settings, robot, whole, target, ident, blocks, selections, headline, noise_free, by_index, by_noise, all_parameters, monte_carlo, by_index_mc, times)
 
