@@ -10,9 +10,10 @@ users' own path is followed:
    --seed S [--pool-size M]`` (:func:`wrenchcal.plan.plan_from_blocks`). The plan
    depends on ``(n, index)`` and the pool only, so it is made once per
    ``(n, index)`` and shared by every robot, sample count and noise level;
-2. **record** — robot ``k`` (nominal + the errors ``simulate-recording`` draws:
-   uniform ±2 mm / ±1° on the parameters a recording identifies, ±10 g on the
-   tool mass, a sensor bias within ±1 N / ±0.05 N·m that drifts slowly) records
+2. **record** — robot ``k`` (drawn as ``simulate-recording`` draws it: every
+   parameter nominal + a normal error with the robot's tolerance as σ — the prior
+   ``calibrate`` assumes —, the tool's centre of gravity within ±2 mm and its mass
+   within ±10 g, a sensor bias within ±1 N / ±0.05 N·m that drifts slowly) records
    the plan with spikes, cable pulls and per-sample noise ``noise × σ`` where
    ``σ`` is ``simulate-recording``'s noise (:class:`wrenchcal.simulate.RecordingModel`:
    the ATI Mini40 accuracy read as 3σ);
@@ -178,8 +179,6 @@ class SweepContext:
     robot : Robot
     seed : int
         The sweep's seed (calibration reference pools, robot streams).
-    identified : ndarray of int
-        Robot parameters that get errors in a simulated robot (those a recording identifies).
     selection : ParameterSelection
         The entries of ``(p, bias)`` every calibration fits.
     target_q : ndarray, shape (N_t, n_joints)
@@ -191,7 +190,6 @@ class SweepContext:
 
     robot: Robot
     seed: int
-    identified: NDArray[np.intp]
     selection: Any
     target_q: Array
     plans: dict[tuple[int, str], SweepPlan]
@@ -215,11 +213,11 @@ def robot_generator(seed: int, mc_robot: int) -> np.random.Generator:
 
 
 def recording_model(samples: int, noise: float):
-    """``simulate-recording``'s :class:`~wrenchcal.simulate.RecordingModel` with ``samples`` per configuration and σ × ``noise``."""
+    """``simulate-recording``'s :class:`~wrenchcal.simulate.RecordingModel` (robots from the tolerances) with ``samples`` per configuration and σ × ``noise``."""
     from wrenchcal.simulate import RecordingModel
 
     model = RecordingModel()
-    return replace(model, samples=samples, sigma=tuple(noise * s for s in model.sigma))
+    return replace(model, samples=samples, sigma=tuple(noise * s for s in model.sigma), from_tolerances=True)
 
 
 def _rms(values: Array) -> float:
@@ -252,7 +250,7 @@ def calibrate_task(context: SweepContext, task: SweepTask) -> dict[str, object]:
     row |= {name: "" for name in SWEEP_COLUMNS[5:]}
     model = recording_model(task.samples, task.noise)
     try:
-        sim = simulate_recording(robot, plan.q, plan.config_ids, context.identified, model, robot_generator(context.seed, task.mc_robot), plan.move_time)
+        sim = simulate_recording(robot, plan.q, plan.config_ids, np.array([], dtype=np.intp), model, robot_generator(context.seed, task.mc_robot), plan.move_time)
     except ValueError as exc:  # the drawn robot cannot assemble a configuration of the plan
         return row | {"converged": False, "failure": f"simulated robot: {exc}"}
     actual = robot.forward(context.target_q, sim.p_actual)
@@ -375,8 +373,7 @@ def prepare_sweep(robot: Robot, grid: SweepGrid, log: Callable[[str], None] | No
         plan = plan_from_blocks(robot, whole_q, free, blocks, n, index, grid.seed, on_progress, log=log)
         plans[(n, index)] = SweepPlan(plan.q, plan.config_ids, np.concatenate([[0.0], consecutive_move_times(plan.q, robot.joint_speeds)]))
     target = make_pools(robot, PREDICTION_POOL, np.random.default_rng(grid.seed))[1]
-    n_params = len(robot.params)
-    return SweepContext(robot, grid.seed, free[free < n_params], selection, target.q, plans, len(whole_q))
+    return SweepContext(robot, grid.seed, selection, target.q, plans, len(whole_q))
 
 
 def run_sweep(
