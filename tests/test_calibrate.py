@@ -205,6 +205,7 @@ def test_make_plan_simulate_plan_and_calibrate_recording_are_what_the_cli_writes
     from wrenchcal.io import atomic_write, write_json, write_table
     from wrenchcal.plan import make_plan
     from wrenchcal.recording import read_recording
+    from wrenchcal.report.calibration_report import ACCURACY_TABLE_COMMENT, RESIDUAL_TABLE_COMMENT, accuracy_columns
 
     robot = MedRUE()
     plan = make_plan(robot, 40, "O1", 0, pool_size=1000)  # the fixture's `plan --n 40 --pool-size 1000`
@@ -232,9 +233,10 @@ def test_make_plan_simulate_plan_and_calibrate_recording_are_what_the_cli_writes
     out = tmp_path / "cal.json"
     sides = calibration_side_files(out)
     write_json(out, result.as_dict())
-    write_table(sides["residuals"], result.residual_columns(), comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
-    report = result.report(sides["residuals"].name)
+    write_table(sides["residuals"], result.residual_columns(robot), comments=[f"robot: {robot.name}", RESIDUAL_TABLE_COMMENT])
+    write_table(sides["accuracy"], accuracy_columns(result.predicted), comments=[f"robot: {robot.name}", ACCURACY_TABLE_COMMENT])
+    report = result.report(sides["residuals"].name, robot, {key: path for key, path in sides.items() if key.startswith("figure_")}, sides["accuracy"].name)
     with atomic_write(sides["report_md"]) as stream:
         stream.write(report.to_markdown())
-    for name in ("cal.json", "cal_residuals.csv", "cal_report.md"):
+    for name in ("cal.json", "cal_residuals.csv", "cal_accuracy.csv", "cal_report.md", "cal_residuals.png", "cal_correlation.png"):
         assert (tmp_path / name).read_bytes() == (loop_files / name).read_bytes(), name

@@ -821,21 +821,47 @@ class RecordingCalibration:
         """The calibrated parameter file as JSON (``format``, ``robot``, ``parameters``, ``sensor_bias``, ``calibration``, …)."""
         return self.document
 
-    def residual_columns(self) -> dict[str, Any]:
-        """The per-configuration residual table (``calibrate``'s ``_residuals.csv``): ids, counts, residuals, χ², flags."""
+    def residual_columns(self, robot: Robot | None = None) -> dict[str, Any]:
+        """The per-configuration residual table (``calibrate``'s ``_residuals.csv``): ids, counts, residuals, χ², flags.
+
+        Parameters
+        ----------
+        robot : Robot, optional
+            The calibrated robot: adds ``before_residual_Fx_N … before_residual_Tz_Nm``,
+            measured − the start parameters' model (the drawing, or ``--params``) with the
+            *calibrated* bias, N and N·m (``calibrate`` writes them).
+        """
         data, outcome = self.data, self.outcome
         columns: dict[str, Any] = {"config_id": list(data.config_ids), "samples": data.counts.tolist(), "dropped": data.dropped.tolist()}
         columns |= {f"residual_{c}": outcome.residuals[:, k] for k, c in enumerate(WRENCH_COLUMNS)}
+        if robot is not None:
+            before = data.wrench - robot.forward(data.q, outcome.start[: len(outcome.p)]).wrench - outcome.bias
+            columns |= {f"before_residual_{c}": before[:, k] for k, c in enumerate(WRENCH_COLUMNS)}
         columns |= {"chi2": outcome.standardised, "flagged": outcome.flagged, "used": outcome.used}
         return columns
 
-    def report(self, residuals_name: str) -> Any:
-        """The calibration report (``to_markdown()``, ``to_html()``), linking the residual table ``residuals_name``."""
+    def report(self, residuals_name: str, robot: Robot | None = None, figure_paths: dict[str, Path] | None = None, accuracy_name: str | None = None) -> Any:
+        """The calibration report (``to_markdown()``, ``to_html()``), linking the residual table ``residuals_name``.
+
+        Parameters
+        ----------
+        residuals_name : str
+            File name of the residual table.
+        robot : Robot, optional
+            The calibrated robot (the figure's "before" residuals, :meth:`residual_columns`).
+        figure_paths : dict of str to Path, optional
+            Where to write each figure (``wrenchcal.cli.calibration_side_files``'s ``figure_*``
+            entries): the PNGs are written atomically and embedded in the HTML. None: no figures.
+        accuracy_name : str, optional
+            File name of the predicted-accuracy table (:func:`wrenchcal.report.calibration_report.accuracy_columns`).
+        """
         import json
 
-        from wrenchcal.report.calibration_report import build_calibration_document
+        from wrenchcal.report.calibration_report import accuracy_columns, build_calibration_document
 
-        return build_calibration_document(json.loads(json.dumps(self.document)), residuals_name)
+        return build_calibration_document(
+            json.loads(json.dumps(self.document)), residuals_name, self.residual_columns(robot), accuracy_columns(self.predicted), figure_paths, accuracy_name
+        )
 
 
 def calibrate_recording(

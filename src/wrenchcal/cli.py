@@ -545,12 +545,20 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
 
 
 def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
-    """The files `calibrate --out OUT` writes beside OUT: OUT's stem + ``_residuals.csv``, ``_report.md``, ``_report.html``."""
+    """The files `calibrate --out OUT` writes beside OUT: OUT's stem + ``_residuals.csv``, ``_accuracy.csv``, ``_report.md``,
+    ``_report.html`` and the report's figures (``_before_after.png``, ``_residuals.png``, ``_parameters.png``,
+    ``_correlation.png``, ``_accuracy.png``; keys ``figure_*``)."""
     out = Path(out_path)
     return {
         "residuals": out.with_name(out.stem + "_residuals.csv"),
+        "accuracy": out.with_name(out.stem + "_accuracy.csv"),
         "report_md": out.with_name(out.stem + "_report.md"),
         "report_html": out.with_name(out.stem + "_report.html"),
+        "figure_before_after": out.with_name(out.stem + "_before_after.png"),
+        "figure_residuals": out.with_name(out.stem + "_residuals.png"),
+        "figure_parameters": out.with_name(out.stem + "_parameters.png"),
+        "figure_correlation": out.with_name(out.stem + "_correlation.png"),
+        "figure_accuracy": out.with_name(out.stem + "_accuracy.png"),
     }
 
 
@@ -595,6 +603,7 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     """
     from wrenchcal.calibrate import calibrate_recording
     from wrenchcal.recording import read_recording
+    from wrenchcal.report.calibration_report import ACCURACY_TABLE_COMMENT, RESIDUAL_TABLE_COMMENT, accuracy_columns
 
     robot, p_start = load_robot_and_params(robot_name, params_path)
     recording = read_recording(data_path, robot)
@@ -604,9 +613,10 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     )
     sides = calibration_side_files(out_path)
     residual_path = sides["residuals"]
-    write_table(residual_path, result.residual_columns(), comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
+    write_table(residual_path, result.residual_columns(robot), comments=[f"robot: {robot.name}", RESIDUAL_TABLE_COMMENT])
+    write_table(sides["accuracy"], accuracy_columns(result.predicted), comments=[f"robot: {robot.name}", ACCURACY_TABLE_COMMENT])
     write_json(Path(out_path), result.as_dict())
-    document = result.report(residual_path.name)
+    document = result.report(residual_path.name, robot, {key: path for key, path in sides.items() if key.startswith("figure_")}, sides["accuracy"].name)
     with atomic_write(sides["report_md"]) as stream:
         stream.write(document.to_markdown())
     with atomic_write(sides["report_html"]) as stream:

@@ -35,8 +35,11 @@ class Table:
 
 @dataclass(frozen=True)
 class Figure:
+    """A PNG figure: referenced by ``path`` in Markdown, embedded in HTML (``data``, else the file at ``path``)."""
+
     path: Path
     caption: str
+    data: bytes | None = None
 
 
 @dataclass
@@ -55,8 +58,8 @@ class Document:
     def table(self, header: list[str], rows: list[list[str]], caption: str = "") -> None:
         self.blocks.append(Table(header, rows, caption))
 
-    def figure(self, path: Path, caption: str) -> None:
-        self.blocks.append(Figure(path, caption))
+    def figure(self, path: Path, caption: str, data: bytes | None = None) -> None:
+        self.blocks.append(Figure(path, caption, data))
 
     def to_markdown(self) -> str:
         out = [f"# {self.title}", ""]
@@ -102,7 +105,8 @@ class Document:
                 out += ["<tr>" + "".join(_cell("td", c, k in numeric and is_number(c)) for k, c in enumerate(row)) + "</tr>" for row in block.rows]
                 out.append("</table>")
             else:
-                data = base64.b64encode(block.path.read_bytes()).decode("ascii")
+                png = block.data if block.data is not None else block.path.read_bytes()
+                data = base64.b64encode(png).decode("ascii")
                 out.append(
                     f'<figure><img alt="{html.escape(block.caption)}" src="data:image/png;base64,{data}">'
                     f"<figcaption>{_inline(block.caption)}</figcaption></figure>"
