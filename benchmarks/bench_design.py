@@ -4,9 +4,17 @@ Prints the machine's core count, the time of O1 DETMAX and of each of O2-O5,
 the final log det against two greedy-plus-exchange baselines, the time of one
 iteration of a naive SVD-per-candidate DETMAX measured on the same pool (with
 the speed ratio), and the time and peak memory of O1 DETMAX as the pool grows.
+The ``design.py`` of an earlier commit (``--baseline``, default the last one
+before the bound-screened O1 of issue 12) is loaded from git and timed in the
+same run on the same pools: old vs new, as ratios, and whether the designs are
+identical.  ``--pipeline N`` also measures, in a fresh process, the time and peak
+memory of a real pool of ``N`` MedRUE configurations: generation, Jacobian and
+identifiability (:func:`wrenchcal.jacobian.analyse_pool`), O1 selection.
 
     python benchmarks/bench_design.py [--n-pool 40000] [--n 100] [--m 29]
                                       [--seed 0] [--scale-to 1000000] [--quick]
+                                      [--baseline REV] [--baseline-max 200000]
+                                      [--pipeline 1000000]
 
 The candidate blocks are synthetic (:func:`make_blocks`, the single place to
 swap in a real robot pool).  Wall-clock times depend on what else runs on the
@@ -16,9 +24,15 @@ machine: the load average is printed with them.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
+from types import ModuleType
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -32,6 +46,7 @@ GRAVITY = 9.81  # m/s^2
 TOOL_MASS = 0.365  # kg (DESIGN.md decision 1)
 LEVER = np.array([0.01, 0.02, 0.08])  # m, p_G - p_S of the synthetic tool
 GENERATION_CHUNK = 100_000  # candidates generated at a time (bounds memory)
+BASELINE = "036389e6f9eb244aa741220043a85b9ef3f503b9"  # design.py before the bound-screened O1 (issue 12)
 
 
 @dataclass(frozen=True)
@@ -151,6 +166,51 @@ def naive_iteration_seconds(blocks: np.ndarray, design: np.ndarray, sample: int)
     return float(np.median(seconds)) * (size - design.shape[0] + larger.shape[0])
 
 
+def load_baseline(revision: str) -> ModuleType | None:
+    """``wrenchcal/design.py`` of a git revision of this repository, as a module (None if git cannot give it)."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        source = subprocess.run(
+            ["git", "show", f"{revision}:src/wrenchcal/design.py"], cwd=root, check=True, capture_output=True, text=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    path = Path(tempfile.mkdtemp()) / "design_baseline.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("design_baseline", path)
+    if spec is None or spec.loader is None:
+        return None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["design_baseline"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def pipeline_child(size: int, n: int, seed: int) -> None:
+    """One real pool of ``size`` MedRUE configurations: each stage's time and the peak RSS after it."""
+    from wrenchcal.jacobian import analyse_pool
+    from wrenchcal.robots import get_robot
+    from wrenchcal.workspace import make_pools
+
+    def peak() -> float:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+    robot = get_robot("medrue")
+    start = time.perf_counter()
+    whole, _ = make_pools(robot, size, np.random.default_rng(seed))
+    stages = [("pool generation (workspace)", time.perf_counter() - start, peak())]
+    start = time.perf_counter()
+    ident, blocks = analyse_pool(robot, whole)
+    stages.append((f"Jacobian + identifiability ({blocks.blocks.dtype}, m = {ident.rank})", time.perf_counter() - start, peak()))
+    start = time.perf_counter()
+    result = select_configurations(blocks.blocks, n, "O1")
+    stages.append((f"O1 DETMAX n = {n} ({result.iterations} iterations)", time.perf_counter() - start, peak()))
+    print(f"{'stage':50s} {'time/s':>8s} {'peak RSS/MB':>12s}")
+    for label, seconds, rss in stages:
+        print(f"{label:50s} {seconds:8.2f} {rss:12.0f}")
+    print(f"{'total':50s} {sum(s for _, s, _ in stages):8.2f} {peak():12.0f}")
+
+
 def current_rss_mb() -> float:
     """Resident memory of this process now (MB), from /proc/self/statm."""
     with open("/proc/self/statm") as statm:
@@ -176,7 +236,14 @@ def main() -> None:
     parser.add_argument("--scale-to", type=int, default=1_000_000, help="largest pool of the scaling run")
     parser.add_argument("--repeat", type=int, default=3, help="runs per timing, the fastest is shown (default 3)")
     parser.add_argument("--quick", action="store_true", help="small pools, for a smoke test")
+    parser.add_argument("--baseline", default=BASELINE, help="git revision of the design.py to compare with ('' for none)")
+    parser.add_argument("--baseline-max", type=int, default=200_000, help="largest pool the baseline is also timed on")
+    parser.add_argument("--pipeline", type=int, default=0, help="also measure a real MedRUE pool of this size (0: skip)")
+    parser.add_argument("--pipeline-child", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.pipeline_child:
+        pipeline_child(args.pipeline_child, args.n, args.seed)
+        return
     n_pool, scale_to, naive_sample = args.n_pool, args.scale_to, 300
     if args.quick:
         n_pool, scale_to, naive_sample = min(n_pool, 4_000), min(scale_to, 20_000), 50
@@ -216,6 +283,22 @@ def main() -> None:
     gap = logdet(blocks, detmax.result.indices) - max(logdet(blocks, exchange.result.indices), logdet(blocks, fedorov))
     print(f"log det of DETMAX minus the better baseline: {gap:+.4f}")
 
+    baseline = load_baseline(args.baseline) if args.baseline else None
+    if baseline is None:
+        print(f"\n(no baseline: git show {args.baseline or '-'}:src/wrenchcal/design.py failed or was not asked for)")
+    else:
+        section(f"O1 old vs new, same pool, same run (old: design.py at {args.baseline[:12]}; fastest of {repeat})")
+        print(f"{'run':28s} {'old/s':>8s} {'new/s':>8s} {'old/new':>8s} {'exact old':>10s} {'exact new':>10s}  same design")
+        for label, settings in (("greedy start only", {"max_iterations": 0}), ("DETMAX (default)", {})):
+            old = timed(lambda settings=settings: baseline.select_configurations(blocks, args.n, "O1", settings=baseline.DetmaxSettings(**settings)), repeat)
+            new = timed(lambda settings=settings: select_configurations(blocks, args.n, "O1", settings=DetmaxSettings(**settings)), repeat)
+            same = old.result.indices.tolist() == new.result.indices.tolist()
+            print(
+                f"{label:28s} {old.seconds:8.2f} {new.seconds:8.2f} {old.seconds / new.seconds:8.2f} "
+                f"{old.result.exact_evaluations:10d} {new.result.exact_evaluations:10d}  {same}"
+            )
+        print("exact: candidate gains computed exactly (old: all Woodbury-updated Q_i kept; new: bound-screened)")
+
     section("naive SVD-per-candidate DETMAX, one iteration (k = 1: one add, one remove)")
     naive = naive_iteration_seconds(blocks, start_only.result.indices, naive_sample)
     per_iteration = (exchange.seconds - start_only.seconds) / max(exchange.result.iterations, 1)
@@ -240,7 +323,7 @@ def main() -> None:
     print(load())
 
     section("O1 scaling with the pool size (1 run each)")
-    print(f"{'N':>9s} {'time/s':>8s} {'iter':>5s} {'blocks/MB':>10s} {'peak extra/MB':>14s} {'peak RSS/MB':>12s}")
+    print(f"{'N':>9s} {'dtype':>8s} {'time/s':>8s} {'old/s':>8s} {'iter':>5s} {'blocks/MB':>10s} {'peak extra/MB':>14s} {'peak RSS/MB':>12s}")
     size = n_pool
     sizes = []
     while size < scale_to:
@@ -248,17 +331,29 @@ def main() -> None:
         size *= 5
     sizes.append(scale_to)
     for size in sizes:
-        pool = make_blocks(size, args.m, np.random.default_rng(args.seed))
-        before = current_rss_mb()
-        run = timed(lambda pool=pool: select_configurations(pool, args.n, "O1"))
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(
-            f"{size:9d} {run.seconds:8.2f} {run.result.iterations:5d} {pool.nbytes / 2**20:10.0f} "
-            f"{peak - before:14.0f} {peak:12.0f}"
-        )
-        del pool
+        for dtype in (np.float64, np.float32):
+            pool = make_blocks(size, args.m, np.random.default_rng(args.seed)).astype(dtype, copy=False)
+            before = current_rss_mb()
+            run = timed(lambda pool=pool: select_configurations(pool, args.n, "O1"))
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+            old_seconds = "-"
+            if baseline is not None and dtype == np.float64 and size <= args.baseline_max:
+                old = timed(lambda pool=pool: baseline.select_configurations(pool, args.n, "O1"))
+                old_seconds = f"{old.seconds:.2f}"
+            print(
+                f"{size:9d} {np.dtype(dtype).name:>8s} {run.seconds:8.2f} {old_seconds:>8s} {run.result.iterations:5d} "
+                f"{pool.nbytes / 2**20:10.0f} {peak - before:14.0f} {peak:12.0f}"
+            )
+            del pool
     print("peak extra: peak resident memory of the process during the run minus the resident memory before it")
+    print("(peak RSS is the process's maximum so far: an earlier, larger stage can set it)")
     print(load())
+
+    if args.pipeline:
+        section(f"real pool: {args.pipeline} MedRUE configurations, fresh process (pool + Jacobian + O1 selection)")
+        command = [sys.executable, __file__, "--pipeline-child", str(args.pipeline), "--n", str(args.n), "--seed", str(args.seed)]
+        print(subprocess.run(command, check=True, capture_output=True, text=True).stdout, end="")
+        print(load())
 
 
 if __name__ == "__main__":

@@ -56,59 +56,99 @@ def test_packed_logdet_matches_slogdet_and_flags_indefinite_matrices() -> None:
     np.testing.assert_allclose(gram, (x @ x.transpose(0, 2, 1))[:, packed.rows, packed.cols].T, rtol=1e-12)
 
 
+def whitener_of(info: np.ndarray) -> np.ndarray:
+    return np.linalg.inv(np.linalg.cholesky(info))
+
+
 def test_determinant_lemma_gains_equal_log_det_differences() -> None:
     blocks = toy_blocks(80, 3, 7, seed=1)
-    pool = design._Pool(blocks, chunk_size=32)
-    engine = design._DOptimal(pool, DetmaxSettings())
+    engine = design._DOptimal(design._Pool(blocks, chunk_size=32), DetmaxSettings())
     chosen = np.arange(0, 80, 8)
     engine.load(chosen)
     packed = engine.packed
     base = logdet_of(blocks, chosen)
-    add = packed.logdet(packed.identity_plus(engine.current_forms(), 1.0))
+    add = engine.bounds.exact(np.arange(80), whitener_of(engine.info))
     want_add = [logdet_of(blocks, list(chosen) + [i]) - base for i in range(80)]
     np.testing.assert_allclose(add, want_add, rtol=1e-10, atol=1e-10)
-    forms = design._whitened_forms(packed, blocks, chosen, np.linalg.inv(np.linalg.cholesky(engine.info)))
+    forms = design._whitened_forms(packed, blocks, chosen, whitener_of(engine.info))
     remove = packed.logdet(packed.identity_plus(forms, -1.0))
     want_remove = [logdet_of(blocks, np.delete(chosen, k)) - base for k in range(chosen.shape[0])]
     np.testing.assert_allclose(remove, want_remove, rtol=1e-10, atol=1e-10)
 
 
-def test_woodbury_updates_of_the_quadratic_forms_equal_recomputation() -> None:
-    blocks = toy_blocks(200, 6, 9, seed=2)
-    pool = design._Pool(blocks, chunk_size=64)
-    engine = design._DOptimal(pool, DetmaxSettings(refresh_every=10**6))
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_gain_bounds_stay_upper_bounds_through_additions_and_removals(dtype) -> None:
+    """Every stored bound, from exact gains, float32 Hadamard passes or float32 log-det passes,
+    bounds the exact gain at every later design (the level accounts for the removals)."""
+    blocks = toy_blocks(300, 6, 9, seed=2).astype(dtype)
+    engine = design._DOptimal(design._Pool(blocks, chunk_size=64), DetmaxSettings(screen_batch=4))
     rng = np.random.default_rng(3)
-    current = list(rng.choice(200, size=12, replace=False))
+    current = list(rng.choice(300, size=12, replace=False))
     engine.load(np.array(current))
+    bounds = engine.bounds
     for step in range(40):
-        if step % 3 == 2:
-            engine.current_forms()  # apply the pending corrections at irregular times
-        if rng.uniform() < 0.5 and len(current) > 4:
+        whitener = whitener_of(engine.info)
+        if step % 5 == 1:
+            bounds.full_pass(whitener)
+        elif step % 5 == 3:
+            bounds.logdet_pass(whitener, np.zeros(300, dtype=bool))
+        elif step % 5 == 4:
+            bounds.tighten(rng.choice(300, size=50, replace=False), whitener)
+        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(300), whitener)
+        assert np.all(exact <= np.exp(bounds.key - bounds.level)), step
+        if rng.uniform() < 0.5 and len(current) > 6:
             out = current.pop(int(rng.integers(len(current))))
             engine.update(out, -1.0)
         else:
-            new = int(rng.choice(np.setdiff1d(np.arange(200), current)))
+            new = int(rng.choice(np.setdiff1d(np.arange(300), current)))
             current.append(new)
             engine.update(new, 1.0)
-    incremental = engine.current_forms().copy()
-    info = engine.info.copy()
+    np.testing.assert_allclose(engine.info, engine.pool.information(np.array(current)), rtol=1e-10, atol=1e-10)
+
+
+def test_each_o1_addition_is_the_brute_force_argmax() -> None:
+    blocks = toy_blocks(2000, 6, 10, seed=13)
+    engine = design._DOptimal(design._Pool(blocks, chunk_size=512), DetmaxSettings(screen_batch=2))
+    rng = np.random.default_rng(14)
+    current = list(rng.choice(2000, size=15, replace=False))
     engine.load(np.array(current))
-    np.testing.assert_allclose(info, engine.info, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(incremental, engine.forms, rtol=1e-9, atol=1e-11)
+    for _ in range(12):
+        excluded = np.zeros(2000, dtype=bool)
+        excluded[current] = True
+        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(2000), whitener_of(engine.info))
+        exact[excluded] = -np.inf
+        chosen = engine.best_addition(excluded)
+        assert chosen == int(np.argmax(exact))
+        current.append(chosen)
+        engine.update(chosen, 1.0)
+        out = engine.best_removal(np.array(current))
+        current.remove(out)
+        engine.update(out, -1.0)
 
 
 def test_restore_undoes_an_excursion_exactly() -> None:
     blocks = toy_blocks(100, 6, 8, seed=4)
     engine = design._DOptimal(design._Pool(blocks, chunk_size=40), DetmaxSettings())
     engine.load(np.arange(10))
-    forms, info = engine.current_forms().copy(), engine.info.copy()
+    keys, info, level = engine.bounds.key.copy(), engine.info.copy(), engine.bounds.level
     saved = engine.snapshot()
     engine.update(50, 1.0)
-    engine.current_forms()  # writes the pool: the snapshot gets its copy
+    engine.bounds.full_pass(whitener_of(engine.info))
     engine.update(3, -1.0)
+    engine.best_addition(np.isin(np.arange(100), [0, 1, 2, 4, 5, 6, 7, 8, 9, 50]))
     engine.restore(saved)
-    np.testing.assert_array_equal(engine.current_forms(), forms)
+    np.testing.assert_array_equal(engine.bounds.key, keys)
     np.testing.assert_array_equal(engine.info, info)
+    assert engine.bounds.level == level
+
+
+def test_float32_blocks_are_used_as_their_values() -> None:
+    blocks = toy_blocks(600, 6, 9, seed=15).astype(np.float32)
+    for index in ("O1", "O3"):
+        single = select_configurations(blocks, 10, index)
+        double = select_configurations(blocks.astype(np.float64), 10, index)
+        assert single.indices.tolist() == double.indices.tolist()
+        assert single.value == pytest.approx(double.value, rel=1e-12)
 
 
 @pytest.mark.parametrize("index", SPECTRAL)
@@ -162,7 +202,7 @@ def test_screening_evaluates_few_candidates_exactly() -> None:
 def test_lazy_greedy_start_equals_plain_greedy() -> None:
     blocks = toy_blocks(250, 6, 9, seed=9)
     opts = DetmaxSettings(ridge=1e-6, screen_batch=1)
-    lazy, evaluations = design._greedy_start(blocks, 12, opts)
+    lazy, evaluations, _ = design._greedy_start(design._Pool(blocks, 64), 12, opts)
     ridge = opts.ridge * np.sum(blocks**2, axis=(0, 1)) / 250
     info, plain = np.diag(ridge), []
     for _ in range(12):

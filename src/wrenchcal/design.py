@@ -28,11 +28,8 @@ indices are flat (zero) until the design has full rank, and from random
 starts DETMAX on O2-O4 often stalls in poor local optima.
 Because :math:`\log\det(I + J_i (R + M)^{-1} J_i^T)` can only decrease as the
 design grows, the gains of earlier steps are upper bounds of the current ones
-("lazy greedy"), the first bounds coming from Hadamard's inequality
-:math:`\log\det(I + J_i R^{-1} J_i^T) \le \sum_{\text{rows } j}
-\log(1 + J_{ij} R^{-1} J_{ij}^T)`; only the candidates whose bound beats the
-best exact gain are evaluated, and the choice is exactly that of the plain
-greedy rule.
+("lazy greedy"); each step is the exact argmax of the gains, screened by the
+bounds of the next section.
 
 *Excursions*: from the current design of size ``n``, an excursion of length
 ``k`` adds the ``k`` best candidates one at a time (each maximising the index
@@ -48,40 +45,51 @@ excursions).  A candidate already in the design is never added again, so the
 design always has ``n`` distinct configurations, and the final design is
 never worse than the start.
 
-O1: determinant lemma and Woodbury updates
-------------------------------------------
+O1: determinant lemma and bound screening
+-----------------------------------------
 For ``M`` positive definite and :math:`Q_i = J_i M^{-1} J_i^T` (``r x r``),
 
 .. math::
 
     \det(M \pm J_i^T J_i) = \det M \cdot \det(I_r \pm Q_i),
 
-so the best addition maximises :math:`\log\det(I + Q_i)` and the best removal
-maximises :math:`\log\det(I - Q_i)`.  Additions are screened with Hadamard's
-inequality :math:`\log\det(I + Q_i) \le \sum_a \log(1 + (Q_i)_{aa})`, tight
-once the design is large (``Q_i`` small), and confirmed exactly as for O2-O5
-below.  After adding (sign ``s = +1``) or
-removing (``s = -1``) candidate ``a``, with :math:`S = I + s Q_a = L_S L_S^T`
-and :math:`W = M^{-1} J_a^T L_S^{-T}` (``m x r``), Woodbury gives
+so the best addition maximises the gain :math:`g_i = \log\det(I + Q_i)` and the
+best removal maximises :math:`\log\det(I - Q_i)`.  Removals need the ``n``
+design points only; their :math:`Q_j` come from the Cholesky factor of ``M``
+(re-factorised at every step, :math:`m^3/3` flops, so nothing drifts).
 
-.. math::
+An addition is the exact argmax of :math:`g_i` over the pool, found with upper
+bounds so that few gains are computed (:class:`_GainBounds`):
 
-    M'^{-1} = M^{-1} - s\, W W^T, \qquad
-    Q'_i = Q_i - s\, E_i E_i^T, \quad E_i = J_i W,
+* every candidate keeps a bound :math:`b_i \ge g_i(M_i)` from the design
+  :math:`M_i` at which it was last bounded, with a *level* stamp.  An addition
+  only shrinks every :math:`Q_i`; the removal of ``a`` gives
+  :math:`M - J_a^T J_a \succeq (1 - \lambda_{\max}(Q_a)) M`, so a running level
+  :math:`L = \sum \log(1 - \lambda_{\max}(Q_a))` gives :math:`M \succeq
+  e^{L - L_i} M_i`, :math:`Q_i(M) \preceq s\,Q_i(M_i)` with :math:`s =
+  e^{L_i - L} \ge 1`, and :math:`\log(1 + s x) \le s \log(1 + x)` gives
+  :math:`g_i(M) \le s\, b_i` with no pass over the pool.  A rejected
+  excursion restores the bounds it changed, exactly;
+* the best few bounds are evaluated exactly (``screen_batch``), then every
+  candidate whose bound beats the best exact gain: first tightened by
+  Hadamard's inequality :math:`g_i \le \sum_a \log(1 + (Q_i)_{aa})` (a third
+  of an exact gain's cost), then evaluated exactly if still above;
+* when more than ``flush_fraction * N`` candidates are above, one pass over
+  the pool re-bounds all of them: Hadamard's bound, or, while it is loose (the
+  ridge-dominated first greedy steps, where :math:`Q_i` is large), the log-det
+  itself.  Passes run in float32 (half the memory traffic) with rigorous error
+  margins: with :math:`X = J_i W^T` (``M^{-1} = W^T W``) and its float32 value
+  :math:`X'`, :math:`\|X - X'\|_F \le D = \gamma_{m+2} \|J_i\|_F \|W\|_F`
+  (Higham's dot-product bound, inputs rounded to float32); Hadamard's terms use
+  :math:`(Q_i)_{aa} \le (\|x'_a\| + e_a)^2`, the log-det
+  :math:`g_i \le \log\det(I + X'X'^T) + 2\sqrt{r} D + D^2` (concavity of
+  log det, and :math:`\|(I + X'X'^T)^{-1/2} X'\|_F^2 \le r`).
 
-the correction term :math:`(J_i M^{-1} J_a^T) S^{-1} (J_a M^{-1} J_i^T)` of
-every candidate at a cost of :math:`O(N r m r)` per step (one product of the
-pool with an ``m x r`` matrix), never an SVD per candidate.  The :math:`Q_i`
-are stored as their upper triangles and their log-determinants taken by a
-Cholesky factorisation vectorised over candidates.  ``M`` itself is updated
-and re-factorised at every step (:math:`m^3/3` flops), which gives
-:math:`M^{-1} J_a^T` without drift.  The corrections of the pool are applied
-lazily, only when an addition needs all :math:`Q_i`: an excursion rejected
-after its additions (the common case) never pays for its removals, and the
-copy kept to restore the pool is made on its first write.  All :math:`Q_i`
-are recomputed from scratch after ``refresh_every`` updates, to stop rounding
-drift.  Removals need the ``n`` design points only; their :math:`Q_j` are
-computed from the Cholesky factor of ``M``.
+Every gain that decides a choice is computed in float64 from scratch
+(:math:`Q_i` from the Cholesky factor of ``M``), so each addition is the same
+argmax as with all :math:`Q_i` kept exactly; only ties closer than rounding can
+be broken differently.  A float32 ``blocks`` array is used as it is (half the
+memory of a large pool), every computation in float64 on its values.
 
 O2-O5: screening with eigenvalue bounds
 ---------------------------------------
@@ -192,8 +200,8 @@ class DetmaxSettings:
         Relative increase of the index required to accept an excursion
         (dimensionless, >= 0).
     refresh_every : int
-        Number of rank-``r`` updates after which ``M`` (and, for O1, every
-        quadratic form ``Q_i``) is recomputed from the design (>= 1).
+        Number of rank-``r`` updates after which ``M`` is recomputed from the
+        design (>= 1).
     chunk_size : int
         Candidates processed together in the vectorised pool operations; bounds
         the temporary memory to about ``chunk_size * r * m * 8`` bytes (>= 1).
@@ -201,10 +209,16 @@ class DetmaxSettings:
         Candidates confirmed exactly in the first batch of a screened (bounded)
         argmax (>= 1).
     screen_growth : int
-        Factor by which each further batch of a screened argmax grows (>= 2).
+        O2-O5: factor by which each further batch of a screened argmax grows (>= 2).
     screen_subspace : int
         O2-O5: number ``s`` of the smallest eigenvectors of ``M`` onto which the
         blocks are projected for bound (B3) (>= 1; at most ``m`` is used).
+    flush_fraction : float
+        O1 (and the greedy start): the pending Woodbury corrections are applied
+        to the whole pool in one pass once more than ``flush_fraction * k * N``
+        candidates would otherwise need an exact check (``k`` pending updates);
+        in (0, 1].  A pass costs per candidate and update about what
+        ``flush_fraction`` exact checks cost; it changes no choice, only speed.
     singular_rtol : float
         An information matrix whose eigenvalue ratio ``lambda_min / lambda_max``
         is at most this value is singular: a start design that is, is rejected,
@@ -221,6 +235,7 @@ class DetmaxSettings:
     screen_batch: int = 16
     screen_growth: int = 2
     screen_subspace: int = 8
+    flush_fraction: float = 0.5
     singular_rtol: float = 1e-12
 
     def __post_init__(self) -> None:
@@ -242,6 +257,8 @@ class DetmaxSettings:
                 raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
         if not self.min_improvement >= 0.0:
             raise ValueError(f"min_improvement must be >= 0; got {self.min_improvement}")
+        if not 0.0 < self.flush_fraction <= 1.0:
+            raise ValueError(f"flush_fraction must be in (0, 1]; got {self.flush_fraction}")
         if not 0.0 < self.singular_rtol < 1.0:
             raise ValueError(f"singular_rtol must be in (0, 1); got {self.singular_rtol}")
 
@@ -333,23 +350,58 @@ class SelectionResult:
 
 
 class _Pool:
-    """The candidate blocks, plus a transposed, chunked copy for fast products.
+    """The candidate blocks (float64 or float32), with a transposed, chunked float64 copy made on demand.
 
     ``chunks[c]`` holds candidates ``bounds[c][0]:bounds[c][1]`` as an array of
     shape ``(m, r * size)`` with entry ``[k, i * size + j] = blocks[start + j, i, k]``,
     so that ``X @ chunk`` for an ``(p, m)`` matrix ``X`` reshapes to ``(p, r, size)``.
+    Only O2-O5 use it (built on first use); O1 works on ``blocks`` in place.
     """
 
-    def __init__(self, blocks: NDArray[np.float64], chunk_size: int) -> None:
+    def __init__(self, blocks: NDArray[np.floating], chunk_size: int) -> None:
         self.blocks = blocks
         self.size, self.rows, self.params = blocks.shape
         self.bounds = [
             (start, min(start + chunk_size, self.size)) for start in range(0, self.size, chunk_size)
         ]
-        self.chunks = [
-            np.ascontiguousarray(blocks[a:b].transpose(2, 1, 0)).reshape(self.params, -1)
-            for a, b in self.bounds
-        ]
+        self._chunks: list[NDArray[np.float64]] | None = None
+        self._blocks32: NDArray[np.float32] | None = None
+        self._row_norms: NDArray[np.float32] | None = None
+
+    @property
+    def blocks32(self) -> NDArray[np.float32]:
+        """The blocks in float32 (the caller's array if it is float32), for the screening bounds."""
+        if self._blocks32 is None:
+            self._blocks32 = self.blocks if self.blocks.dtype == np.float32 else self.blocks.astype(np.float32)
+        return self._blocks32
+
+    @property
+    def row_norms(self) -> NDArray[np.float32]:
+        """``||J_ia||`` of every row of every block, shape ``(N, r)``, rounded up by the float32 error."""
+        if self._row_norms is None:
+            norms = np.empty((self.size, self.rows), dtype=np.float32)
+            for a, b in self.bounds:
+                rows = self.rows_of(a, b)
+                norms[a:b] = np.sqrt(np.einsum("ij,ij->i", rows, rows)).reshape(b - a, self.rows) * (1.0 + 1e-6)
+            self._row_norms = norms
+        return self._row_norms
+
+    @property
+    def chunks(self) -> list[NDArray[np.float64]]:
+        if self._chunks is None:
+            self._chunks = [
+                np.ascontiguousarray(self.blocks[a:b].transpose(2, 1, 0), dtype=np.float64).reshape(self.params, -1)
+                for a, b in self.bounds
+            ]
+        return self._chunks
+
+    def rows_of(self, a: int, b: int) -> NDArray[np.float64]:
+        """The rows of candidates ``a:b`` as one float64 matrix, shape ``((b - a) * r, m)``."""
+        return np.asarray(self.blocks[a:b], dtype=np.float64).reshape(-1, self.params)
+
+    def gather(self, indices: NDArray[np.intp]) -> NDArray[np.float64]:
+        """The float64 blocks of ``indices``, shape ``(len(indices), r, m)``."""
+        return np.asarray(self.blocks[indices], dtype=np.float64)
 
     def project(self, basis_t: NDArray[np.float64], chunk: int) -> NDArray[np.float64]:
         """``basis_t @ J_j^T`` for the candidates of one chunk, shape ``(p, r, size)``."""
@@ -358,8 +410,198 @@ class _Pool:
 
     def information(self, indices: NDArray[np.intp]) -> NDArray[np.float64]:
         """``sum_i J_i^T J_i`` over ``indices``, shape ``(m, m)``."""
-        stacked = self.blocks[indices].reshape(-1, self.params)
+        stacked = self.gather(indices).reshape(-1, self.params)
         return stacked.T @ stacked
+
+    def column_squares(self) -> NDArray[np.float64]:
+        """``sum_i ||J_i[:, k]||^2`` over the pool, shape ``(m,)`` (float64, chunked)."""
+        if self.blocks.dtype == np.float64:
+            return np.einsum("nij,nij->j", self.blocks, self.blocks)
+        total = np.zeros(self.params)
+        for a, b in self.bounds:
+            rows = self.rows_of(a, b)
+            total += np.einsum("ij,ij->j", rows, rows)
+        return total
+
+
+FLOAT32_UNIT: Final[float] = 2.0**-24
+"""Unit roundoff of float32, for the error bounds of the float32 screening."""
+
+LOG_BOUND_SAFETY: Final[float] = 1e-9
+"""Added to every stored log bound of the O1 screening: a margin for rounding
+(the bounds are products of exact values and shrink factors)."""
+
+
+class _GainBounds:
+    r"""Upper bounds of every candidate's O1 gain ``g_i(M) = log det(I + J_i M^-1 J_i^T)``.
+
+    Each candidate ``i`` holds ``key_i = log b_i + L_i``: a bound ``b_i >=
+    g_i(M_i)`` valid at the information matrix ``M_i`` of the time it was set
+    (an exact gain, or Hadamard's bound ``sum_a log(1 + (Q_i)_aa)`` from a pass
+    over the pool), and the value ``L_i`` that the *level* ``L`` had then.
+    ``L`` starts at 0 and adds ``log(1 - lambda_max(Q_a))`` at every removal
+    of ``a`` (``J_a^T J_a ⪯ lambda_max(Q_a) M``), nothing at an addition, so
+    that the current ``M ⪰ exp(L - L_i) M_i``.  Then ``Q_i(M) ⪯ Q_i(M_i) s`` with
+    ``s = exp(L_i - L) >= 1``, and ``log(1 + s x) <= s log(1 + x)`` gives
+
+    .. math::  g_i(M) \le s\, g_i(M_i) \le \exp(\text{key}_i - L),
+
+    a bound for the current design with no pass over the pool; a candidate is
+    a contender when ``key_i > log g* + L`` for the best exact gain ``g*``.
+    Keys are restored exactly after a rejected excursion (the keys it changed
+    are saved), so only accepted changes of the design loosen them.
+    """
+
+    def __init__(self, pool: _Pool, packed: _Packed, settings: DetmaxSettings) -> None:
+        self.pool = pool
+        self.packed = packed
+        self.settings = settings
+        self.key = np.full(pool.size, np.inf)
+        self.level = 0.0
+        self.saved: list[tuple[NDArray[np.intp] | slice, NDArray[np.float64]]] | None = None
+        self.evaluations = 0
+        self.passes = 0
+        self.hadamard_is_tight = True
+
+    def _set(self, where: NDArray[np.intp] | slice, keys: NDArray[np.float64]) -> None:
+        if self.saved is not None:
+            self.saved.append((where, self.key[where].copy()))
+        self.key[where] = keys
+
+    def _keys(self, bounds: NDArray[np.float64]) -> NDArray[np.float64]:
+        with np.errstate(divide="ignore"):
+            return np.log(bounds) + (self.level + LOG_BOUND_SAFETY)
+
+    def _gemm_error(self, whitener: NDArray[np.float64]) -> float:
+        """``gamma ||whitener||_F``: with the row norms, the error bound of a float32 row of ``J_i whitener^T``.
+
+        Higham's bound for a dot product of length ``m`` in float32, with the two
+        inputs rounded to float32: ``|fl(x.y) - x.y| <= gamma_{m+2} |x|.|y|``, and
+        ``|x|.|y| <= ||x|| ||y||`` by Cauchy-Schwarz.
+        """
+        terms = (self.pool.params + 2) * FLOAT32_UNIT
+        return terms / (1.0 - terms) * float(np.linalg.norm(whitener)) * (1.0 + 1e-6)
+
+    def _hadamard(self, rows32: NDArray[np.float32], norms: NDArray[np.float32], whitener: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Upper bounds of Hadamard's bound ``sum_a log(1 + (Q_i)_aa)``, computed in float32.
+
+        ``rows32`` are the candidates' rows ``(c r, m)``, ``norms`` their row norms
+        ``(c, r)``.  With ``x = whitener J_ia^T`` and its float32 value ``x'``,
+        ``||x - x'|| <= e = gamma ||whitener||_F ||J_ia||``, so
+        ``(Q_i)_aa = ||x||^2 <= (||x'|| + e)^2``; the float32 sum of squares adds its own
+        relative error ``gamma_m``.
+        """
+        proj = rows32 @ whitener.T.astype(np.float32)
+        squares = np.einsum("ij,ij->i", proj, proj).reshape(-1, self.pool.rows).astype(np.float64)
+        terms = self.pool.params * FLOAT32_UNIT
+        root = np.sqrt(squares * (1.0 + terms / (1.0 - terms))) + norms * self._gemm_error(whitener)
+        return np.log1p(root * root).sum(axis=1)
+
+    def full_pass(self, whitener: NDArray[np.float64]) -> None:
+        """Hadamard's bound of every candidate at ``M^-1 = whitener^T whitener`` (one float32 pass, ``O(N r m^2)``)."""
+        hadamard = np.empty(self.pool.size)
+        blocks32, norms = self.pool.blocks32, self.pool.row_norms
+        for a, b in self.pool.bounds:
+            hadamard[a:b] = self._hadamard(blocks32[a:b].reshape(-1, self.pool.params), norms[a:b], whitener)
+        self._set(slice(None), np.minimum(self.key, self._keys(hadamard)))
+        self.passes += 1
+
+    def tighten(self, candidates: NDArray[np.intp], whitener: NDArray[np.float64]) -> None:
+        """Hadamard's bound of ``candidates`` (a fraction of the cost of their exact gains)."""
+        rows32 = self.pool.blocks32[candidates].reshape(-1, self.pool.params)
+        hadamard = self._hadamard(rows32, self.pool.row_norms[candidates], whitener)
+        self._set(candidates, np.minimum(self.key[candidates], self._keys(hadamard)))
+
+    def logdet_pass(self, whitener: NDArray[np.float64], excluded: NDArray[np.bool_]) -> None:
+        """Upper bounds of every candidate's gain from a float32 product (one pass); the keys become them.
+
+        With ``X = J_i whitener^T`` (``r x m``), its float32 value ``X'`` (``||X - X'||_F <= D =
+        gamma ||J_i||_F ||whitener||_F``, see :meth:`_gemm_error`) and ``A = I + X' X'^T`` (in
+        float64), concavity of ``log det`` gives ``g_i <= log det A + tr(A^-1 (X X^T - X' X'^T))``,
+        and since ``A ⪰ I`` and ``||A^-1/2 X'||_F^2 = tr(X'^T A^-1 X') <= r``, the last term is at
+        most ``2 sqrt(r) D + D^2``.  Also decides whether the next pass should try Hadamard's
+        bound first: whether it would have left at most ``flush_fraction * N`` contenders.
+        """
+        upper = np.empty(self.pool.size)
+        hadamard = np.empty(self.pool.size)
+        blocks32, norms = self.pool.blocks32, self.pool.row_norms
+        whitener32 = whitener.T.astype(np.float32)
+        rows, params = self.pool.rows, self.pool.params
+        gemm_error = self._gemm_error(whitener)
+        for a, b in self.pool.bounds:
+            white = (blocks32[a:b].reshape(-1, params) @ whitener32).astype(np.float64).reshape(b - a, rows, params)
+            forms = (white @ white.transpose(0, 2, 1))[:, self.packed.rows, self.packed.cols].T
+            error = np.sqrt(np.einsum("ij,ij->i", norms[a:b], norms[a:b], dtype=np.float64)) * gemm_error
+            logdet = self.packed.logdet(self.packed.identity_plus(forms, 1.0))
+            upper[a:b] = logdet + 2.0 * math.sqrt(rows) * error + error * error
+            hadamard[a:b] = np.log1p(forms[self.packed.diagonal]).sum(axis=0)
+        self._set(slice(None), np.minimum(self.key, self._keys(upper)))
+        self.passes += 1
+        upper[excluded] = -np.inf
+        self.hadamard_is_tight = np.count_nonzero(hadamard[~excluded] > upper.max()) <= self.settings.flush_fraction * self.pool.size
+
+    def exact(self, candidates: NDArray[np.intp], whitener: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Exact gains of ``candidates`` (``Q_i`` from scratch); their keys become those gains."""
+        forms = _whitened_forms(self.packed, self.pool.blocks, candidates, whitener)
+        gains = self.packed.logdet(self.packed.identity_plus(forms, 1.0))
+        self._set(candidates, self._keys(gains))
+        self.evaluations += candidates.shape[0]
+        return gains
+
+    def best_addition(self, whitener: NDArray[np.float64], excluded: NDArray[np.bool_]) -> int | None:
+        """Exact argmax of the gain over the candidates not ``excluded``, or None if every one is."""
+        keys = np.where(excluded, -np.inf, self.key)
+        n_open = int(np.count_nonzero(keys > -np.inf))
+        if n_open == 0:
+            return None
+        count = min(self.settings.screen_batch, n_open)
+        top = np.argpartition(-keys, count - 1)[:count]
+        gains = self.exact(top, whitener)
+        best, best_gain = int(top[np.argmax(gains)]), float(gains.max())
+        keys[top] = -np.inf
+        with np.errstate(divide="ignore"):
+            threshold = math.log(best_gain) + self.level if best_gain > 0.0 else -np.inf
+        contenders = np.flatnonzero(keys > threshold)
+        many = self.settings.flush_fraction * self.pool.size
+        if contenders.shape[0] > many and self.hadamard_is_tight:
+            self.full_pass(whitener)
+            keys = np.where(excluded, -np.inf, self.key)
+            keys[top] = -np.inf
+            contenders = np.flatnonzero(keys > threshold)
+        if contenders.shape[0] > many:  # Hadamard's bound is loose while the Q_i are large
+            self.logdet_pass(whitener, excluded)
+            keys = np.where(excluded, -np.inf, self.key)
+            count = min(self.settings.screen_batch, n_open)
+            top = np.argpartition(-keys, count - 1)[:count]
+            gains = self.exact(top, whitener)
+            best, best_gain = int(top[np.argmax(gains)]), float(gains.max())
+            keys[top] = -np.inf
+            with np.errstate(divide="ignore"):
+                threshold = math.log(best_gain) + self.level if best_gain > 0.0 else -np.inf
+            contenders = np.flatnonzero(keys > threshold)
+        if contenders.shape[0] > self.settings.screen_batch and self.hadamard_is_tight:
+            self.tighten(contenders, whitener)
+            contenders = contenders[self.key[contenders] > threshold]
+        if contenders.shape[0]:
+            values = self.exact(contenders, whitener)
+            pos = int(np.argmax(values))
+            if values[pos] > best_gain:
+                best = int(contenders[pos])
+        return best
+
+    def removed(self, largest_eigenvalue: float) -> None:
+        """Record the removal of a point with ``lambda_max(Q_a) = largest_eigenvalue`` (< 1)."""
+        self.level += math.log(max(1.0 - largest_eigenvalue, 1e-300))
+
+    def snapshot(self) -> float:
+        self.saved = []
+        return self.level
+
+    def restore(self, level: float) -> None:
+        if self.saved is not None:
+            for where, keys in reversed(self.saved):
+                self.key[where] = keys
+        self.saved, self.level = None, level
 
 
 class _Packed:
@@ -415,6 +657,8 @@ def _argmax_by_bounds(
     first_batch: int,
     growth: int,
     refine: Callable[[NDArray[np.intp]], NDArray[np.float64]] | None = None,
+    tighten: Callable[[], NDArray[np.float64]] | None = None,
+    tighten_above: int = 0,
 ) -> tuple[int | None, int]:
     """Exact argmax of ``evaluate`` over the candidates with a finite upper bound.
 
@@ -426,7 +670,10 @@ def _argmax_by_bounds(
     exact value are evaluated.  The search stops when no candidate left
     unevaluated has a bound above the best exact value, so the result is the
     brute-force argmax.  ``upper`` is overwritten with the tightened bounds and
-    the exact values (all still valid upper bounds).
+    the exact values (all still valid upper bounds).  ``tighten`` (if given)
+    returns fresh upper bounds of every candidate; it is called once, after the
+    first batch, if more than ``tighten_above`` candidates are still above the
+    best exact value (when a pass over the pool is cheaper than checking them).
 
     Returns
     -------
@@ -448,6 +695,10 @@ def _argmax_by_bounds(
         top = np.argpartition(-open_bounds, count - 1)[:count]
         if best_value >= open_bounds[top].max():
             return best, evaluations
+        if tighten is not None and best is not None and np.count_nonzero(open_bounds > best_value) > tighten_above:
+            np.minimum(upper, tighten(), out=upper)
+            tighten = None
+            continue
         if refine is not None:
             raw = top[~refined[top]]
             upper[raw] = np.minimum(upper[raw], refine(raw))
@@ -465,29 +716,33 @@ def _argmax_by_bounds(
 
 
 def _whitened_forms(
-    packed: _Packed, blocks: NDArray[np.float64], candidates: NDArray[np.intp], whitener: NDArray[np.float64]
+    packed: _Packed, blocks: NDArray[np.floating], candidates: NDArray[np.intp], whitener: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """Packed ``Q_i = J_i M^-1 J_i^T`` of ``candidates`` for ``M^-1 = whitener^T whitener``, ``(p, b)``."""
     count, (rows, params) = candidates.shape[0], blocks.shape[1:]
-    white = (blocks[candidates].reshape(-1, params) @ whitener.T).reshape(count, rows, params)
+    gathered = np.asarray(blocks[candidates], dtype=np.float64).reshape(-1, params)
+    white = (gathered @ whitener.T).reshape(count, rows, params)
     forms = white @ white.transpose(0, 2, 1)
     return forms[:, packed.rows, packed.cols].T
 
 
-def _greedy_start(
-    blocks: NDArray[np.float64], n: int, settings: DetmaxSettings
-) -> tuple[NDArray[np.intp], int]:
+def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArray[np.intp], int, _GainBounds]:
     """Lazy greedy forward selection maximising ``log det(R + M)``, ``R = ridge * diag(M_pool) / N``.
+
+    Each step takes the exact argmax of the gain ``log det(I + J_i (R + M)^-1 J_i^T)``
+    by :class:`_GainBounds` (``M`` only grows: the gains of earlier steps bound
+    the current ones; Hadamard's bound from a pass over the pool where too many
+    are stale).
 
     Parameters
     ----------
-    blocks : numpy.ndarray, shape (N, r, m)
-        Candidate blocks (validated by the caller).
+    pool : _Pool
+        Candidate blocks (validated by the caller; float64 or float32).
     n : int
         Number of candidates to choose, ``1 <= n <= N``.
     settings : DetmaxSettings
         Uses ``ridge`` (the start is ``ridge * diag(M_pool) / N``),
-        ``screen_batch`` and ``screen_growth``.
+        ``screen_batch``, ``chunk_size`` and ``flush_fraction``.
 
     Returns
     -------
@@ -495,33 +750,32 @@ def _greedy_start(
         Chosen candidates, in the order of choice.
     evaluations : int
         Exact gain evaluations performed.
+    bounds : _GainBounds
+        The gain bounds, valid for ``M`` of the chosen design without the ridge.
     """
-    size, rows, params = blocks.shape
-    packed = _Packed(rows)
-    ridge = settings.ridge * np.einsum("nij,nij->j", blocks, blocks) / size
+    size = pool.size
+    ridge = settings.ridge * pool.column_squares() / size
     if np.any(ridge <= 0.0):
         zero = np.flatnonzero(ridge <= 0.0).tolist()
         raise ValueError(f"blocks have all-zero parameter columns {zero} over the pool: the pool has rank < m")
     info = np.diag(ridge)
-    # Hadamard bound of the first gains log det(I + J_i R^-1 J_i^T), R = diag(ridge)
-    upper = np.log1p(np.einsum("nij,nij,j->ni", blocks, blocks, 1.0 / ridge)).sum(axis=1)
-    chosen: list[int] = []
-    evaluations = 0
+    bounds = _GainBounds(pool, _Packed(pool.rows), settings)
+    bounds.hadamard_is_tight = False  # at the ridge, every Q_i is large: the first step is a log-det pass
+    chosen = np.zeros(size, dtype=bool)
+    order: list[int] = []
     for _ in range(n):
         whitener = cast(NDArray[np.float64], np.linalg.inv(np.linalg.cholesky(info)))  # numpy's stubs widen float64 to floating
-
-        def gains(candidates: NDArray[np.intp], whitener: NDArray[np.float64] = whitener) -> NDArray[np.float64]:
-            forms = _whitened_forms(packed, blocks, candidates, whitener)
-            return packed.logdet(packed.identity_plus(forms, 1.0))
-
-        best, count = _argmax_by_bounds(upper, gains, settings.screen_batch, settings.screen_growth)
+        best = bounds.best_addition(whitener, chosen)
         if best is None:  # n <= N leaves a candidate at every step
             raise RuntimeError("greedy start: every candidate is excluded")
-        evaluations += count
-        chosen.append(best)
-        upper[best] = -np.inf
-        info += blocks[best].T @ blocks[best]
-    return np.array(chosen, dtype=np.intp), evaluations
+        order.append(best)
+        chosen[best] = True
+        block = pool.gather(np.array([best]))[0]
+        info += block.T @ block
+    # M = (R + M) - R with R ⪯ rho (R + M): the bounds hold for M after the "removal" of the ridge
+    scaled_ridge = np.linalg.solve(np.linalg.cholesky(info), np.diag(np.sqrt(ridge)))
+    bounds.removed(float(np.linalg.eigvalsh(scaled_ridge @ scaled_ridge.T)[-1]))
+    return np.array(order, dtype=np.intp), bounds.evaluations, bounds
 
 
 # ------------------------------------------------------------------ criteria
@@ -543,93 +797,66 @@ def _spectral_value(index: str, eigenvalues: NDArray[np.float64]) -> NDArray[np.
 
 
 class _Saved:
-    """State of an engine before an excursion (mutable: ``forms`` is filled on first write)."""
+    """State of an engine before an excursion: ``M``, the update count, and the O1 bounds' level."""
 
-    def __init__(self, info: NDArray[np.float64], pending: list[tuple[float, NDArray[np.float64]]], updates: int) -> None:
+    def __init__(self, info: NDArray[np.float64], updates: int, level: float = 0.0) -> None:
         self.info = info
-        self.pending = pending
         self.updates = updates
-        self.forms: NDArray[np.float64] | None = None
+        self.level = level
 
 
 class _DOptimal:
-    """O1 state: ``M`` and the packed ``Q_i = J_i M^-1 J_i^T`` of every candidate.
+    """O1 state: ``M``, and the gain bounds of every candidate (:class:`_GainBounds`).
 
-    The pool-wide ``Q_i`` are corrected lazily: an update only records its
-    Woodbury factor ``W^T`` (``r x m``), and the pending corrections
-    ``Q_i -= s E_i E_i^T`` (``E_i = J_i W``) are applied to the whole pool when an
-    addition needs every ``Q_i``.  An excursion that is rejected before its
-    corrections were needed never touches the pool, and the copy kept for
-    restoring it is made only when the pool is first written after a snapshot.
-    Removals need ``Q_i`` of the design points only; they are computed from
-    the Cholesky factor of ``M``, re-factorised at every step (``m^3 / 3``
-    flops).
+    An addition is the exact argmax of ``log det(I + Q_i)`` over the pool;
+    removals need ``Q_i`` of the design points only, computed from scratch with
+    the Cholesky factor of ``M`` (re-factorised at every step, ``m^3 / 3``
+    flops), as are the gains of the contenders of an addition.
     """
 
-    def __init__(self, pool: _Pool, settings: DetmaxSettings) -> None:
+    def __init__(self, pool: _Pool, settings: DetmaxSettings, bounds: _GainBounds | None = None) -> None:
         self.pool = pool
         self.packed = _Packed(pool.rows)
         self.settings = settings
-        self.evaluations = 0
-        self.saved: _Saved | None = None
+        self.removal_evaluations = 0
+        self.bounds = bounds
+        self.start_evaluations = 0 if bounds is None else bounds.evaluations
+
+    @property
+    def evaluations(self) -> int:
+        added = 0 if self.bounds is None else self.bounds.evaluations - self.start_evaluations
+        return added + self.removal_evaluations
 
     def load(self, design: NDArray[np.intp]) -> None:
-        """Recompute ``M`` and every ``Q_i`` from scratch for ``design``."""
+        """Recompute ``M`` from ``design`` (the first call without bounds: Hadamard's bounds by a pass)."""
         self.info = self.pool.information(design)
-        whitener = np.linalg.inv(np.linalg.cholesky(self.info))
-        self.forms = np.empty((self.packed.rows.shape[0], self.pool.size))
-        for c, (a, b) in enumerate(self.pool.bounds):
-            self.forms[:, a:b] = self.packed.gram(self.pool.project(whitener, c))
-        self.pending: list[tuple[float, NDArray[np.float64]]] = []
+        if self.bounds is None:
+            self.bounds = _GainBounds(self.pool, self.packed, self.settings)
+            self.bounds.full_pass(self._whitener())
         self.updates = 0
-        self.saved = None
 
     @property
     def stale(self) -> bool:
         return self.updates >= self.settings.refresh_every
 
     def snapshot(self) -> _Saved:
-        self.saved = _Saved(self.info.copy(), list(self.pending), self.updates)
-        return self.saved
+        return _Saved(self.info.copy(), self.updates, cast(_GainBounds, self.bounds).snapshot())
 
     def restore(self, saved: _Saved) -> None:
-        self.info, self.pending, self.updates = saved.info, saved.pending, saved.updates
-        if saved.forms is not None:
-            self.forms = saved.forms
-        self.saved = None
+        self.info, self.updates = saved.info, saved.updates
+        cast(_GainBounds, self.bounds).restore(saved.level)
 
-    def current_forms(self) -> NDArray[np.float64]:
-        """The packed ``Q_i`` of all candidates for the current ``M``, shape ``(p, N)``."""
-        if self.pending:
-            if self.saved is not None and self.saved.forms is None:
-                self.saved.forms = self.forms.copy()
-            for sign in (1.0, -1.0):  # the W^T of all pending additions, then of all removals
-                factors = [w_t for s, w_t in self.pending if s == sign]
-                if factors:
-                    stacked = np.vstack(factors)
-                    for c, (a, b) in enumerate(self.pool.bounds):
-                        self.forms[:, a:b] -= sign * self.packed.gram(self.pool.project(stacked, c))
-            self.pending = []
-        return self.forms
+    def _whitener(self) -> NDArray[np.float64]:
+        return cast(NDArray[np.float64], np.linalg.inv(np.linalg.cholesky(self.info)))
 
     def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
-        """Candidate maximising ``log det(I + Q_i)``, screened by Hadamard's bound."""
-        forms = self.current_forms()
-        upper = np.log1p(forms[self.packed.diagonal]).sum(axis=0)  # >= log det(I + Q_i)
-        upper[excluded] = -np.inf
-
-        def gains(candidates: NDArray[np.intp]) -> NDArray[np.float64]:
-            return self.packed.logdet(self.packed.identity_plus(forms[:, candidates], 1.0))
-
-        best, count = _argmax_by_bounds(upper, gains, self.settings.screen_batch, self.settings.screen_growth)
-        self.evaluations += count
-        return best
+        """Candidate maximising ``log det(I + Q_i)``."""
+        return cast(_GainBounds, self.bounds).best_addition(self._whitener(), excluded)
 
     def best_removal(self, design: NDArray[np.intp]) -> int | None:
-        whitener = np.linalg.inv(np.linalg.cholesky(self.info))
-        forms = _whitened_forms(self.packed, self.pool.blocks, design, whitener)
+        forms = _whitened_forms(self.packed, self.pool.blocks, design, self._whitener())
         gains = self.packed.logdet(self.packed.identity_plus(forms, -1.0))
-        self.evaluations += design.shape[0]
+        self.removal_evaluations += design.shape[0]
         pos = int(np.argmax(gains))
         if gains[pos] <= math.log(self.settings.singular_rtol):
             return None
@@ -637,11 +864,11 @@ class _DOptimal:
 
     def update(self, candidate: int, sign: float) -> None:
         """Add (``sign = +1``) or remove (``sign = -1``) ``candidate``."""
-        block = self.pool.blocks[candidate]
-        chol = np.linalg.cholesky(self.info)
-        projected = np.linalg.solve(chol.T, np.linalg.solve(chol, block.T)).T  # J_a M^-1, (r, m)
-        s_chol = np.linalg.cholesky(np.eye(self.pool.rows) + sign * (projected @ block.T))
-        self.pending.append((sign, np.linalg.solve(s_chol, projected)))  # W^T = L_S^-1 J_a M^-1
+        block = self.pool.gather(np.array([candidate]))[0]
+        if sign < 0:
+            chol = np.linalg.cholesky(self.info)
+            white = np.linalg.solve(chol, block.T)  # L^-1 J_a^T: Q_a = white^T white
+            cast(_GainBounds, self.bounds).removed(float(np.linalg.eigvalsh(white.T @ white)[-1]))
         self.info += sign * (block.T @ block)
         self.updates += 1
 
@@ -720,19 +947,19 @@ class _Spectral:
         return self.updates >= self.settings.refresh_every
 
     def snapshot(self) -> _Saved:
-        return _Saved(self.info.copy(), [], self.updates)
+        return _Saved(self.info.copy(), self.updates)
 
     def restore(self, saved: _Saved) -> None:
         self.info, self.updates = saved.info, saved.updates
 
     def update(self, candidate: int, sign: float) -> None:
-        block = self.pool.blocks[candidate]
+        block = self.pool.gather(np.array([candidate]))[0]
         self.info += sign * (block.T @ block)
         self.updates += 1
 
     def exact(self, candidates: NDArray[np.intp], sign: float) -> NDArray[np.float64]:
         """Index of ``M + sign * J_i^T J_i`` for each candidate, by ``eigvalsh``."""
-        block = self.pool.blocks[candidates]
+        block = self.pool.gather(candidates)
         updated = self.info + sign * (block.transpose(0, 2, 1) @ block)
         self.evaluations += candidates.shape[0]
         return _spectral_value(self.index, cast(NDArray[np.float64], np.linalg.eigvalsh(updated)))
@@ -755,7 +982,7 @@ class _Spectral:
     ) -> NDArray[np.float64]:
         """Bounds with the Ritz values on the ``s`` smallest eigenvectors (B3) added."""
         sub = min(self.settings.screen_subspace, self.pool.params)
-        proj = self.pool.blocks[candidates] @ vec  # (c, r, m)
+        proj = self.pool.gather(candidates) @ vec  # (c, r, m)
         diag = np.einsum("cik,cik->kc", proj, proj)
         compressed = sign * np.einsum("cik,cil->ckl", proj[:, :, :sub], proj[:, :, :sub])
         compressed[:, np.arange(sub), np.arange(sub)] += lam[:sub]
@@ -781,7 +1008,7 @@ class _Spectral:
 
     def best_removal(self, design: NDArray[np.intp]) -> int | None:
         lam, vec, basis_t = self._basis()
-        proj = self.pool.blocks[design] @ basis_t.T  # (n, r, s + 1)
+        proj = self.pool.gather(design) @ basis_t.T  # (n, r, s + 1)
         diag = np.einsum("nik,nik->kn", proj, proj)
         upper = _spectral_bounds(self.index, lam, diag, self.pool.rows, -1.0)
         best, _ = _argmax_by_bounds(
@@ -807,14 +1034,16 @@ def _score(pool: _Pool, index: str, design: NDArray[np.intp], singular_rtol: flo
     return float(math.log(_spectral_value(index, lam)))
 
 
-def _check_blocks(blocks: ArrayLike) -> NDArray[np.float64]:
-    arr = np.asarray(blocks, dtype=float)
+def _check_blocks(blocks: ArrayLike, chunk_size: int) -> NDArray[np.floating]:
+    """``blocks`` as a float64 array, or as given if it is float32 (kept without a copy)."""
+    arr = blocks if isinstance(blocks, np.ndarray) and blocks.dtype == np.float32 else np.asarray(blocks, dtype=float)
     if arr.ndim != 3:
         raise ValueError(f"blocks must have shape (N, r, m); got ndim={arr.ndim}, shape {arr.shape}")
     if min(arr.shape) == 0:
         raise ValueError(f"blocks must have N, r, m >= 1; got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("blocks must be finite; they contain NaN or inf")
+    for start in range(0, arr.shape[0], chunk_size):  # chunked: no pool-sized temporary
+        if not np.all(np.isfinite(arr[start : start + chunk_size])):
+            raise ValueError("blocks must be finite; they contain NaN or inf")
     return arr
 
 
@@ -835,7 +1064,8 @@ def select_configurations(
         Column-scaled Jacobian block of each candidate (``r`` wrench rows
         ``[Fx, Fy, Fz, Tx, Ty, Tz]``, ``m`` identifiable parameters).  All blocks
         must share one column scaling (see the module notes); O1's choice does
-        not depend on it.
+        not depend on it.  A float32 array is used as it is (half the memory of
+        a large pool); every computation is in float64 on its values.
     n : int
         Number of configurations to choose, with ``ceil(m / r) <= n <= N``.
     index : str, optional
@@ -860,7 +1090,7 @@ def select_configurations(
         Generator for a random start; or the start design is singular (the pool
         has rank < m, or ``n`` is too small for it).
     """
-    arr = _check_blocks(blocks)
+    arr = _check_blocks(blocks, settings.chunk_size)
     size, rows, params = arr.shape
     if rng is not None and not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy.random.Generator or None; got {type(rng).__name__}")
@@ -878,6 +1108,8 @@ def select_configurations(
     if index not in INDEX_NAMES:
         raise ValueError(f"index must be one of {INDEX_NAMES}; got {index!r}")
 
+    pool = _Pool(arr, settings.chunk_size)
+    bounds: _GainBounds | None = None
     if settings.start == START_RANDOM:
         if not isinstance(rng, np.random.Generator):
             raise ValueError(
@@ -886,8 +1118,7 @@ def select_configurations(
             )
         start, start_evaluations = rng.choice(size, size=n, replace=False).astype(np.intp), 0
     else:
-        start, start_evaluations = _greedy_start(arr, n, settings)
-    pool = _Pool(arr, settings.chunk_size)
+        start, start_evaluations, bounds = _greedy_start(pool, n, settings)
     design = np.sort(start)
     best_score = _score(pool, index, design, settings.singular_rtol)
     if not np.isfinite(best_score):
@@ -898,7 +1129,7 @@ def select_configurations(
             + (" (try start='greedy')" if settings.start == START_RANDOM else "")
         )
     engine: _DOptimal | _Spectral = (
-        _DOptimal(pool, settings) if index == "O1" else _Spectral(pool, settings, index)
+        _DOptimal(pool, settings, bounds) if index == "O1" else _Spectral(pool, settings, index)
     )
     engine.load(design)
     in_design = np.zeros(size, dtype=bool)
@@ -970,7 +1201,7 @@ def select_configurations(
         indices=design,
         index=index,
         history=np.array(history),
-        observability=indices_of_jacobian(arr[design].reshape(-1, params), n),
+        observability=indices_of_jacobian(pool.gather(design).reshape(-1, params), n),
         iterations=len(lengths),
         excursion_lengths=np.array(lengths, dtype=np.intp),
         accepted=np.array(accepted, dtype=bool),

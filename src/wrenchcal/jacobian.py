@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, Final, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -86,10 +86,16 @@ def scaled_blocks(jacobian: Array, free: NDArray[np.intp]) -> ScaledBlocks:
     return ScaledBlocks(sub / scale, np.asarray(free, dtype=np.intp), scale)
 
 
+LARGE_POOL: Final[int] = 200_000
+"""Pools of more configurations are analysed in bounded memory by :func:`analyse_large_pool`
+(float32 blocks): a float64 Jacobian of 10⁶ MedRUE configurations alone is 2.4 GB."""
+
+
 def analyse_pool(robot: Robot, whole: ConfigurationPool, progress: Progress | None = None) -> tuple[IdentifiabilityResult, ScaledBlocks]:
     """Identifiable parameters of the wrench Jacobian over Ω at nominal, and the scaled blocks for DETMAX.
 
-    :func:`wrenchcal.cache.analyse_pool` is the same, kept in the cache.
+    :func:`wrenchcal.cache.analyse_pool` is the same, kept in the cache.  A pool of
+    more than :data:`LARGE_POOL` configurations goes through :func:`analyse_large_pool`.
 
     Parameters
     ----------
@@ -106,9 +112,74 @@ def analyse_pool(robot: Robot, whole: ConfigurationPool, progress: Progress | No
     ScaledBlocks
         The ``(N, 6, m)`` blocks on the identifiable parameters.
     """
+    if whole.q.shape[0] > LARGE_POOL:
+        return analyse_large_pool(robot, whole.q, progress=progress)
     jacobian = pool_wrench_jacobian(robot, whole.q, robot.params.nominal, progress=progress)
     ident = robot_identifiability(robot, jacobian.reshape(-1, jacobian.shape[2]), robot.params.names)
     return ident, scaled_blocks(jacobian, np.asarray(ident.identifiable, dtype=np.intp))
+
+
+def analyse_large_pool(
+    robot: Robot, q: Array, chunk: int = 10_000, dtype: type[np.floating] = np.float32, progress: Progress | None = None
+) -> tuple[IdentifiabilityResult, ScaledBlocks]:
+    """:func:`analyse_pool` in bounded memory: two passes over the Jacobian, chunk by chunk.
+
+    Pass 1 accumulates the ``P x P`` triangular factor ``R`` of the stacked
+    Jacobian (``R <- qr([R; J_chunk])``) and its column sums of squares: the
+    identifiability analysis depends on the Jacobian only through ``J^T J = R^T R``
+    (it starts with the same QR itself; column norms, singular values and condition
+    numbers are those of ``J``), so it runs on ``R``.  Pass 2 computes the Jacobian
+    again and keeps only the identifiable columns, scaled by the pool's
+    ``D_j / sqrt(N)``, in ``dtype`` (float32 halves the memory; DETMAX computes in
+    float64 on these values).  Memory: the blocks, ``N x 6 x m`` of ``dtype``, plus
+    one chunk.  Time: two Jacobian evaluations of the pool.
+
+    Parameters
+    ----------
+    robot : Robot
+    q : ndarray, shape (N, n_joints)
+        Ω's configurations, SI.
+    chunk : int
+        Configurations per Jacobian evaluation.
+    dtype : numpy floating type
+        Of the returned blocks.
+    progress : callable(done, total), optional
+        Called after each chunk of both passes (``total = 2 N``).
+
+    Raises
+    ------
+    ValueError
+        If a configuration is not assembled at nominal, or an identifiable column is zero.
+    """
+    size, params = q.shape[0], len(robot.params)
+    nominal = robot.params.nominal
+
+    def chunks():
+        for start in range(0, size, chunk):
+            result = robot.jacobians(q[start : start + chunk], nominal)
+            if not np.all(result.forward.assembled):
+                raise ValueError("pool holds configurations that cannot be assembled")
+            yield start, result.d_wrench
+
+    r_factor = np.zeros((0, params))
+    squares = np.zeros(params)
+    for start, jac in chunks():
+        flat = jac.reshape(-1, params)
+        r_factor = cast(Array, np.linalg.qr(np.vstack([r_factor, flat]), mode="r"))  # numpy types mode="r" as QRResult
+        squares += np.einsum("ij,ij->j", flat, flat)
+        if progress is not None:
+            progress(min(start + chunk, size), 2 * size)
+    ident = robot_identifiability(robot, r_factor, robot.params.names)
+    free = np.asarray(ident.identifiable, dtype=np.intp)
+    scale = np.sqrt(squares[free] / size)  # scaling.pool_block_scale of the free columns
+    if np.any(scale <= 0.0):
+        raise ValueError("an identifiable parameter has a zero column over the pool")
+    blocks = np.empty((size, 6, free.shape[0]), dtype=dtype)
+    for start, jac in chunks():
+        blocks[start : start + chunk] = jac[:, :, free] / scale
+        if progress is not None:
+            progress(size + min(start + chunk, size), 2 * size)
+    return ident, ScaledBlocks(blocks, free, scale)
 
 
 def wrench_predictor(robot: Robot, q: Array) -> Callable[[Array], Prediction]:
