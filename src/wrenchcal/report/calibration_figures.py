@@ -68,7 +68,7 @@ def residuals(config_ids: Sequence[str], after: dict[str, Array], before: dict[s
         Configurations flagged as outliers (marked with a red cross and a band).
     """
     x = np.arange(len(config_ids))
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.2), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(11, 5.2), sharex=True)
     for ax, (group, unit) in zip(axes, (("force", "N"), ("torque", "N·m"))):
         for k in np.flatnonzero(flagged):
             ax.axvspan(k - 0.5, k + 0.5, color="tab:red", alpha=0.12, lw=0)
@@ -80,10 +80,10 @@ def residuals(config_ids: Sequence[str], after: dict[str, Array], before: dict[s
         ax.set_yscale("log")
         ax.set_ylabel(f"|residual {group}| ({unit})")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     _configuration_ticks(axes[1], config_ids)
     axes[1].set_xlabel("configuration (recording order)")
-    _margins(fig, left=0.8, bottom=0.5 + _label_inches(config_ids, 6))
+    _margins(fig, left=0.8, bottom=0.5 + _label_inches(config_ids, 6), right=2.5)
     axes[0].set_title("Residual of each configuration's mean wrench: measured − model", fontsize=9)
     return _png(fig)
 
@@ -172,6 +172,7 @@ def before_after(labels: Sequence[str], drawing: Array, calibrated: Array, toler
         values = [drawing[k], calibrated[k]]
         bars = ax.bar(["drawing", "calibrated"], values, color=["tab:gray", "tab:blue"])
         ax.bar_label(bars, fmt="%.3g", fontsize=8)
+        ax.set_ylim(0.0, 1.18 * max(drawing[k], calibrated[k], tolerance[k]))
         ax.axhline(tolerance[k], color="tab:orange", ls="--", lw=1.2, label=f"tolerances allow {tolerance[k]:.3g}")
         ax.set_ylabel(f"predicted RMS {labels[k]} error ({units[k]})")
         ax.set_title(f"{labels[k]}: before / after", fontsize=9)
