@@ -253,6 +253,7 @@ def _freeze(ix, row, seen) -> None:
         row[ix[c]] = first[ix[c]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("case", "change", "exit_code", "verdict", "needle"),
     [
@@ -309,3 +310,83 @@ def test_verdict_keys_prior_and_strict(recording_dir: Path, tmp_path: Path) -> N
     if cal["verdict"] == "inconclusive":
         strict = runner.invoke(main, ["calibrate", "--robot", "ur5e", "--data", str(recording_dir / "rec.csv"), "--out", str(tmp_path / "s.json"), "--strict"])
         assert strict.exit_code == 4 and "wrenchcal: verdict: inconclusive" in strict.output
+
+
+def _rows(path: Path) -> list[str]:
+    return [line for line in path.read_text().splitlines() if line and not line.startswith("#")][1:]
+
+
+@pytest.mark.slow
+def test_plan_holdout_is_disjoint_and_validate_says_when_poses_coincide(recording_dir: Path, tmp_path: Path) -> None:
+    runner = CliRunner()
+    plan = tmp_path / "plan.csv"
+    result = runner.invoke(main, ["plan", "--robot", "ur5e", "--n", "20", "--pool-size", "600", "--seed", "1", "--holdout", "8", "--out", str(plan)])
+    assert result.exit_code == 0, result.output
+    held = tmp_path / "plan_holdout.csv"
+    assert len(_rows(held)) == 8 and all(row.startswith("h") for row in _rows(held))
+    ur5e = get_robot("ur5e")
+    from wrenchcal.io import read_joints
+    from wrenchcal.validate import coinciding_poses
+
+    q_plan, _ = read_joints(plan, ur5e.joints.columns, ur5e.joints.to_si)
+    q_held, _ = read_joints(held, ur5e.joints.columns, ur5e.joints.to_si)
+    assert not np.any(coinciding_poses(ur5e, q_held, q_plan))
+    cal = tmp_path / "cal.json"
+    assert runner.invoke(main, ["calibrate", "--robot", "ur5e", "--data", str(recording_dir / "rec.csv"), "--out", str(cal)]).exit_code in (0, 4)
+    truth = tmp_path / "truth.json"
+    rec_held = tmp_path / "held.csv"
+    same = tmp_path / "same.csv"
+    assert runner.invoke(main, ["simulate-recording", "--robot", "ur5e", "--plan", str(recording_dir / "plan.csv"), "--out", str(same), "--truth-out", str(truth), "--samples", "5", "--seed", "2"]).exit_code == 0
+    assert runner.invoke(main, ["simulate-recording", "--robot", "ur5e", "--plan", str(held), "--out", str(rec_held), "--actual", str(truth), "--samples", "5", "--seed", "3"]).exit_code == 0
+    report = tmp_path / "v.json"
+    warned = runner.invoke(main, ["validate", "--robot", "ur5e", "--params", str(cal), "--data", str(same), "--json", str(report)])
+    assert warned.exit_code == 0 and "coincide with poses of the calibration" in warned.output
+    assert json.loads(report.read_text())["holdout_overlap"]["coinciding"] == 20
+    clean = runner.invoke(main, ["validate", "--robot", "ur5e", "--params", str(cal), "--data", str(rec_held), "--json", str(report)])
+    assert clean.exit_code == 0 and "coincide" not in clean.output
+    document = json.loads(report.read_text())
+    assert document["holdout_overlap"]["coinciding"] == 0
+    change = document["tcp_change"]
+    assert change["position_mm"]["max"] >= change["position_mm"]["rms"] > 0 and "orientation_deg" in change
+
+
+@pytest.mark.parametrize("text", ["abc", "-1", "0", "1.0inch", "nan"])
+def test_target_accuracy_bad_values_are_one_line_errors(tmp_path: Path, text: str) -> None:
+    result = CliRunner().invoke(main, ["plan", "--robot", "ur5e", "--pool-size", "300", "--target-accuracy", text, "--out", str(tmp_path / "p.csv")])
+    assert result.exit_code == 2
+    assert [line for line in result.output.splitlines() if line.startswith("wrenchcal:")] == [line for line in result.output.splitlines() if "--target-accuracy" in line and line.startswith("wrenchcal: error")]
+    assert not (tmp_path / "p.csv").exists()
+
+
+@pytest.mark.slow
+def test_target_accuracy_sizes_the_plan_or_says_what_stops_it(tmp_path: Path) -> None:
+    runner = CliRunner()
+    out = tmp_path / "p.csv"
+    unreachable = runner.invoke(main, ["plan", "--robot", "ur5e", "--pool-size", "400", "--seed", "1", "--target-accuracy", "0.01", "--out", str(out)])
+    assert unreachable.exit_code == 4, unreachable.output
+    (line,) = [line for line in unreachable.output.splitlines() if line.startswith("wrenchcal: verdict:")]
+    assert "gravity alone cannot reach 0.01 mm" in line and "_mm" in line
+    assert not out.exists()
+    reachable = runner.invoke(main, ["plan", "--robot", "ur5e", "--pool-size", "400", "--seed", "1", "--target-accuracy", "0.5deg", "--out", str(out)])
+    assert reachable.exit_code == 0, reachable.output
+    (chosen,) = [line for line in reachable.output.splitlines() if line.startswith("target 0.5 deg")]
+    n = int(chosen.split(":")[1].split("poses")[0])
+    assert len(_rows(out)) == n
+    assert chosen in out.read_text()  # the plan file says what it was sized for
+
+
+def test_sizing_predictions_fall_with_samples_and_stay_above_the_floor(ur5e, ur5e_selection) -> None:
+    from wrenchcal.cache import recording_blocks
+    from wrenchcal.sizing import size_recording
+
+    rng = np.random.default_rng(0)
+    pool = ur5e.workspace.pools(ur5e, 400, rng)
+    free = ur5e_selection.free
+    sizing = size_recording(ur5e, 1.0, "orientation", pool[0].q, pool[1].q[:200], free, recording_blocks(ur5e, pool[0].q, free), 0)
+    by_n: dict[int, list[float]] = {}
+    for row in sizing.rows:
+        by_n.setdefault(row.n, []).append(row.predicted)
+        assert row.predicted >= sizing.floor * (1 - 1e-6)
+    for values in by_n.values():
+        assert all(a >= b for a, b in zip(values, values[1:]))
+    assert sizing.choice is not None and sizing.choice.predicted <= 1.0

@@ -447,18 +447,30 @@ plan_index_option = click.option("--index", "index_name", default="O1", show_def
 @main.command()
 @click.option("--n", "n_configs", default=60, show_default=True, type=click.IntRange(min=1), help="Configurations to visit (the README's examples use 60).")
 @plan_index_option
-@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Plan CSV: config_id and joint targets, in visiting order.")
+@click.option(
+    "--out", "out_path", required=True, type=OutputFile(side_files=lambda out: {"holdout": plan_holdout_path(out)}),
+    help="Plan CSV: config_id and joint targets, in visiting order (with --holdout, OUT's stem + _holdout.csv too).",
+)
+@click.option(
+    "--holdout", "holdout", type=click.IntRange(min=0), default=0, show_default=True,
+    help="Also write this many held-out configurations, disjoint from the plan and far from it (farthest-point in the joint space), for `validate`.",
+)
 @click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Choose from the configurations of this joint CSV instead of sampling Ω.")
 @click.option(
     "--fit", "fit", type=click.Choice(["all", "payload"]), default="all", show_default=True,
     help="What the recording is for (as calibrate --fit): payload plans for bias, tool mass and CoG and mounting tilt only (a handful of poses).",
+)
+@click.option(
+    "--target-accuracy", "target_accuracy", type=str, default=None,
+    help="Pick --n and the samples per pose for this predicted RMS tool error over the target workspace: '1.0' or '1.0mm' (position), '0.05deg' (orientation, serial arms). "
+    "Prints the table of predicted error against poses and samples and the recording time; exits 4 when gravity alone cannot reach it.",
 )
 @robot_option
 @pool_size_option
 @no_cache_option
 @seed_option
 @reports_input_errors
-def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, fit: str, robot_name: str, pool_size: int | None, seed: int) -> None:
+def plan(n_configs: int, index_name: str, out_path: str, holdout: int, pool_path: str | None, fit: str, target_accuracy: str | None, robot_name: str, pool_size: int | None, seed: int) -> None:
     """The calibration configurations to visit, ordered to keep joint travel short.
 
     DETMAX on the chosen index over the parameters a recorded calibration
@@ -476,12 +488,69 @@ def plan(n_configs: int, index_name: str, out_path: str, pool_path: str | None, 
     robot = get_robot(robot_name)
     progress = _Progress()
     pool = None if pool_path is None else _pool(robot, pool_size, seed, pool_path, progress).q
+    sizing_comments: list[str] = []
+    if target_accuracy is not None:
+        n_configs, sizing_comments = _size_plan(robot, target_accuracy, fit, pool, pool_size, seed)
     result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit)
-    write_table(out_path, result.columns(), comments=result.comments())
+    write_table(out_path, result.columns(), comments=result.comments() + sizing_comments)
+    if holdout:
+        from wrenchcal.plan import holdout_configurations, plan_pool
+
+        pool_q = plan_pool(robot, pool_size, seed) if pool is None else pool
+        held = holdout_configurations(robot, pool_q, result.q, holdout)
+        columns = {"config_id": [f"h{k + 1:03d}" for k in range(len(held))]} | {c: held[:, k] / robot.joints.to_si[k] for k, c in enumerate(robot.joints.columns)}
+        holdout_path = plan_holdout_path(out_path)
+        write_table(holdout_path, columns, comments=[f"robot: {robot.name}", f"{holdout} held-out configurations for {Path(out_path).name}: disjoint from it, far from it (farthest-point)"])
+        click.echo(f"wrote {holdout_path}: {holdout} held-out configurations", err=True)
     if isinstance(robot, GravityRobot):
         speeds = robot.joint_speeds / robot.joints.to_si
         click.echo("move times use the joint speeds " + ", ".join(f"{c.rsplit('_', 1)[0]} {v:g} {c.rsplit('_', 1)[-1]}/s" for c, v in zip(robot.joints.columns, speeds)), err=True)
     click.echo(f"wrote {out_path}: {result.message}", err=True)
+
+
+def parse_target_accuracy(text: str) -> tuple[float, str]:
+    """``"1.0"``/``"1.0mm"`` → ``(1.0, "position")``, ``"0.05deg"`` → ``(0.05, "orientation")`` (:class:`InputError` otherwise)."""
+    match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|deg)?\s*", text)
+    value = float(match.group(1)) if match else float("nan")
+    if match is None or not (value > 0 and math.isfinite(value)):
+        raise InputError(f"--target-accuracy {text!r}: give a positive number in mm ('1.0', '1.0mm') or degrees ('0.05deg')")
+    return value, ("orientation" if match.group(2) == "deg" else "position")
+
+
+def _size_plan(robot: Robot, text: str, fit: str, pool: np.ndarray | None, pool_size: int | None, seed: int) -> tuple[int, list[str]]:
+    """``plan --target-accuracy``: print the sizing table, return the chosen ``--n`` and the plan file's comment lines."""
+    from wrenchcal.cache import recording_blocks
+    from wrenchcal.calibrate import CalibrateSettings, accuracy_pools, select_parameters
+    from wrenchcal.plan import plan_pool
+    from wrenchcal.sizing import size_recording
+
+    target, quantity = parse_target_accuracy(text)
+    if fit != "all":
+        raise InputError("--target-accuracy sizes a kinematic calibration: use it with --fit all")
+    pool_q = plan_pool(robot, pool_size, seed) if pool is None else pool
+    free = select_parameters(robot, CalibrateSettings(seed=seed), fit, explain=False).free
+    target_q = accuracy_pools(robot, seed)[1].q[:1000]
+    sizing = size_recording(robot, target, quantity, pool_q, target_q, free, recording_blocks(robot, pool_q, free), seed)
+    for line in sizing.table_lines():
+        click.echo(line)
+    if sizing.choice is None:
+        raise VerdictError(
+            f"gravity alone cannot reach {target:g} {sizing.unit} RMS {quantity}: the floor is {sizing.floor:.3g} {sizing.unit}, "
+            f"set by parameters the wrench cannot see: {sizing.limiting_text()}"
+        )
+    choice = sizing.choice
+    line = (
+        f"target {target:g} {sizing.unit} RMS {quantity}: {choice.n} poses x {choice.samples} samples per pose, predicted {choice.predicted:.3g} {sizing.unit}, "
+        f"recording about {choice.recording_time_s:.0f} s (sensor noise only: a real recording does worse)"
+    )
+    click.echo(line)
+    return choice.n, [line]
+
+
+def plan_holdout_path(out_path: str | os.PathLike[str]) -> Path:
+    """Where ``plan --holdout`` writes: OUT's stem + ``_holdout.csv``."""
+    out = Path(out_path)
+    return out.with_name(out.stem + "_holdout.csv")
 
 
 #: Most samples `simulate-recording` writes (configurations × --samples): a CSV of about 150 MB.
@@ -545,20 +614,12 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
 
 
 def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
-    """The files `calibrate --out OUT` writes beside OUT: OUT's stem + ``_residuals.csv``, ``_accuracy.csv``, ``_report.md``,
-    ``_report.html`` and the report's figures (``_before_after.png``, ``_residuals.png``, ``_parameters.png``,
-    ``_correlation.png``, ``_accuracy.png``; keys ``figure_*``)."""
+    """The files `calibrate --out OUT` writes beside OUT: OUT's stem + ``_residuals.csv``, ``_report.md``, ``_report.html``."""
     out = Path(out_path)
     return {
         "residuals": out.with_name(out.stem + "_residuals.csv"),
-        "accuracy": out.with_name(out.stem + "_accuracy.csv"),
         "report_md": out.with_name(out.stem + "_report.md"),
         "report_html": out.with_name(out.stem + "_report.html"),
-        "figure_before_after": out.with_name(out.stem + "_before_after.png"),
-        "figure_residuals": out.with_name(out.stem + "_residuals.png"),
-        "figure_parameters": out.with_name(out.stem + "_parameters.png"),
-        "figure_correlation": out.with_name(out.stem + "_correlation.png"),
-        "figure_accuracy": out.with_name(out.stem + "_accuracy.png"),
     }
 
 
@@ -603,7 +664,6 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     """
     from wrenchcal.calibrate import calibrate_recording
     from wrenchcal.recording import read_recording
-    from wrenchcal.report.calibration_report import ACCURACY_TABLE_COMMENT, RESIDUAL_TABLE_COMMENT, accuracy_columns
 
     robot, p_start = load_robot_and_params(robot_name, params_path)
     recording = read_recording(data_path, robot)
@@ -613,10 +673,9 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     )
     sides = calibration_side_files(out_path)
     residual_path = sides["residuals"]
-    write_table(residual_path, result.residual_columns(robot), comments=[f"robot: {robot.name}", RESIDUAL_TABLE_COMMENT])
-    write_table(sides["accuracy"], accuracy_columns(result.predicted), comments=[f"robot: {robot.name}", ACCURACY_TABLE_COMMENT])
+    write_table(residual_path, result.residual_columns(), comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
     write_json(Path(out_path), result.as_dict())
-    document = result.report(residual_path.name, robot, {key: path for key, path in sides.items() if key.startswith("figure_")}, sides["accuracy"].name)
+    document = result.report(residual_path.name)
     with atomic_write(sides["report_md"]) as stream:
         stream.write(document.to_markdown())
     with atomic_write(sides["report_html"]) as stream:
@@ -641,13 +700,23 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
     held-out recording may hold outliers of its own.
     """
     from wrenchcal.recording import read_recording
-    from wrenchcal.validate import validate_recording
+    from wrenchcal.validate import calibration_context, validate_recording
 
     robot, p = load_robot_and_params(robot_name, params_path)
     bias = read_sensor_bias(params_path, WRENCH_COLUMNS)
     if not np.any(bias):
         click.echo(f"warning: {params_path} has no sensor_bias; validating with zero bias", err=True)
-    result = validate_recording(robot, p, bias, read_recording(data_path, robot), params_path=params_path, data_path=data_path)
+    calibration_q, p_drawing = calibration_context(params_path, robot)
+    result = validate_recording(
+        robot, p, bias, read_recording(data_path, robot), params_path=params_path, data_path=data_path, calibration_q=calibration_q, p_drawing=p_drawing
+    )
+    overlap = result.document.get("holdout_overlap")
+    if overlap is not None and overlap["coinciding"]:
+        click.echo(
+            f"warning: {overlap['coinciding']} of {overlap['of']} configurations of {data_path} coincide with poses of the calibration (within 0.5° / 0.5 mm): "
+            "they do not test it independently (wrenchcal plan --holdout N writes disjoint ones)",
+            err=True,
+        )
     for line in result.table_lines():
         click.echo(line)
     if json_path is not None:

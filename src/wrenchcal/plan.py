@@ -197,8 +197,10 @@ class PlanResult:
         }
 
 
-def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None) -> SelectionResult:
+def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None) -> SelectionResult:
     """DETMAX (:func:`wrenchcal.design.select_configurations`) with a usable message when ``n`` is too small.
+
+    ``target`` is index I's weight (:func:`wrenchcal.jacobian.position_task_weight`).
 
     Raises
     ------
@@ -209,7 +211,7 @@ def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress 
 
     report = None if progress is None else (lambda it, v: progress(f"DETMAX {index}", it, 0, f"{index} = {v:.6g}"))
     try:
-        return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report)
+        return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report, target=target)
     except ValueError as exc:
         if "singular" not in str(exc):
             raise
@@ -286,6 +288,44 @@ def make_plan(
     free = select_parameters(robot, CalibrateSettings(seed=seed), fit, explain=False).free
     check_plan_size(n, len(whole_q), len(free), fit)
     return plan_from_blocks(robot, whole_q, free, recording_blocks(robot, whole_q, free), n, index, seed, progress, log=log, fit=fit)
+
+
+def holdout_configurations(robot: Robot, pool_q: Array, calibration_q: Array, n: int) -> Array:
+    """``n`` configurations of the pool far from the calibration's, for a held-out check, in visiting order (n, n_joints) SI.
+
+    Farthest-point selection in the joint space, each joint scaled by its range
+    over the pool: every step takes the candidate furthest from the calibration
+    configurations and from those already taken, so the held-out set is
+    disjoint from the plan (no configuration within 0.5° / 0.5 mm of one of it)
+    and spread over the workspace. Deterministic; ordered for short joint travel.
+
+    Raises
+    ------
+    InputError
+        If the pool has fewer than ``n`` configurations away from the plan (naming ``--holdout``).
+    """
+    from wrenchcal.robots.base import GravityRobot
+    from wrenchcal.validate import coinciding_poses
+
+    candidates = pool_q[~coinciding_poses(robot, pool_q, calibration_q)]
+    if n > len(candidates):
+        raise InputError(f"--holdout {n}: the pool has only {len(candidates)} configurations away from the plan's")
+    span = np.ptp(pool_q, axis=0)
+    scale = 1.0 / np.where(span > 0, span, 1.0)
+    scaled = candidates * scale
+    nearest = np.full(len(candidates), np.inf)
+    for configuration in calibration_q:
+        nearest = np.minimum(nearest, np.linalg.norm(scaled - configuration * scale, axis=1))
+    chosen: list[int] = []
+    for _ in range(n):
+        k = int(np.argmax(nearest))
+        chosen.append(k)
+        nearest = np.minimum(nearest, np.linalg.norm(scaled - scaled[k], axis=1))
+        nearest[k] = -np.inf
+    q = candidates[np.array(chosen)]
+    if isinstance(robot, GravityRobot):
+        q = q[order_configurations(q, robot.joint_speeds)]
+    return q
 
 
 def plan_pool(robot: Robot, pool_size: int | None, seed: int, progress: Progress | None = None) -> Array:

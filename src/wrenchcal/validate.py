@@ -185,7 +185,73 @@ class ValidationResult:
             for when in VALIDATION_CASES:
                 s = self.document[key][when]
                 lines.append(f"{key + ' ' + when:20s} {s['mean']:10.5f} {s['median']:10.5f} {s['max']:10.5f} {s['std']:10.5f}")
-        return lines
+        change = self.document["tcp_change"]
+        moved = f"tool moved by the calibration on these configurations: position RMS {change['position_mm']['rms']:.3f} mm, max {change['position_mm']['max']:.3f} mm"
+        if "orientation_deg" in change:
+            moved += f"; orientation RMS {change['orientation_deg']['rms']:.4f} deg, max {change['orientation_deg']['max']:.4f} deg"
+        return lines + [moved]
+
+
+#: Two configurations are the same pose when every joint differs by less than this, in file units (0.5° or 0.5 mm).
+SAME_POSE_TOLERANCE = 0.5
+
+
+def coinciding_poses(robot: Robot, q: Array, others: Array) -> NDArray[np.bool_]:
+    """Which rows of ``q`` (n, n_joints, SI) coincide with a row of ``others`` (every joint within 0.5° or 0.5 mm), (n,)."""
+    to_file = 1.0 / np.asarray(robot.joints.to_si)
+    same = np.zeros(q.shape[0], dtype=bool)
+    for start in range(0, q.shape[0], 256):
+        diff = np.abs(q[start : start + 256, None, :] - others[None, :, :]) * to_file
+        same[start : start + 256] = np.any(np.all(diff < SAME_POSE_TOLERANCE, axis=2), axis=1)
+    return same
+
+
+def calibration_context(path: str | os.PathLike[str], robot: Robot) -> tuple[Array | None, Array | None]:
+    """A calibrated parameter file's own configurations and drawing: ``(q (m, n_joints) SI or None, p_drawing (P,) SI or None)``.
+
+    Read from ``calibration.poses`` and ``calibration.prior.parameters[].drawing``
+    (files from older versions have neither: None). Entries that do not fit the
+    robot are ignored, never an error: the parameters themselves were checked.
+    """
+    from wrenchcal.io import load_json
+
+    document = load_json(path, "parameter file")
+    cal = document.get("calibration") if isinstance(document, dict) else None
+    if not isinstance(cal, dict):
+        return None, None
+    q = None
+    poses = cal.get("poses")
+    if isinstance(poses, dict) and poses.get("columns") == list(robot.joints.columns):
+        try:
+            joints = np.asarray(poses.get("joints"), dtype=float)
+            if joints.ndim == 2 and joints.shape[1] == len(robot.joints.columns) and np.all(np.isfinite(joints)):
+                q = joints * np.asarray(robot.joints.to_si)
+        except (TypeError, ValueError):
+            q = None
+    drawing = None
+    prior = cal.get("prior")
+    table = prior.get("parameters") if isinstance(prior, dict) else None
+    if isinstance(table, dict):
+        values = {key: entry.get("drawing") for key, entry in table.items() if isinstance(entry, dict)}
+        numbers = {key: float(v) for key, v in values.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        spec = robot.params
+        if all(k in numbers for k in spec.file_keys):
+            drawing = np.array([numbers[k] for k in spec.file_keys]) * (1.0 / spec.si_to_file_factor())
+            if not np.all(np.isfinite(drawing)):
+                drawing = None
+    return q, drawing
+
+
+def tcp_change(robot: Robot, q: Array, p_from: Array, p_to: Array) -> dict[str, dict[str, float]]:
+    """How far the tool moves at ``q`` (n, n_joints) from the model ``p_from`` to ``p_to``: RMS and max, mm (and deg for a pose with orientation)."""
+    a, b = robot.forward(q, p_from), robot.forward(q, p_to)
+    moved = np.linalg.norm(b.position - a.position, axis=1) * 1e3
+    out = {"position_mm": {"rms": float(np.sqrt(np.mean(moved**2))), "max": float(np.max(moved))}}
+    if a.rotation is not None and b.rotation is not None:
+        relative = np.einsum("nji,njk->nik", a.rotation, b.rotation)
+        angle = np.degrees(np.arccos(np.clip((np.trace(relative, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)))
+        out["orientation_deg"] = {"rms": float(np.sqrt(np.mean(angle**2))), "max": float(np.max(angle))}
+    return out
 
 
 def validate_recording(
@@ -196,6 +262,8 @@ def validate_recording(
     *,
     params_path: str | os.PathLike[str] | None = None,
     data_path: str | os.PathLike[str] | None = None,
+    calibration_q: Array | None = None,
+    p_drawing: Array | None = None,
 ) -> ValidationResult:
     """Wrench residuals on held-out data: before (nominal, no bias), with the bias alone, and after calibration.
 
@@ -217,6 +285,15 @@ def validate_recording(
         Where the parameters and the recording came from: their file names go
         into the document (``params``, ``data``; None without), ``data_path``
         into error messages.
+    calibration_q : ndarray, shape (m, n_joints), optional
+        The calibration's own configurations (``calibration.poses`` of the
+        parameter file): held-out configurations within :data:`SAME_POSE_TOLERANCE`
+        of one of them are counted (``holdout_overlap``), since they do not test
+        the calibration independently.
+    p_drawing : ndarray, shape (P,), optional
+        The drawing the calibration started from: the document gets the change
+        of the tool's pose from the drawing to the calibration on the held-out
+        configurations (``tcp_change``; default nominal).
 
     Returns
     -------
@@ -259,6 +336,13 @@ def validate_recording(
         document[key]["improvement_percent"] = stats.improvement_percent(summaries["before"], summaries["after"]).as_dict()
     after = rows["after"]
     document["per_axis_rms_after"] = {c: float(np.sqrt(np.mean(after[:, k] ** 2))) for k, c in enumerate(WRENCH_COLUMNS)}
+    document["tcp_change"] = tcp_change(robot, data.q, robot.params.nominal if p_drawing is None else p_drawing, params)
+    if calibration_q is not None:
+        same = coinciding_poses(robot, data.q, calibration_q)
+        document["holdout_overlap"] = {
+            "coinciding": int(same.sum()), "of": len(data.config_ids), "config_ids": [data.config_ids[k] for k in np.flatnonzero(same)],
+            "tolerance_deg_or_mm": SAME_POSE_TOLERANCE,
+        }
     force = document["force_N"]
     return ValidationResult(
         robot=robot.name,
