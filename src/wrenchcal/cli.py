@@ -700,16 +700,13 @@ def validate(params_path: str, data_path: str, json_path: str | None, robot_name
     held-out recording may hold outliers of its own.
     """
     from wrenchcal.recording import read_recording
-    from wrenchcal.validate import calibration_context, validate_recording
+    from wrenchcal.validate import validate_recording
 
     robot, p = load_robot_and_params(robot_name, params_path)
     bias = read_sensor_bias(params_path, WRENCH_COLUMNS)
     if not np.any(bias):
         click.echo(f"warning: {params_path} has no sensor_bias; validating with zero bias", err=True)
-    calibration_q, p_drawing = calibration_context(params_path, robot)
-    result = validate_recording(
-        robot, p, bias, read_recording(data_path, robot), params_path=params_path, data_path=data_path, calibration_q=calibration_q, p_drawing=p_drawing
-    )
+    result = validate_recording(robot, p, bias, read_recording(data_path, robot), params_path=params_path, data_path=data_path)  # reads calibration.poses from params_path
     overlap = result.document.get("holdout_overlap")
     if overlap is not None and overlap["coinciding"]:
         click.echo(

@@ -287,7 +287,8 @@ def validate_recording(
         into error messages.
     calibration_q : ndarray, shape (m, n_joints), optional
         The calibration's own configurations (``calibration.poses`` of the
-        parameter file): held-out configurations within :data:`SAME_POSE_TOLERANCE`
+        parameter file; read from ``params_path`` when neither this nor
+        ``p_drawing`` is given: :func:`calibration_context`): held-out configurations within :data:`SAME_POSE_TOLERANCE`
         of one of them are counted (``holdout_overlap``), since they do not test
         the calibration independently.
     p_drawing : ndarray, shape (P,), optional
@@ -309,6 +310,8 @@ def validate_recording(
     from wrenchcal.calibrate import prepare
 
     where = "the recording" if data_path is None else str(data_path)
+    if params_path is not None and calibration_q is None and p_drawing is None:
+        calibration_q, p_drawing = calibration_context(params_path, robot)
     bias = np.asarray(bias, dtype=float)
     data = prepare(recording, robot)
     if len(data.config_ids) < 2:
