@@ -207,3 +207,17 @@ def test_an_unwritable_cache_folder_never_fails_a_command(tmp_path, monkeypatch)
     notes = [line for line in result.stderr.splitlines() if "cache folder" in line]
     assert len(notes) == 1 and notes[0].startswith("wrenchcal: cache folder") and "going on without the cache" in notes[0]
     assert (tmp_path / "a.json").is_file()
+
+
+def test_the_least_recently_used_entries_go_when_the_folder_is_full(folder, ur5e, monkeypatch) -> None:
+    for seed in range(3):
+        cache.make_pools(ur5e, 100, np.random.default_rng(seed))
+    first, second, third = sorted(entry_files(folder), key=lambda p: p.stat().st_mtime_ns)
+    os.utime(first, (1, 1))
+    os.utime(second, (2, 2))
+    os.utime(third, (3, 3))
+    cache.make_pools(ur5e, 100, np.random.default_rng(0))  # a hit on the oldest: now the most recent
+    assert first.stat().st_mtime > 3
+    monkeypatch.setattr(cache, "MAX_CACHE_BYTES", 3 * max(p.stat().st_size for p in (first, second, third)) + 1000)  # room for three
+    cache.make_pools(ur5e, 100, np.random.default_rng(3))  # a fourth entry: the least recently used goes
+    assert not second.exists() and first.exists() and third.exists() and len(entry_files(folder)) == 3

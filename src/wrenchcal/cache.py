@@ -30,6 +30,9 @@ Failures
     is deleted and rebuilt, with one line on stderr. A folder that cannot be
     created or written never fails a command: one line on stderr, and the command
     goes on without the cache.
+Size
+    After each write the least recently used entries (a hit counts as a use) are
+    deleted while the folder holds more than :data:`MAX_CACHE_BYTES` (2 GiB).
 
 A hit returns exactly the arrays a miss computes (float64 bytes), so every
 command writes the same files with and without the cache, and a generator passed
@@ -64,6 +67,8 @@ Arrays = dict[str, np.ndarray]
 
 #: Version of the entries' layout; part of every key (raise it when the layout changes).
 CACHE_FORMAT = 1
+#: Most bytes the entries may take together: after each write the least recently used go (a MedRUE pool of 40,000 needs about 60 MB).
+MAX_CACHE_BYTES = 2 * 2**30
 #: Environment variable naming the cache folder.
 ENV_FOLDER = "WRENCHCAL_CACHE"
 #: Environment variable that bypasses the cache when set to anything but "", "0", "false" or "no".
@@ -294,6 +299,7 @@ def store_entry(kind: str, key: str, arrays: Mapping[str, np.ndarray], descripti
                     np.lib.format.write_array(member, array, allow_pickle=False)
         os.replace(tmp, path)
         tmp = None
+        _prune(path.parent, keep=path)
     except OSError as exc:
         folder = str(path.parent)
         if folder not in _reported_folders:
@@ -305,6 +311,27 @@ def store_entry(kind: str, key: str, arrays: Mapping[str, np.ndarray], descripti
                 os.unlink(tmp)
             except OSError:
                 pass
+
+
+def _prune(folder: Path, keep: Path) -> None:
+    """Delete the least recently used entries (oldest modification time) until the folder holds at most :data:`MAX_CACHE_BYTES`."""
+    sizes: list[tuple[float, int, Path]] = []
+    for path in folder.glob("*.npz"):
+        try:
+            status = path.stat()
+        except OSError:  # deleted by another process meanwhile
+            continue
+        sizes.append((status.st_mtime, status.st_size, path))
+    total = sum(size for _, size, _ in sizes)
+    for _, size, path in sorted(sizes):
+        if total <= MAX_CACHE_BYTES:
+            break
+        if path != keep:
+            try:
+                path.unlink()
+            except OSError:
+                continue
+            total -= size
 
 
 def cached(kind: str, robot: Robot, settings: Mapping[str, object], compute: Callable[[], Arrays], description: Mapping[str, object] | None = None) -> Arrays:
@@ -321,6 +348,10 @@ def cached(kind: str, robot: Robot, settings: Mapping[str, object], compute: Cal
         return compute()
     hit = load_entry(kind, key)
     if hit is not None:
+        try:
+            os.utime(entry_path(kind, key))  # the least recently used entries are pruned first
+        except OSError:
+            pass
         return hit
     arrays = compute()
     store_entry(kind, key, arrays, description)
@@ -508,6 +539,7 @@ __all__ = [
     "CACHE_FORMAT",
     "ENV_DISABLE",
     "ENV_FOLDER",
+    "MAX_CACHE_BYTES",
     "Uncacheable",
     "analyse_pool",
     "cache_folder",
