@@ -400,3 +400,86 @@ def test_bad_arguments_raise_clear_value_errors(kwargs: dict, match: str) -> Non
 def test_bad_settings_are_rejected(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         DetmaxSettings(**{field: value})
+
+
+# ------------------------------------------------------------------ index I (task-oriented)
+
+
+def task_weight(params: int, seed: int) -> np.ndarray:
+    """A PSD weight of rank 3 (one 'position' Jacobian of 3 rows), as the mean of P^T P over targets."""
+    rng = np.random.default_rng(seed)
+    p = rng.standard_normal((4, 3, params))
+    return np.mean(p.transpose(0, 2, 1) @ p, axis=0)
+
+
+def phi_of(blocks: np.ndarray, rows, weight: np.ndarray, prior: np.ndarray) -> float:
+    stacked = blocks[list(rows)].reshape(-1, blocks.shape[2])
+    return float(np.trace(np.linalg.solve(stacked.T @ stacked + np.diag(prior), weight)))
+
+
+def test_task_woodbury_updates_equal_recomputation() -> None:
+    blocks = toy_blocks(200, 6, 9, seed=21)
+    weight, prior = task_weight(9, 22), np.full(9, 1e-3)
+    engine = design._TaskOptimal(design._Pool(blocks, 64), DetmaxSettings(refresh_every=10**6), weight, prior)
+    rng = np.random.default_rng(23)
+    current = list(rng.choice(200, size=12, replace=False))
+    engine.load(np.array(current))
+    for _ in range(40):
+        if rng.uniform() < 0.5 and len(current) > 4:
+            out = current.pop(int(rng.integers(len(current))))
+            engine.update(out, -1.0)
+        else:
+            new = int(rng.choice(np.setdiff1d(np.arange(200), current)))
+            current.append(new)
+            engine.update(new, 1.0)
+    forms, task, cov = engine.forms.copy(), engine.task.copy(), engine.cov.copy()
+    engine.load(np.array(current))
+    np.testing.assert_allclose(cov, engine.cov, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(forms, engine.forms, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(task, engine.task, rtol=1e-9, atol=1e-11)
+
+
+def test_task_changes_equal_the_recomputed_criterion() -> None:
+    blocks = toy_blocks(60, 6, 7, seed=24)
+    weight, prior = task_weight(7, 25), np.full(7, 1e-3)
+    engine = design._TaskOptimal(design._Pool(blocks, 64), DetmaxSettings(), weight, prior)
+    chosen = np.arange(0, 60, 6)
+    engine.load(chosen)
+    base = phi_of(blocks, chosen, weight, prior)
+    gains = engine._change(np.arange(60), 1.0)
+    want = [base - phi_of(blocks, list(chosen) + [i], weight, prior) for i in range(60)]
+    np.testing.assert_allclose(gains, want, rtol=1e-9, atol=1e-12)
+    losses = engine._change(chosen, -1.0)
+    want = [phi_of(blocks, np.delete(chosen, k), weight, prior) - base for k in range(chosen.shape[0])]
+    np.testing.assert_allclose(losses, want, rtol=1e-8, atol=1e-12)
+
+
+def test_index_i_finds_the_brute_force_optimum_of_most_tiny_pools() -> None:
+    """DETMAX is a local search: on 6 tiny pools it reaches the optimum of all 4-subsets of 12 in 5
+    (the sixth ends 4 % above it); the value it reports is phi of its design, and never rises."""
+    reached = 0
+    for seed in range(6):
+        blocks = toy_blocks(12, 2, 4, seed=30 + seed)
+        weight = task_weight(4, 40 + seed)
+        prior = np.full(4, 1e-6)
+        result = select_configurations(blocks, 4, "I", target=weight, prior=prior)
+        best = min(
+            phi_of(blocks, rows, weight, prior)
+            for rows in itertools.combinations(range(12), 4)
+            if np.linalg.matrix_rank(blocks[list(rows)].reshape(-1, 4)) == 4
+        )
+        assert result.value**2 == pytest.approx(phi_of(blocks, result.indices, weight, prior), rel=1e-9)
+        assert np.all(np.diff(result.history) <= 1e-15)
+        assert result.value**2 >= best * (1 - 1e-9)
+        reached += result.value**2 <= best * (1 + 1e-9)
+    assert reached >= 5
+
+
+def test_index_i_needs_a_valid_target() -> None:
+    blocks = toy_blocks(50, 6, 5, seed=50)
+    with pytest.raises(ValueError, match="needs target"):
+        select_configurations(blocks, 5, "I")
+    with pytest.raises(ValueError, match="target must be"):
+        select_configurations(blocks, 5, "I", target=np.eye(4))
+    with pytest.raises(ValueError, match="prior must be"):
+        select_configurations(blocks, 5, "I", target=np.eye(5), prior=-np.ones(5))

@@ -447,11 +447,15 @@ def calibrate(
     if data.sigma_mean is not None:
         sigma_mean = data.sigma_mean
     else:
-        first = identify(predict, measured, start, free)
+        if prior_sigma is None:
+            first = identify(predict, measured, start, free)
+        else:  # the prior steadies a first fit of few poses; the data unweighted (N, N·m), as without it
+            weights = np.concatenate([np.ones(measured.shape[0]), 1.0 / prior_sigma[fit_set]])
+            first = identify(_with_prior(predict, fit_set), np.concatenate([measured, centre[fit_set]]), start, fit_set, weights=weights)
         if not first.success:
             raise CalibrationFailed(f"did not converge: {first.message}")
         # one sample per configuration: noise from the residuals, robustly (scaled MAD)
-        mad = 1.4826 * np.median(np.abs(first.residuals.reshape(n, 6)), axis=0) * np.sqrt(6 * n / (6 * n - len(free)))
+        mad = 1.4826 * np.median(np.abs(first.residuals[: n * 6].reshape(n, 6)), axis=0) * np.sqrt(6 * n / (6 * n - len(free)))
         sigma_mean = np.broadcast_to(np.maximum(mad, np.finfo(float).tiny), (n, 6)).copy()
 
     def fit(q_rows: NDArray[np.bool_], x0: Array, sigma: Array, method: IdentifySettings = IdentifySettings()) -> IdentificationResult:

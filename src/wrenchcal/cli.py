@@ -331,11 +331,34 @@ def _pool_and_identifiability(robot: Robot, pool_size: int | None, seed: int, po
     return whole, ident, blocks
 
 
-def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress):
+def _task_weight(robot: Robot, blocks, index_name: str, target_path: str | None, pool_size: int | None, seed: int, progress: _Progress):
+    """Index I's weight over the target configurations (``--target``, else Ω_t of the pool's draw); None for O1–O5."""
+    if index_name != "I":
+        if target_path is not None:
+            raise InputError("--target is used by --index I only")
+        return None
+    from wrenchcal.jacobian import position_task_weight
+
+    if target_path is None:
+        from wrenchcal.cache import make_pools
+        from wrenchcal.workspace import pool_generator
+
+        q = make_pools(robot, pool_size, pool_generator(seed), lambda d, t: progress("pool", d, t))[1].q
+    else:
+        q, _ = read_joints(target_path, robot.joints.columns, robot.joints.to_si)  # rejects unknown columns and empty files
+        valid = robot.forward(q).valid
+        if not np.all(valid):
+            bad = np.flatnonzero(~valid)
+            raise InputError(f"--target {target_path}: {bad.size} configuration(s) invalid at nominal parameters (first: data row {bad[0] + 1})")
+    click.echo(f"index I over {q.shape[0]} target configurations", err=True)
+    return position_task_weight(robot, q, blocks)
+
+
+def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress, target: np.ndarray | None = None):
     """DETMAX with a usable message when ``n`` is too small to identify the parameters."""
     from wrenchcal.plan import run_detmax
 
-    return run_detmax(blocks, n_configs, index_name, seed, progress)
+    return run_detmax(blocks, n_configs, index_name, seed, progress, target)
 
 
 def _print_arm_table(mc: dict) -> None:
@@ -399,7 +422,11 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 
 
 @main.command()
-@click.option("--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5"]), help="Observability index to maximise.")
+@click.option(
+    "--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5", "I"]),
+    help="Observability index to maximise; I: minimise the mean predicted TCP position variance over the target configurations.",
+)
+@click.option("--target", "target_path", type=click.Path(dir_okay=False), help="--index I: the target configurations (joint CSV; default: the robot's target workspace Ω_t).")
 @click.option("--n", "n_configs", default=100, show_default=True, type=click.IntRange(min=1), help="Calibration configurations to choose.")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CSV of the chosen configurations (pool_row and joints).")
 @click.option("--pool-out", "pool_out", type=click.Path(dir_okay=False), help="Also write the pool Ω as CSV.")
@@ -411,7 +438,7 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 @seed_option
 @reports_input_errors
 def select(
-    index_name: str, n_configs: int, out_path: str, pool_out: str | None, json_path: str | None, pool_path: str | None, robot_name: str, pool_size: int | None, seed: int
+    index_name: str, target_path: str | None, n_configs: int, out_path: str, pool_out: str | None, json_path: str | None, pool_path: str | None, robot_name: str, pool_size: int | None, seed: int
 ) -> None:
     """Choose calibration configurations by DETMAX on an observability index (paper §4.1)."""
     robot = get_robot(robot_name)
@@ -422,8 +449,9 @@ def select(
     needed = -(-ident.rank // 6)
     if n_configs < needed:
         raise InputError(f"--n {n_configs} is too small: {ident.rank} identifiable parameters need at least {needed} configurations (6 wrench rows each)")
+    target = _task_weight(robot, blocks, index_name, target_path, pool_size, seed, progress)
     click.echo(f"DETMAX on {index_name}: {n_configs} of {len(whole)} configurations, {ident.rank} identifiable parameters", err=True)
-    result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress)
+    result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress, target)
     to_file = robot.joints.to_si
     chosen = np.asarray(result.indices)
     value = result.value
@@ -439,6 +467,7 @@ def select(
         document = {"robot": robot.name, "index": selection.pop("index"), "n": n_configs, "pool_size": len(whole), "seed": seed}
         write_json(json_path, document | selection | {"identifiability": _identifiability_document(robot, ident, len(whole))})
     click.echo(f"{result.message}; wrote {out_path}", err=True)
+
 
 
 plan_index_option = click.option("--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5"]), help="Observability index to maximise.")
@@ -614,12 +643,20 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
 
 
 def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
-    """The files `calibrate --out OUT` writes beside OUT: OUT's stem + ``_residuals.csv``, ``_report.md``, ``_report.html``."""
+    """The files `calibrate --out OUT` writes beside OUT: OUT's stem + ``_residuals.csv``, ``_accuracy.csv``, ``_report.md``,
+    ``_report.html`` and the report's figures (``_before_after.png``, ``_residuals.png``, ``_parameters.png``,
+    ``_correlation.png``, ``_accuracy.png``; keys ``figure_*``)."""
     out = Path(out_path)
     return {
         "residuals": out.with_name(out.stem + "_residuals.csv"),
+        "accuracy": out.with_name(out.stem + "_accuracy.csv"),
         "report_md": out.with_name(out.stem + "_report.md"),
         "report_html": out.with_name(out.stem + "_report.html"),
+        "figure_before_after": out.with_name(out.stem + "_before_after.png"),
+        "figure_residuals": out.with_name(out.stem + "_residuals.png"),
+        "figure_parameters": out.with_name(out.stem + "_parameters.png"),
+        "figure_correlation": out.with_name(out.stem + "_correlation.png"),
+        "figure_accuracy": out.with_name(out.stem + "_accuracy.png"),
     }
 
 
@@ -664,6 +701,7 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     """
     from wrenchcal.calibrate import calibrate_recording
     from wrenchcal.recording import read_recording
+    from wrenchcal.report.calibration_report import ACCURACY_TABLE_COMMENT, RESIDUAL_TABLE_COMMENT, accuracy_columns
 
     robot, p_start = load_robot_and_params(robot_name, params_path)
     recording = read_recording(data_path, robot)
@@ -673,9 +711,10 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     )
     sides = calibration_side_files(out_path)
     residual_path = sides["residuals"]
-    write_table(residual_path, result.residual_columns(), comments=[f"robot: {robot.name}", "residual = measured − calibrated model, mean of each configuration's kept samples; chi2 = Σ (residual/σ)²"])
+    write_table(residual_path, result.residual_columns(robot), comments=[f"robot: {robot.name}", RESIDUAL_TABLE_COMMENT])
+    write_table(sides["accuracy"], accuracy_columns(result.predicted), comments=[f"robot: {robot.name}", ACCURACY_TABLE_COMMENT])
     write_json(Path(out_path), result.as_dict())
-    document = result.report(residual_path.name)
+    document = result.report(residual_path.name, robot, {key: path for key, path in sides.items() if key.startswith("figure_")}, sides["accuracy"].name)
     with atomic_write(sides["report_md"]) as stream:
         stream.write(document.to_markdown())
     with atomic_write(sides["report_html"]) as stream:

@@ -151,6 +151,8 @@ from numpy.typing import ArrayLike, NDArray
 from wrenchcal.observability import INDEX_NAMES, ObservabilityIndices, indices_of_jacobian
 
 __all__ = [
+    "DESIGN_INDEX_NAMES",
+    "INDEX_I",
     "START_GREEDY",
     "START_RANDOM",
     "STOP_MAX_EXCURSION",
@@ -159,6 +161,12 @@ __all__ = [
     "SelectionResult",
     "select_configurations",
 ]
+
+INDEX_I: Final[str] = "I"
+"""The task-oriented index: ``phi = tr(A (M + Pi)^-1)`` minimised (see :func:`select_configurations`)."""
+
+DESIGN_INDEX_NAMES: Final[tuple[str, ...]] = (*INDEX_NAMES, INDEX_I)
+"""Every index :func:`select_configurations` maximises: O1-O5 and I."""
 
 START_GREEDY: Final[str] = "greedy"
 """Start design: lazy greedy forward selection on the ridge-regularised log det."""
@@ -231,7 +239,7 @@ class DetmaxSettings:
     max_iterations: int = 10_000
     min_improvement: float = 1e-9
     refresh_every: int = 64
-    chunk_size: int = 65_536
+    chunk_size: int = 16_384
     screen_batch: int = 16
     screen_growth: int = 2
     screen_subspace: int = 8
@@ -507,9 +515,12 @@ class _GainBounds:
         self.passes += 1
 
     def tighten(self, candidates: NDArray[np.intp], whitener: NDArray[np.float64]) -> None:
-        """Hadamard's bound of ``candidates`` (a fraction of the cost of their exact gains)."""
-        rows32 = self.pool.blocks32[candidates].reshape(-1, self.pool.params)
-        hadamard = self._hadamard(rows32, self.pool.row_norms[candidates], whitener)
+        """Hadamard's bound of ``candidates`` (a fraction of the cost of their exact gains), ``chunk_size`` at a time."""
+        hadamard = np.empty(candidates.shape[0])
+        for start in range(0, candidates.shape[0], self.settings.chunk_size):
+            part = candidates[start : start + self.settings.chunk_size]
+            rows32 = self.pool.blocks32[part].reshape(-1, self.pool.params)
+            hadamard[start : start + part.shape[0]] = self._hadamard(rows32, self.pool.row_norms[part], whitener)
         self._set(candidates, np.minimum(self.key[candidates], self._keys(hadamard)))
 
     def logdet_pass(self, whitener: NDArray[np.float64], excluded: NDArray[np.bool_]) -> None:
@@ -541,9 +552,12 @@ class _GainBounds:
         self.hadamard_is_tight = np.count_nonzero(hadamard[~excluded] > upper.max()) <= self.settings.flush_fraction * self.pool.size
 
     def exact(self, candidates: NDArray[np.intp], whitener: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Exact gains of ``candidates`` (``Q_i`` from scratch); their keys become those gains."""
-        forms = _whitened_forms(self.packed, self.pool.blocks, candidates, whitener)
-        gains = self.packed.logdet(self.packed.identity_plus(forms, 1.0))
+        """Exact gains of ``candidates`` (``Q_i`` from scratch, ``chunk_size`` at a time); their keys become those gains."""
+        gains = np.empty(candidates.shape[0])
+        for start in range(0, candidates.shape[0], self.settings.chunk_size):
+            part = candidates[start : start + self.settings.chunk_size]
+            forms = _whitened_forms(self.packed, self.pool.blocks, part, whitener)
+            gains[start : start + part.shape[0]] = self.packed.logdet(self.packed.identity_plus(forms, 1.0))
         self._set(candidates, self._keys(gains))
         self.evaluations += candidates.shape[0]
         return gains
@@ -797,12 +811,13 @@ def _spectral_value(index: str, eigenvalues: NDArray[np.float64]) -> NDArray[np.
 
 
 class _Saved:
-    """State of an engine before an excursion: ``M``, the update count, and the O1 bounds' level."""
+    """State of an engine before an excursion: ``M``, the update count, the O1 bounds' level, the I state."""
 
     def __init__(self, info: NDArray[np.float64], updates: int, level: float = 0.0) -> None:
         self.info = info
         self.updates = updates
         self.level = level
+        self.task_state: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] = (info, info, info)
 
 
 class _DOptimal:
@@ -1021,17 +1036,158 @@ class _Spectral:
         return None if best is None else int(design[best])
 
 
+class _TaskOptimal:
+    r"""Index I state: ``C = (M + Pi)^-1`` and, for every candidate, ``Q_i = J_i C J_i^T``, ``T_i = J_i C A C J_i^T``.
+
+    With ``phi = tr(A C)`` (``A``: the target weight, ``Pi``: the prior precision),
+    Woodbury gives for the addition (``s = +1``) or removal (``s = -1``) of ``i``
+
+    .. math::  \phi' = \phi - s\, \mathrm{tr}((I + s Q_i)^{-1} T_i),
+
+    so the best addition maximises ``tr((I + Q_i)^{-1} T_i)`` and the best removal
+    minimises ``tr((I - Q_j)^{-1} T_j)``.  After the update of ``a`` with
+    ``S = I + s Q_a``, ``u = C J_a^T``, ``C' = C - s u S^-1 u^T``, and with
+    ``E_i = J_i u``, ``F_i = J_i C A u`` (one product of the pool with an
+    ``m x 2r`` matrix, ``O(N r^2 m)``: no solve per candidate)
+
+    .. math::
+
+        Q'_i = Q_i - s E_i S^{-1} E_i^T, \qquad
+        T'_i = T_i - s (E_i S^{-1} F_i^T + F_i S^{-1} E_i^T)
+               + E_i S^{-1} (u^T A u) S^{-1} E_i^T.
+
+    Everything is recomputed from scratch every ``refresh_every`` updates.
+    """
+
+    def __init__(self, pool: _Pool, settings: DetmaxSettings, target: NDArray[np.float64], prior: NDArray[np.float64]) -> None:
+        self.pool = pool
+        self.settings = settings
+        self.target = target
+        self.prior = prior
+        self.evaluations = 0
+
+    def load(self, design: NDArray[np.intp]) -> None:
+        """Recompute ``M``, ``C`` and every ``Q_i``, ``T_i`` from ``design``."""
+        self.info = self.pool.information(design)
+        inverse = cast(NDArray[np.float64], np.linalg.inv(self.info + np.diag(self.prior)))  # numpy's stubs widen float64
+        self.cov = 0.5 * (inverse + inverse.T)
+        whitener = np.linalg.cholesky(self.cov)  # C = whitener whitener^T
+        weighted = self.cov @ self.target @ self.cov
+        lam, vec = np.linalg.eigh(0.5 * (weighted + weighted.T))
+        root = vec * np.sqrt(np.maximum(lam, 0.0))  # C A C = root root^T
+        rows, size = self.pool.rows, self.pool.size
+        self.forms = np.empty((size, rows, rows))
+        self.task = np.empty((size, rows, rows))
+        for a, b in self.pool.bounds:
+            chunk = self.pool.rows_of(a, b)
+            white = (chunk @ whitener).reshape(b - a, rows, -1)
+            self.forms[a:b] = white @ white.transpose(0, 2, 1)
+            tasked = (chunk @ root).reshape(b - a, rows, -1)
+            self.task[a:b] = tasked @ tasked.transpose(0, 2, 1)
+        self.updates = 0
+
+    @property
+    def stale(self) -> bool:
+        return self.updates >= self.settings.refresh_every
+
+    def snapshot(self) -> _Saved:
+        saved = _Saved(self.info.copy(), self.updates)
+        saved.task_state = (self.cov.copy(), self.forms.copy(), self.task.copy())
+        return saved
+
+    def restore(self, saved: _Saved) -> None:
+        self.info, self.updates = saved.info, saved.updates
+        self.cov, self.forms, self.task = saved.task_state
+
+    def _change(self, candidates: NDArray[np.intp], sign: float) -> NDArray[np.float64]:
+        """``tr((I + sign Q_i)^-1 T_i)``; ``nan`` where ``I + sign Q_i`` is not positive definite."""
+        system = np.eye(self.pool.rows) + sign * self.forms[candidates]
+        self.evaluations += candidates.shape[0]
+        with np.errstate(invalid="ignore"):
+            definite = np.all(np.linalg.eigvalsh(system) > self.settings.singular_rtol, axis=1)
+        out = np.full(candidates.shape[0], np.nan)
+        if np.any(definite):
+            solved = np.linalg.solve(system[definite], self.task[candidates[definite]])
+            out[definite] = np.trace(solved, axis1=1, axis2=2)
+        return out
+
+    def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
+        candidates = np.flatnonzero(~excluded)
+        if candidates.shape[0] == 0:
+            return None
+        gains = np.nan_to_num(self._change(candidates, 1.0), nan=-np.inf)
+        return int(candidates[int(np.argmax(gains))])
+
+    def best_removal(self, design: NDArray[np.intp]) -> int | None:
+        losses = np.nan_to_num(self._change(design, -1.0), nan=np.inf)
+        pos = int(np.argmin(losses))
+        return None if not np.isfinite(losses[pos]) else int(design[pos])
+
+    def update(self, candidate: int, sign: float) -> None:
+        """Add (``sign = +1``) or remove (``sign = -1``) ``candidate``: rank-``r`` updates of every ``Q_i``, ``T_i``."""
+        block = self.pool.gather(np.array([candidate]))[0]
+        rows = self.pool.rows
+        u = self.cov @ block.T  # (m, r)
+        inverse = np.linalg.inv(np.eye(rows) + sign * (block @ u))  # S^-1
+        cau = self.cov @ self.target @ u
+        middle = inverse @ (u.T @ self.target @ u) @ inverse
+        factors = np.hstack([u, cau])
+        for a, b in self.pool.bounds:
+            product = (self.pool.rows_of(a, b) @ factors).reshape(b - a, rows, 2 * rows)
+            e, f = product[:, :, :rows], product[:, :, rows:]
+            e_inv = e @ inverse
+            self.forms[a:b] -= sign * (e_inv @ e.transpose(0, 2, 1))
+            cross = e_inv @ f.transpose(0, 2, 1)
+            self.task[a:b] += -sign * (cross + cross.transpose(0, 2, 1)) + e @ middle @ e.transpose(0, 2, 1)
+        self.cov = self.cov - sign * (u @ inverse @ u.T)
+        self.info += sign * (block.T @ block)
+        self.updates += 1
+
+
 # ------------------------------------------------------------------ driver
 
 
-def _score(pool: _Pool, index: str, design: NDArray[np.intp], singular_rtol: float) -> float:
-    """``log`` of the index of ``design``, from scratch; ``-inf`` if its ``M`` is singular."""
-    lam = cast(NDArray[np.float64], np.linalg.eigvalsh(pool.information(design)))  # numpy's stubs widen float64 to floating
+def _score(
+    pool: _Pool, index: str, design: NDArray[np.intp], singular_rtol: float, task: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+) -> float:
+    """``log`` of the index of ``design`` (for I: ``-log phi``), from scratch; ``-inf`` if its ``M`` is singular."""
+    info = pool.information(design)
+    lam = cast(NDArray[np.float64], np.linalg.eigvalsh(info))  # numpy's stubs widen float64 to floating
     if lam[0] <= singular_rtol * lam[-1]:
         return -np.inf
+    if index == INDEX_I:
+        target, prior = cast(tuple[NDArray[np.float64], NDArray[np.float64]], task)
+        return -math.log(float(np.trace(np.linalg.solve(info + np.diag(prior), target))))
     if index == "O1":
         return float(np.sum(np.log(lam)) / (2 * pool.params) - 0.5 * math.log(design.shape[0]))
     return float(math.log(_spectral_value(index, lam)))
+
+
+def _value(index: str, score: float) -> float:
+    """The reported index value of a ``_score``: the index, or for I ``sqrt(phi)``."""
+    return math.exp(-0.5 * score) if index == INDEX_I else math.exp(score)
+
+
+def _check_task(
+    target: ArrayLike | None, prior: ArrayLike | None, blocks: NDArray[np.floating], settings: DetmaxSettings
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Index I's ``A`` (m, m) and ``Pi`` (m,), validated."""
+    params = blocks.shape[2]
+    if target is None:
+        raise ValueError("index 'I' needs target: the (m, m) weight A of the task quantity")
+    weight = np.asarray(target, dtype=float)
+    if weight.shape != (params, params) or not np.all(np.isfinite(weight)):
+        raise ValueError(f"target must be a finite ({params}, {params}) matrix; got shape {weight.shape}")
+    weight = 0.5 * (weight + weight.T)
+    if np.linalg.eigvalsh(weight)[-1] <= 0.0:
+        raise ValueError("target must be positive semi-definite and non-zero")
+    if prior is None:
+        precision = settings.ridge * _Pool(blocks, settings.chunk_size).column_squares() / blocks.shape[0]
+    else:
+        precision = np.asarray(prior, dtype=float)
+    if precision.shape != (params,) or not np.all(np.isfinite(precision)) or np.any(precision < 0.0):
+        raise ValueError(f"prior must be a finite, non-negative ({params},) precision; got shape {precision.shape}")
+    return weight, precision
 
 
 def _check_blocks(blocks: ArrayLike, chunk_size: int) -> NDArray[np.floating]:
@@ -1055,6 +1211,8 @@ def select_configurations(
     rng: np.random.Generator | None = None,
     settings: DetmaxSettings = DetmaxSettings(),
     progress: ProgressCallback | None = None,
+    target: ArrayLike | None = None,
+    prior: ArrayLike | None = None,
 ) -> SelectionResult:
     """Choose ``n`` of ``N`` candidate configurations maximising an observability index.
 
@@ -1069,7 +1227,10 @@ def select_configurations(
     n : int
         Number of configurations to choose, with ``ceil(m / r) <= n <= N``.
     index : str, optional
-        ``"O1"`` (default, paper Eq. 25), ``"O2"``, ``"O3"``, ``"O4"`` or ``"O5"``.
+        ``"O1"`` (default, paper Eq. 25), ``"O2"``, ``"O3"``, ``"O4"``, ``"O5"``, or
+        ``"I"``: minimise ``phi = tr(A (M + Pi)^-1)``, the mean predicted variance
+        of a task quantity (``A = target``), from the greedy log-det start; its
+        ``history`` holds ``sqrt(phi)`` (non-increasing) and ``value`` the final one.
     rng : numpy.random.Generator, optional
         Required for ``settings.start == "random"``; unused otherwise (the
         greedy start and DETMAX are deterministic).
@@ -1077,6 +1238,15 @@ def select_configurations(
     progress : callable, optional
         ``progress(iteration, value)`` after the start (iteration 0) and after
         every excursion, with the index value of the current design.
+    target : array_like, shape (m, m), optional
+        Index I (required there): the symmetric positive semi-definite weight
+        ``A`` in the blocks' scaled parameters, e.g. the mean of ``P^T P`` over a
+        target set (``P``: the TCP position Jacobian with respect to the
+        identifiable parameters, columns divided by the blocks' scale).
+    prior : array_like, shape (m,), optional
+        Index I: diagonal prior precision ``Pi`` in the same units (default:
+        ``ridge * diag(M_pool) / N``, the greedy start's ridge; a tolerance prior
+        can be passed instead).
 
     Returns
     -------
@@ -1105,8 +1275,11 @@ def select_configurations(
             f"n={n} configurations give n*r={n * rows} wrench rows for m={params} parameters; "
             f"at least {needed} configurations are needed"
         )
-    if index not in INDEX_NAMES:
-        raise ValueError(f"index must be one of {INDEX_NAMES}; got {index!r}")
+    if index not in DESIGN_INDEX_NAMES:
+        raise ValueError(f"index must be one of {DESIGN_INDEX_NAMES}; got {index!r}")
+    task: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+    if index == INDEX_I:
+        task = _check_task(target, prior, arr, settings)
 
     pool = _Pool(arr, settings.chunk_size)
     bounds: _GainBounds | None = None
@@ -1120,7 +1293,7 @@ def select_configurations(
     else:
         start, start_evaluations, bounds = _greedy_start(pool, n, settings)
     design = np.sort(start)
-    best_score = _score(pool, index, design, settings.singular_rtol)
+    best_score = _score(pool, index, design, settings.singular_rtol, task)
     if not np.isfinite(best_score):
         raise ValueError(
             f"the {settings.start} start design of n={n} configurations has a singular information "
@@ -1128,15 +1301,19 @@ def select_configurations(
             "parameters first), or n is too small"
             + (" (try start='greedy')" if settings.start == START_RANDOM else "")
         )
-    engine: _DOptimal | _Spectral = (
-        _DOptimal(pool, settings, bounds) if index == "O1" else _Spectral(pool, settings, index)
-    )
+    engine: _DOptimal | _Spectral | _TaskOptimal
+    if index == "O1":
+        engine = _DOptimal(pool, settings, bounds)
+    elif task is not None:
+        engine = _TaskOptimal(pool, settings, *task)
+    else:
+        engine = _Spectral(pool, settings, index)
     engine.load(design)
     in_design = np.zeros(size, dtype=bool)
     in_design[design] = True
 
     tolerance = math.log1p(settings.min_improvement)
-    history = [math.exp(best_score)]
+    history = [_value(index, best_score)]
     lengths: list[int] = []
     accepted: list[bool] = []
     if progress is not None:
@@ -1173,7 +1350,7 @@ def select_configurations(
                 engine.load(design)
             saved = engine.snapshot()
             trial = excursion(length, add_first)
-            score = -np.inf if trial is None else _score(pool, index, trial, settings.singular_rtol)
+            score = -np.inf if trial is None else _score(pool, index, trial, settings.singular_rtol, task)
             improved = score > best_score + tolerance
             if improved and trial is not None:  # a blocked excursion scores -inf: never an improvement
                 design, best_score = trial, score
@@ -1183,7 +1360,7 @@ def select_configurations(
                 in_design[design] = True
             lengths.append(length if add_first else -length)
             accepted.append(improved)
-            history.append(math.exp(best_score))
+            history.append(_value(index, best_score))
             if progress is not None:
                 progress(len(lengths), history[-1])
             if improved:

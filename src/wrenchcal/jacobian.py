@@ -182,6 +182,35 @@ def analyse_large_pool(
     return ident, ScaledBlocks(blocks, free, scale)
 
 
+def position_task_weight(robot: Robot, q: Array, blocks: ScaledBlocks, chunk: int = 8192) -> Array:
+    """Index I's weight ``A``: the mean of ``P^T P`` over the target configurations ``q``, in the blocks' scaled parameters.
+
+    ``P`` (3 x m) is the TCP position Jacobian with respect to the identifiable
+    parameters ``blocks.free`` at nominal, its columns divided by ``blocks.scale``,
+    so that ``tr(A (M + Pi)^-1)`` with ``M`` from the scaled blocks is the mean
+    predicted TCP position variance over the targets (up to the common noise
+    variance of the wrench rows), m².
+
+    Parameters
+    ----------
+    robot : Robot
+    q : ndarray, shape (T, n_joints)
+        Target configurations, SI, valid at nominal.
+    blocks : ScaledBlocks
+    chunk : int
+        Configurations per Jacobian evaluation.
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+    """
+    weight = np.zeros((blocks.free.shape[0], blocks.free.shape[0]))
+    for start in range(0, q.shape[0], chunk):
+        position = robot.jacobians(q[start : start + chunk], robot.params.nominal).d_position[:, :, blocks.free] / blocks.scale
+        weight += np.einsum("nik,nil->kl", position, position)
+    return weight / q.shape[0]
+
+
 def wrench_predictor(robot: Robot, q: Array) -> Callable[[Array], Prediction]:
     """The prediction function of :func:`wrenchcal.identify.identify` for the wrench at ``q``.
 

@@ -21,8 +21,8 @@ Checks (thresholds are module constants, documented in ``docs/calibration.md``):
   squares, before the model; ``|r|`` beyond the robot's ``cog_radius`` (N·mm
   logged as N·m puts it 1000× too far): inconsistent.
 * **After the fit**: the tool's centre of gravity further than ``cog_radius``,
-  the fitted mass off by more than :data:`MASS_RATIO_LIMIT`, force or torque
-  residuals above :data:`RESIDUAL_SHARE_LIMIT` of the weight or of the gravity
+  the fitted mass off by more than :data:`MASS_RATIO_LIMIT`, a median force or
+  torque residual above :data:`RESIDUAL_SHARE_LIMIT` of the weight or of the gravity
   torque (no single mass and lever explain the readings: a wrong sensor frame,
   the wrong robot, a cable), or more than :data:`FLAGGED_SHARE_LIMIT` of the
   configurations flagged as outliers.
@@ -46,7 +46,7 @@ G = 9.80665
 MASS_RATIO_LIMIT = 30.0
 #: A measured mass further than this factor from the start mass starts the fit there.
 MASS_RESTART_RATIO = 2.0
-#: Force residual RMS above this share of the weight (torque: of the weight × the lever) is a model that does not explain the data.
+#: A median force residual above this share of the weight (torque: of the weight × the lever) is a model that does not explain the data.
 RESIDUAL_SHARE_LIMIT = 0.1
 #: More flagged configurations than this share is a model that does not explain the data.
 FLAGGED_SHARE_LIMIT = 0.25
@@ -262,20 +262,21 @@ def check_fit(
     weight = abs(mass) * G
     r = residuals[used]
     if weight > 0 and len(r):
-        force_rms = float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1))))
-        if force_rms > RESIDUAL_SHARE_LIMIT * weight:
+        # the median over configurations: a few bad poses are the outlier flags' business, a model that fails everywhere is this check's
+        force = float(np.median(np.linalg.norm(r[:, :3], axis=1)))
+        if force > RESIDUAL_SHARE_LIMIT * weight:
             findings.append(Finding(
                 "force_residual", FORCES,
-                f"{FORCES}: the force residuals (RMS {force_rms:.3g} N) are {force_rms / weight:.0%} of the tool's weight {weight:.3g} N: no single mass explains the force magnitudes (a wrong sensor frame, the wrong robot, a cable pulling)",
-                "inconsistent", force_rms / weight,
+                f"{FORCES}: the median force residual ({force:.3g} N) is {force / weight:.0%} of the tool's weight {weight:.3g} N: no single mass explains the force magnitudes (a wrong sensor frame, the wrong robot, a cable pulling)",
+                "inconsistent", force / weight,
             ))
         gravity_torque = weight * max(distance, 0.01)  # a centred tool: judge against a 10 mm lever
-        torque_rms = float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1))))
-        if torque_rms > RESIDUAL_SHARE_LIMIT * gravity_torque:
+        torque = float(np.median(np.linalg.norm(r[:, 3:], axis=1)))
+        if torque > RESIDUAL_SHARE_LIMIT * gravity_torque:
             findings.append(Finding(
                 "torque_residual", TORQUES,
-                f"{TORQUES}: the torque residuals (RMS {torque_rms:.3g} N·m) are {torque_rms / gravity_torque:.0%} of the tool's gravity torque {gravity_torque:.3g} N·m: the torques do not match the forces times any lever arm",
-                "inconsistent", torque_rms / gravity_torque,
+                f"{TORQUES}: the median torque residual ({torque:.3g} N·m) is {torque / gravity_torque:.0%} of the tool's gravity torque {gravity_torque:.3g} N·m: the torques do not match the forces times any lever arm",
+                "inconsistent", torque / gravity_torque,
             ))
     n = len(flagged)
     if n and flagged.sum() > FLAGGED_SHARE_LIMIT * n:
