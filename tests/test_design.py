@@ -432,11 +432,10 @@ def test_task_woodbury_updates_equal_recomputation() -> None:
             new = int(rng.choice(np.setdiff1d(np.arange(200), current)))
             current.append(new)
             engine.update(new, 1.0)
-    forms, task, cov = engine.forms.copy(), engine.task.copy(), engine.cov.copy()
+    cov, info = engine.cov.copy(), engine.info.copy()
     engine.load(np.array(current))
-    np.testing.assert_allclose(cov, engine.cov, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(forms, engine.forms, rtol=1e-9, atol=1e-11)
-    np.testing.assert_allclose(task, engine.task, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(info, engine.info, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(cov, engine.cov, rtol=1e-9, atol=1e-12 * np.abs(engine.cov).max())
 
 
 def test_task_changes_equal_the_recomputed_criterion() -> None:

@@ -817,7 +817,7 @@ class _Saved:
         self.info = info
         self.updates = updates
         self.level = level
-        self.task_state: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] = (info, info, info)
+        self.task_state: tuple[NDArray[np.float64], ...] = (info,)
 
 
 class _DOptimal:
@@ -1037,26 +1037,22 @@ class _Spectral:
 
 
 class _TaskOptimal:
-    r"""Index I state: ``C = (M + Pi)^-1`` and, for every candidate, ``Q_i = J_i C J_i^T``, ``T_i = J_i C A C J_i^T``.
+    r"""Index I state: ``M`` and ``C = (M + Pi)^-1``, updated by Woodbury; candidates' changes screened by a bound.
 
     With ``phi = tr(A C)`` (``A``: the target weight, ``Pi``: the prior precision),
-    Woodbury gives for the addition (``s = +1``) or removal (``s = -1``) of ``i``
+    ``Q_i = J_i C J_i^T`` and ``T_i = J_i C A C J_i^T``, Woodbury gives for the
+    addition (``s = +1``) or removal (``s = -1``) of ``i``
 
     .. math::  \phi' = \phi - s\, \mathrm{tr}((I + s Q_i)^{-1} T_i),
 
     so the best addition maximises ``tr((I + Q_i)^{-1} T_i)`` and the best removal
-    minimises ``tr((I - Q_j)^{-1} T_j)``.  After the update of ``a`` with
-    ``S = I + s Q_a``, ``u = C J_a^T``, ``C' = C - s u S^-1 u^T``, and with
-    ``E_i = J_i u``, ``F_i = J_i C A u`` (one product of the pool with an
-    ``m x 2r`` matrix, ``O(N r^2 m)``: no solve per candidate)
-
-    .. math::
-
-        Q'_i = Q_i - s E_i S^{-1} E_i^T, \qquad
-        T'_i = T_i - s (E_i S^{-1} F_i^T + F_i S^{-1} E_i^T)
-               + E_i S^{-1} (u^T A u) S^{-1} E_i^T.
-
-    Everything is recomputed from scratch every ``refresh_every`` updates.
+    minimises ``tr((I - Q_j)^{-1} T_j)``.  An update of ``a`` changes ``C`` by the
+    rank-``r`` term ``-s u S^-1 u^T`` (``u = C J_a^T``, ``S = I + s J_a u``):
+    ``O(m^2 r)``.  An addition bounds every change by ``tr(T_i) = ||J_i H||_F^2``
+    (``(I + Q_i)^-1 ⪯ I``; ``C A C = H H^T``), one product of the pool with an
+    ``m x m`` matrix (``O(N r m^2)``), and computes ``Q_i``, ``T_i`` and the solve only
+    for the candidates whose bound beats the best exact change.  Removals need the
+    ``n`` design points only.
     """
 
     def __init__(self, pool: _Pool, settings: DetmaxSettings, target: NDArray[np.float64], prior: NDArray[np.float64]) -> None:
@@ -1067,23 +1063,10 @@ class _TaskOptimal:
         self.evaluations = 0
 
     def load(self, design: NDArray[np.intp]) -> None:
-        """Recompute ``M``, ``C`` and every ``Q_i``, ``T_i`` from ``design``."""
+        """Recompute ``M`` and ``C`` from ``design``."""
         self.info = self.pool.information(design)
         inverse = cast(NDArray[np.float64], np.linalg.inv(self.info + np.diag(self.prior)))  # numpy's stubs widen float64
         self.cov = 0.5 * (inverse + inverse.T)
-        whitener = np.linalg.cholesky(self.cov)  # C = whitener whitener^T
-        weighted = self.cov @ self.target @ self.cov
-        lam, vec = np.linalg.eigh(0.5 * (weighted + weighted.T))
-        root = vec * np.sqrt(np.maximum(lam, 0.0))  # C A C = root root^T
-        rows, size = self.pool.rows, self.pool.size
-        self.forms = np.empty((size, rows, rows))
-        self.task = np.empty((size, rows, rows))
-        for a, b in self.pool.bounds:
-            chunk = self.pool.rows_of(a, b)
-            white = (chunk @ whitener).reshape(b - a, rows, -1)
-            self.forms[a:b] = white @ white.transpose(0, 2, 1)
-            tasked = (chunk @ root).reshape(b - a, rows, -1)
-            self.task[a:b] = tasked @ tasked.transpose(0, 2, 1)
         self.updates = 0
 
     @property
@@ -1092,31 +1075,55 @@ class _TaskOptimal:
 
     def snapshot(self) -> _Saved:
         saved = _Saved(self.info.copy(), self.updates)
-        saved.task_state = (self.cov.copy(), self.forms.copy(), self.task.copy())
+        saved.task_state = (self.cov.copy(),)
         return saved
 
     def restore(self, saved: _Saved) -> None:
         self.info, self.updates = saved.info, saved.updates
-        self.cov, self.forms, self.task = saved.task_state
+        self.cov = saved.task_state[0]
+
+    def _factors(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``L`` with ``C = L L^T`` and ``H`` with ``C A C = H H^T`` (symmetric square roots, by ``eigh``)."""
+        factors = []
+        for matrix in (self.cov, self.cov @ self.target @ self.cov):
+            lam, vec = np.linalg.eigh(0.5 * (matrix + matrix.T))
+            factors.append(cast(NDArray[np.float64], vec * np.sqrt(np.maximum(lam, 0.0))))
+        return factors[0], factors[1]
 
     def _change(self, candidates: NDArray[np.intp], sign: float) -> NDArray[np.float64]:
-        """``tr((I + sign Q_i)^-1 T_i)``; ``nan`` where ``I + sign Q_i`` is not positive definite."""
-        system = np.eye(self.pool.rows) + sign * self.forms[candidates]
-        self.evaluations += candidates.shape[0]
-        with np.errstate(invalid="ignore"):
-            definite = np.all(np.linalg.eigvalsh(system) > self.settings.singular_rtol, axis=1)
+        """``tr((I + sign Q_i)^-1 T_i)`` from scratch; ``nan`` where ``I + sign Q_i`` is not positive definite."""
+        chol, root = self._factors()
+        rows = self.pool.rows
         out = np.full(candidates.shape[0], np.nan)
-        if np.any(definite):
-            solved = np.linalg.solve(system[definite], self.task[candidates[definite]])
-            out[definite] = np.trace(solved, axis1=1, axis2=2)
+        self.evaluations += candidates.shape[0]
+        for start in range(0, candidates.shape[0], self.settings.chunk_size):
+            part = candidates[start : start + self.settings.chunk_size]
+            block = self.pool.gather(part)
+            white, tasked = block @ chol, block @ root
+            system = np.eye(rows) + sign * (white @ white.transpose(0, 2, 1))
+            task = tasked @ tasked.transpose(0, 2, 1)
+            if sign > 0:  # I + Q_i with Q_i positive semi-definite: always definite
+                out[start : start + part.shape[0]] = np.einsum("cii->c", np.linalg.solve(system, task))
+                continue
+            with np.errstate(invalid="ignore"):
+                definite = np.all(np.linalg.eigvalsh(system) > self.settings.singular_rtol, axis=1)
+            if np.any(definite):
+                solved = np.linalg.solve(system[definite], task[definite])
+                out[start : start + part.shape[0]][definite] = np.einsum("cii->c", solved)
         return out
 
     def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
-        candidates = np.flatnonzero(~excluded)
-        if candidates.shape[0] == 0:
-            return None
-        gains = np.nan_to_num(self._change(candidates, 1.0), nan=-np.inf)
-        return int(candidates[int(np.argmax(gains))])
+        """Candidate maximising ``tr((I + Q_i)^-1 T_i)``, screened by its bound ``tr(T_i)``."""
+        _, root = self._factors()
+        upper = np.empty(self.pool.size)
+        for a, b in self.pool.bounds:
+            tasked = self.pool.rows_of(a, b) @ root
+            upper[a:b] = np.einsum("ij,ij->i", tasked, tasked).reshape(b - a, self.pool.rows).sum(axis=1)
+        upper[excluded] = -np.inf
+        best, _ = _argmax_by_bounds(
+            upper * math.exp(LOG_BOUND_SAFETY), lambda idx: self._change(idx, 1.0), self.settings.screen_batch, self.settings.screen_growth
+        )
+        return best
 
     def best_removal(self, design: NDArray[np.intp]) -> int | None:
         losses = np.nan_to_num(self._change(design, -1.0), nan=np.inf)
@@ -1124,21 +1131,10 @@ class _TaskOptimal:
         return None if not np.isfinite(losses[pos]) else int(design[pos])
 
     def update(self, candidate: int, sign: float) -> None:
-        """Add (``sign = +1``) or remove (``sign = -1``) ``candidate``: rank-``r`` updates of every ``Q_i``, ``T_i``."""
+        """Add (``sign = +1``) or remove (``sign = -1``) ``candidate``: a rank-``r`` Woodbury update of ``C``."""
         block = self.pool.gather(np.array([candidate]))[0]
-        rows = self.pool.rows
         u = self.cov @ block.T  # (m, r)
-        inverse = np.linalg.inv(np.eye(rows) + sign * (block @ u))  # S^-1
-        cau = self.cov @ self.target @ u
-        middle = inverse @ (u.T @ self.target @ u) @ inverse
-        factors = np.hstack([u, cau])
-        for a, b in self.pool.bounds:
-            product = (self.pool.rows_of(a, b) @ factors).reshape(b - a, rows, 2 * rows)
-            e, f = product[:, :, :rows], product[:, :, rows:]
-            e_inv = e @ inverse
-            self.forms[a:b] -= sign * (e_inv @ e.transpose(0, 2, 1))
-            cross = e_inv @ f.transpose(0, 2, 1)
-            self.task[a:b] += -sign * (cross + cross.transpose(0, 2, 1)) + e @ middle @ e.transpose(0, 2, 1)
+        inverse = np.linalg.inv(np.eye(self.pool.rows) + sign * (block @ u))  # S^-1
         self.cov = self.cov - sign * (u @ inverse @ u.T)
         self.info += sign * (block.T @ block)
         self.updates += 1
