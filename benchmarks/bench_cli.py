@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -31,22 +32,62 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 REPO = Path(__file__).resolve().parents[1]
 CLI = "import sys; from wrenchcal.cli import main; sys.exit(main())"
+#: In one process: CPU seconds of sampling Ω, of its analysis, and of the cache's own work (miss: compute + store; hit: load + verify).
+STAGES = """
+import sys, time
+import numpy as np
+from wrenchcal import cache
+from wrenchcal.jacobian import analyse_pool
+from wrenchcal.robots import get_robot
+from wrenchcal.workspace import make_pools, pool_generator
+
+robot = get_robot(sys.argv[1])
+def cpu(f):
+    t = time.process_time(); out = f(); return time.process_time() - t, out
+sample, (whole, _) = cpu(lambda: make_pools(robot, None, pool_generator(0)))
+analyse, _ = cpu(lambda: analyse_pool(robot, whole))
+miss_pools, _ = cpu(lambda: cache.make_pools(robot, None, pool_generator(0)))
+miss_analysis, _ = cpu(lambda: cache.analyse_pool(robot, whole))
+hit_pools, _ = cpu(lambda: cache.make_pools(robot, None, pool_generator(0)))
+hit_analysis, _ = cpu(lambda: cache.analyse_pool(robot, whole))
+print(f"in one process, CPU s: sample Ω ({len(whole)}) {sample:.2f}, Jacobian + identifiability + blocks {analyse:.2f}; "
+      f"cache miss (the same + store) {miss_pools:.2f} + {miss_analysis:.2f}, store overhead {miss_pools + miss_analysis - sample - analyse:.2f}; "
+      f"cache hit (load + verify) {hit_pools:.2f} + {hit_analysis:.2f}")
+"""
 TARGETS_S = {"select": (1.5, 4.0), "plan": (2.0, 4.0), "calibrate": (1.0, 4.0)}  # (warm, cold)
 
 
-def wall(args: list[str], env: dict[str, str], repeats: int, before=None) -> float:
-    """Median wall time (s) of ``repeats`` fresh processes; ``before()`` runs ahead of each, untimed."""
-    times = []
+class Timing(NamedTuple):
+    """Medians over the repeats: wall time and the child's CPU time (user + system), s."""
+
+    wall: float
+    cpu: float
+
+    def __str__(self) -> str:
+        return f"{self.wall:.2f} ({self.cpu:.2f})"
+
+
+def timed(args: list[str], env: dict[str, str], repeats: int, before=None) -> Timing:
+    """Wall and CPU time of ``repeats`` fresh processes; ``before()`` runs ahead of each, untimed.
+
+    The CPU time (``RUSAGE_CHILDREN``) hardly depends on what else the machine
+    runs; the wall time does (see the load average printed first).
+    """
+    walls, cpus = [], []
     for _ in range(repeats):
         if before is not None:
             before()
+        used = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         subprocess.run(args, check=True, capture_output=True, env=env)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - start)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - used.ru_utime + after.ru_stime - used.ru_stime)
+    return Timing(statistics.median(walls), statistics.median(cpus))
 
 
 def main() -> None:
@@ -90,23 +131,25 @@ def main() -> None:
             shutil.rmtree(cache, ignore_errors=True)
 
         print(f"cores: {os.cpu_count()}  load average: {os.getloadavg()[0]:.2f}  robot: {options.robot}  median of {options.repeats} processes each")
-        python = wall([sys.executable, "-c", "pass"], env, options.repeats)
-        imported = wall([sys.executable, "-c", "import wrenchcal"], env, options.repeats)
-        help_ = wall(new + ["--help"], env, options.repeats)
-        print(f"python start-up {python:.2f} s; import wrenchcal {imported:.2f} s whole process ({imported - python:.2f} s over Python's start-up; target 0.30 s); wrenchcal --help {help_:.2f} s")
-        header = f"{'command':<16}" + (f"{'baseline':>10}" if old_env else "") + f"{'no-cache':>10}{'cold':>8}{'warm':>8}{'no-cache/warm':>15}{'target warm/cold':>18}{'entries':>10}"
+        python = timed([sys.executable, "-c", "pass"], env, options.repeats)
+        imported = timed([sys.executable, "-c", "import wrenchcal"], env, options.repeats)
+        help_ = timed(new + ["--help"], env, options.repeats)
+        print(f"seconds, wall (CPU): python start-up {python}; python -c 'import wrenchcal' {imported}, {imported.wall - python.wall:.2f} over the start-up (target 0.30); wrenchcal --help {help_}")
+        subprocess.run([sys.executable, "-c", STAGES, options.robot], check=True, env=dict(env, WRENCHCAL_CACHE=str(work / "stages-cache")))
+        header = f"{'command':<16}" + (f"{'baseline':>14}" if old_env else "") + f"{'no-cache':>14}{'cold':>14}{'warm':>14}{'no-cache/warm':>15}{'target warm/cold':>20}{'entries':>10}"
         print(header)
         for name, args in commands.items():
             row = f"{name:<16}"
             if old_env is not None:
-                row += f"{wall(new + args, old_env, options.repeats):>9.2f}s"
-            uncached = wall(new + args + ["--no-cache"], env, options.repeats)
-            cold = wall(new + args, env, options.repeats, before=empty_cache)
-            warm = wall(new + args, env, options.repeats)  # the last cold run filled the cache
+                row += f"{str(timed(new + args, old_env, options.repeats)):>14}"
+            uncached = timed(new + args + ["--no-cache"], env, options.repeats)
+            cold = timed(new + args, env, options.repeats, before=empty_cache)
+            warm = timed(new + args, env, options.repeats)  # the last cold run filled the cache
             target = TARGETS_S.get(name)
-            verdict = "" if target is None else f"{target[0]:.1f}/{target[1]:.1f} s {'OK' if warm <= target[0] and cold <= target[1] else 'OVER'}"
+            verdict = "" if target is None else f"{target[0]:.1f}/{target[1]:.1f} s {'OK' if warm.wall <= target[0] and cold.wall <= target[1] else 'OVER'}"
             size = sum(p.stat().st_size for p in cache.glob("*.npz")) / 2**20  # this command's entries: the cold runs emptied the folder
-            row += f"{uncached:>9.2f}s{cold:>7.2f}s{warm:>7.2f}s{uncached / warm:>14.2f}x{verdict:>18}{size:>7.0f} MiB"
+            ratio = f"{uncached.wall / warm.wall:.2f}x ({uncached.cpu / warm.cpu:.2f}x)"
+            row += f"{str(uncached):>14}{str(cold):>14}{str(warm):>14}{ratio:>15}{verdict:>20}{size:>6.0f} MiB"
             print(row, flush=True)
 
 

@@ -152,7 +152,7 @@ def _feed(h: Any, value: object, stack: tuple[int, ...] = ()) -> None:
         if array.dtype.hasobject:
             raise Uncacheable("object array")
         tag("ndarray", f"{array.dtype.str}{array.shape}".encode())
-        h.update(np.ascontiguousarray(array).tobytes())
+        h.update(np.ascontiguousarray(array).data)  # the buffer itself: no copy of a 50 MB block array
     elif id(value) in stack:
         raise Uncacheable("a cycle")
     elif isinstance(value, (tuple, list)):
