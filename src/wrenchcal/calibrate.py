@@ -40,7 +40,6 @@ from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import special
 
 from wrenchcal.errors import CalibrationFailed, InputError
 from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
@@ -364,7 +363,7 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
         For an unknown ``fit``.
     """
     from wrenchcal.explain import explain_eliminated
-    from wrenchcal.workspace import make_pools
+    from wrenchcal.cache import make_pools
 
     if fit not in FIT_CHOICES:
         raise ValueError(f"fit must be one of {', '.join(FIT_CHOICES)}, got {fit!r}")
@@ -515,6 +514,8 @@ def calibrate(
         se = np.zeros(n_params + 6)
         se[fit_set] = np.sqrt(np.diag(cov))
     dof = max(int(used.sum()) * 6 - int(round(effective)), 1)
+    from scipy import special
+
     t = float(special.stdtrit(dof, 0.975))
     interval = np.column_stack([final.p - t * se, final.p + t * se])
     sd = np.sqrt(np.diag(cov))
@@ -568,6 +569,8 @@ def _posterior_covariance(weighted_jacobian: Array, chi2: float, prior_sigma: Ar
 
 def _chi2_quantile(probability: float, dof: int) -> float:
     """Quantile of the χ² distribution (``scipy.stats.chi2.ppf``, without importing scipy.stats: ~1 s)."""
+    from scipy import special
+
     return float(2.0 * special.gammaincinv(0.5 * dof, probability))
 
 
@@ -754,7 +757,7 @@ def predicted_accuracy(
 
 def accuracy_pools(robot: Robot, seed: int) -> tuple[ConfigurationPool, ConfigurationPool]:
     """The whole and target pools (4,000 configurations of the whole workspace, seed ``seed``) of the predicted accuracy and the verdict."""
-    from wrenchcal.workspace import make_pools
+    from wrenchcal.cache import make_pools
 
     return make_pools(robot, 4000, np.random.default_rng(seed))
 
@@ -817,8 +820,8 @@ class RecordingCalibration:
         return (
             f"{self.verdict.verdict}: {self.verdict.reason}. "
             f"{len(self.outcome.identifiable)} parameters identified ({len(self.outcome.free)} fitted{' with the prior' if self.outcome.prior_sigma is not None else ''}), "
-            f"reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s); "
-            f"predicted RMS position error {cal['predicted_position_rms_mm']['target']['rms']:.3f} mm (target workspace)"
+            f"reduced chi2 {cal['reduced_chi2']:.3f}, flagged {len(cal['flagged'])} configuration(s)"
+            + ("" if self.selection.fit == "payload" else f"; predicted RMS position error {cal['predicted_position_rms_mm']['target']['rms']:.3f} mm (target workspace)")
         )
 
     def as_dict(self) -> dict[str, Any]:

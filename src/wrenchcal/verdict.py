@@ -49,7 +49,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import special
 
 from wrenchcal.plausibility import Finding
 from wrenchcal.robots.base import Robot
@@ -141,7 +140,7 @@ class Verdict:
 
 def _phi(z: float) -> float:
     """Standard normal distribution function."""
-    return float(0.5 * special.erfc(-z / math.sqrt(2.0)))
+    return 0.5 * math.erfc(-z / math.sqrt(2.0))
 
 
 def predict_quantity(
