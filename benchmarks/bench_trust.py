@@ -6,8 +6,8 @@ a recording of the same DETMAX plan is simulated and calibrated with the prior
 (the default) and with ``prior=False``. Against the simulated truth, over the
 first 1,000 configurations of the robot's target workspace:
 
-* the true RMS TCP position error of the drawing and of the calibration: the
-  share of robots made worse;
+* the true RMS TCP position error (and orientation error) of the drawing and of
+  the calibration: the share of robots made worse;
 * the verdict against the truth: "improves" when the truth got worse must never happen;
 * coverage: the share of (fitted parameter, robot) pairs whose 95% interval holds the truth.
 
@@ -37,6 +37,15 @@ def position_rms(robot: wrenchcal.Robot, q: np.ndarray, p_model: np.ndarray, p_t
     return float(np.sqrt(np.mean(np.sum(d**2, axis=1))) * 1e3)
 
 
+def orientation_rms(robot: wrenchcal.Robot, q: np.ndarray, p_model: np.ndarray, p_true: np.ndarray) -> float:
+    """True RMS tool orientation error of ``p_model`` against ``p_true`` over ``q``, deg (nan for a robot without orientations)."""
+    a, b = robot.forward(q, p_model).rotation, robot.forward(q, p_true).rotation
+    if a is None or b is None:
+        return float("nan")
+    cos = (np.trace(np.einsum("nji,njk->nik", a, b), axis1=1, axis2=2) - 1.0) / 2.0
+    return float(np.sqrt(np.mean(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) ** 2)))
+
+
 def run_case(robot_name: str, n: int, samples: int, robots: int, seed: int) -> dict[str, object]:
     """One case: K robots, with and without the prior."""
     robot = wrenchcal.get_robot(robot_name)
@@ -48,13 +57,15 @@ def run_case(robot_name: str, n: int, samples: int, robots: int, seed: int) -> d
     for k in range(robots):
         sim = simulate_plan(robot, plan.q, plan.config_ids, samples=samples, seed=seed * 1000 + k)
         drawing = position_rms(robot, target, robot.params.nominal, sim.p_actual)
+        drawing_o = orientation_rms(robot, target, robot.params.nominal, sim.p_actual)
         for prior in (True, False):
             try:
                 cal = calibrate_recording(robot, sim.recording, prior=prior, selection=selection)
             except CalibrationFailed:
-                rows[prior].append((drawing, np.nan, "failed"))
+                rows[prior].append((drawing, np.nan, "failed", drawing_o, np.nan))
                 continue
-            rows[prior].append((drawing, position_rms(robot, target, cal.p, sim.p_actual), cal.verdict.verdict))
+            calibrated_o = orientation_rms(robot, target, cal.p, sim.p_actual)
+            rows[prior].append((drawing, position_rms(robot, target, cal.p, sim.p_actual), cal.verdict.verdict, drawing_o, calibrated_o))
             if prior:
                 truth = np.concatenate([sim.p_actual, sim.mean_bias])
                 free = cal.outcome.free
@@ -75,6 +86,8 @@ def run_case(robot_name: str, n: int, samples: int, robots: int, seed: int) -> d
             "median_calibrated_mm": float(np.median([x[1] for x in ok])) if ok else float("nan"),
             "verdicts": {v: verdicts.count(v) for v in sorted(set(verdicts))},
             "improves_but_worse": sum(1 for x in worse if x[2] == "improves"),
+            "orientation_worse": sum(1 for x in ok if x[4] > x[3]),
+            "median_orientation_deg": (float(np.median([x[3] for x in ok])), float(np.median([x[4] for x in ok]))) if ok else (float("nan"), float("nan")),
         }
     return out
 
@@ -97,6 +110,7 @@ def main() -> None:
             print(
                 f"  {label:9s} robots {r['robots']:3d}  failed {r['failed']:2d}  worse than drawing {r['worse']:3d} ({r['worse'] / max(r['robots'] - r['failed'], 1):.0%})"
                 f"  median drawing {r['median_drawing_mm']:.3f} mm -> {r['median_calibrated_mm']:.3f} mm  verdicts {r['verdicts']}  'improves' but worse: {r['improves_but_worse']}"
+                f"  orientation: worse {r['orientation_worse']}, median {r['median_orientation_deg'][0]:.4f} -> {r['median_orientation_deg'][1]:.4f} deg"
             )
 
 
