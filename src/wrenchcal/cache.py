@@ -522,6 +522,12 @@ def recording_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> Array:
         :func:`wrenchcal.jacobian.scaled_blocks` of
         :func:`wrenchcal.calibrate.augmented_predictor`'s Jacobian.
     """
+    return recording_scaled_blocks(robot, q, free).blocks
+
+
+def recording_scaled_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> ScaledBlocks:
+    """:func:`recording_blocks` with their ``free`` and column scale (index I's weight needs the scale), cached."""
+    from wrenchcal.jacobian import ScaledBlocks
 
     def compute() -> Arrays:
         from wrenchcal.calibrate import augmented_predictor
@@ -529,10 +535,12 @@ def recording_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> Array:
 
         x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
         jac = augmented_predictor(robot, q)(x0).jacobian.reshape(len(q), 6, -1)
-        return {"blocks": scaled_blocks(jac, free).blocks}
+        scaled = scaled_blocks(jac, free)
+        return {"blocks": scaled.blocks, "scale": scaled.scale}
 
     free_ints = np.asarray(free, dtype=np.int64)
-    return cached("recording-blocks", robot, {"q": q, "free": free_ints}, compute, {"robot": robot.name, "configurations": len(q), "parameters": int(free_ints.size)})["blocks"]
+    arrays = cached("recording-blocks", robot, {"q": q, "free": free_ints}, compute, {"robot": robot.name, "configurations": len(q), "parameters": int(free_ints.size)})
+    return ScaledBlocks(arrays["blocks"], free_ints.astype(np.intp, copy=False), arrays["scale"])
 
 
 __all__ = [
@@ -550,6 +558,7 @@ __all__ = [
     "load_entry",
     "make_pools",
     "recording_blocks",
+    "recording_scaled_blocks",
     "set_enabled",
     "source_fingerprint",
     "store_entry",

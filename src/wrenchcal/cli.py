@@ -331,27 +331,38 @@ def _pool_and_identifiability(robot: Robot, pool_size: int | None, seed: int, po
     return whole, ident, blocks
 
 
-def _task_weight(robot: Robot, blocks, index_name: str, target_path: str | None, pool_size: int | None, seed: int, progress: _Progress):
-    """Index I's weight over the target configurations (``--target``, else Ω_t of the pool's draw); None for O1–O5."""
-    if index_name != "I":
-        if target_path is not None:
-            raise InputError("--target is used by --index I only")
-        return None
-    from wrenchcal.jacobian import position_task_weight
+TASK_INDEX_CHOICES = ("I", "I_orient")
+"""``--index`` values of the task indices (:data:`wrenchcal.design.TASK_INDEX_NAMES`)."""
 
+
+def _read_targets(robot: Robot, index_name: str, target_path: str | None) -> np.ndarray | None:
+    """``--target``'s configurations (T, n_joints) SI, checked valid at nominal; None without ``--target``."""
     if target_path is None:
+        return None
+    if index_name not in TASK_INDEX_CHOICES:
+        raise InputError("--target is used by --index I_orient or --index I only")
+    q, _ = read_joints(target_path, robot.joints.columns, robot.joints.to_si)  # rejects unknown columns and empty files
+    valid = robot.forward(q).valid
+    if not np.all(valid):
+        bad = np.flatnonzero(~valid)
+        raise InputError(f"--target {target_path}: {bad.size} configuration(s) invalid at nominal parameters (first: data row {bad[0] + 1})")
+    return q
+
+
+def _task_weight(robot: Robot, blocks, index_name: str, target_path: str | None, pool_size: int | None, seed: int, progress: _Progress):
+    """Index I's or I_orient's weight over the target configurations (``--target``, else Ω_t of the pool's draw); None for O1–O5."""
+    q = _read_targets(robot, index_name, target_path)
+    if index_name not in TASK_INDEX_CHOICES:
+        return None
+    from wrenchcal.plan import task_weight
+
+    if q is None:
         from wrenchcal.cache import make_pools
         from wrenchcal.workspace import pool_generator
 
         q = make_pools(robot, pool_size, pool_generator(seed), lambda d, t: progress("pool", d, t))[1].q
-    else:
-        q, _ = read_joints(target_path, robot.joints.columns, robot.joints.to_si)  # rejects unknown columns and empty files
-        valid = robot.forward(q).valid
-        if not np.all(valid):
-            bad = np.flatnonzero(~valid)
-            raise InputError(f"--target {target_path}: {bad.size} configuration(s) invalid at nominal parameters (first: data row {bad[0] + 1})")
-    click.echo(f"index I over {q.shape[0]} target configurations", err=True)
-    return position_task_weight(robot, q, blocks)
+    click.echo(f"index {index_name} over {q.shape[0]} target configurations", err=True)
+    return task_weight(robot, index_name, q, blocks)
 
 
 def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress, target: np.ndarray | None = None):
@@ -423,10 +434,10 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 
 @main.command()
 @click.option(
-    "--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5", "I"]),
-    help="Observability index to maximise; I: minimise the mean predicted TCP position variance over the target configurations.",
+    "--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5", *TASK_INDEX_CHOICES]),
+    help="Observability index to maximise; I: minimise the mean predicted TCP position variance over the target configurations; I_orient: the TCP orientation variance (serial arms).",
 )
-@click.option("--target", "target_path", type=click.Path(dir_okay=False), help="--index I: the target configurations (joint CSV; default: the robot's target workspace Ω_t).")
+@click.option("--target", "target_path", type=click.Path(dir_okay=False), help="--index I or I_orient: the target configurations (joint CSV; default: the robot's target workspace Ω_t).")
 @click.option("--n", "n_configs", default=100, show_default=True, type=click.IntRange(min=1), help="Calibration configurations to choose.")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CSV of the chosen configurations (pool_row and joints).")
 @click.option("--pool-out", "pool_out", type=click.Path(dir_okay=False), help="Also write the pool Ω as CSV.")
@@ -470,12 +481,16 @@ def select(
 
 
 
-plan_index_option = click.option("--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5"]), help="Observability index to maximise.")
+plan_index_option = click.option(
+    "--index", "index_name", default="O1", show_default=True, type=click.Choice(["O1", "O2", "O3", "O4", "O5", *TASK_INDEX_CHOICES]),
+    help="Observability index to maximise; I / I_orient: minimise the mean predicted TCP position / orientation (serial arms) variance over the target configurations.",
+)
 
 
 @main.command()
 @click.option("--n", "n_configs", default=60, show_default=True, type=click.IntRange(min=1), help="Configurations to visit (the README's examples use 60).")
 @plan_index_option
+@click.option("--target", "target_path", type=click.Path(dir_okay=False), help="--index I or I_orient: the target configurations (joint CSV; default: the target workspace Ω_t drawn with the pool).")
 @click.option(
     "--out", "out_path", required=True, type=OutputFile(side_files=lambda out: {"holdout": plan_holdout_path(out)}),
     help="Plan CSV: config_id and joint targets, in visiting order (with --holdout, OUT's stem + _holdout.csv too).",
@@ -499,7 +514,7 @@ plan_index_option = click.option("--index", "index_name", default="O1", show_def
 @no_cache_option
 @seed_option
 @reports_input_errors
-def plan(n_configs: int, index_name: str, out_path: str, holdout: int, pool_path: str | None, fit: str, target_accuracy: str | None, robot_name: str, pool_size: int | None, seed: int) -> None:
+def plan(n_configs: int, index_name: str, target_path: str | None, out_path: str, holdout: int, pool_path: str | None, fit: str, target_accuracy: str | None, robot_name: str, pool_size: int | None, seed: int) -> None:
     """The calibration configurations to visit, ordered to keep joint travel short.
 
     DETMAX on the chosen index over the parameters a recorded calibration
@@ -517,10 +532,11 @@ def plan(n_configs: int, index_name: str, out_path: str, holdout: int, pool_path
     robot = get_robot(robot_name)
     progress = _Progress()
     pool = None if pool_path is None else _pool(robot, pool_size, seed, pool_path, progress).q
+    target_q = _read_targets(robot, index_name, target_path)
     sizing_comments: list[str] = []
     if target_accuracy is not None:
         n_configs, sizing_comments = _size_plan(robot, target_accuracy, fit, pool, pool_size, seed)
-    result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit)
+    result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit, target_q=target_q)
     write_table(out_path, result.columns(), comments=result.comments() + sizing_comments)
     if holdout:
         from wrenchcal.plan import holdout_configurations, plan_pool

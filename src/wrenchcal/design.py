@@ -153,6 +153,8 @@ from wrenchcal.observability import INDEX_NAMES, ObservabilityIndices, indices_o
 __all__ = [
     "DESIGN_INDEX_NAMES",
     "INDEX_I",
+    "INDEX_I_ORIENT",
+    "TASK_INDEX_NAMES",
     "START_GREEDY",
     "START_RANDOM",
     "STOP_MAX_EXCURSION",
@@ -165,8 +167,14 @@ __all__ = [
 INDEX_I: Final[str] = "I"
 """The task-oriented index: ``phi = tr(A (M + Pi)^-1)`` minimised (see :func:`select_configurations`)."""
 
-DESIGN_INDEX_NAMES: Final[tuple[str, ...]] = (*INDEX_NAMES, INDEX_I)
-"""Every index :func:`select_configurations` maximises: O1-O5 and I."""
+INDEX_I_ORIENT: Final[str] = "I_orient"
+"""Index I on the TCP orientation: the same criterion, ``A`` built from the tool's angular Jacobian."""
+
+TASK_INDEX_NAMES: Final[tuple[str, ...]] = (INDEX_I, INDEX_I_ORIENT)
+"""The task-oriented indices: ``phi = tr(A (M + Pi)^-1)`` minimised; they differ only in the weight ``A`` the caller passes."""
+
+DESIGN_INDEX_NAMES: Final[tuple[str, ...]] = (*INDEX_NAMES, *TASK_INDEX_NAMES)
+"""Every index :func:`select_configurations` maximises: O1-O5, I and I_orient."""
 
 START_GREEDY: Final[str] = "greedy"
 """Start design: lazy greedy forward selection on the ridge-regularised log det."""
@@ -1151,7 +1159,7 @@ def _score(
     lam = cast(NDArray[np.float64], np.linalg.eigvalsh(info))  # numpy's stubs widen float64 to floating
     if lam[0] <= singular_rtol * lam[-1]:
         return -np.inf
-    if index == INDEX_I:
+    if index in TASK_INDEX_NAMES:
         target, prior = cast(tuple[NDArray[np.float64], NDArray[np.float64]], task)
         return -math.log(float(np.trace(np.linalg.solve(info + np.diag(prior), target))))
     if index == "O1":
@@ -1160,8 +1168,8 @@ def _score(
 
 
 def _value(index: str, score: float) -> float:
-    """The reported index value of a ``_score``: the index, or for I ``sqrt(phi)``."""
-    return math.exp(-0.5 * score) if index == INDEX_I else math.exp(score)
+    """The reported index value of a ``_score``: the index, or for I and I_orient ``sqrt(phi)``."""
+    return math.exp(-0.5 * score) if index in TASK_INDEX_NAMES else math.exp(score)
 
 
 def _check_task(
@@ -1227,6 +1235,8 @@ def select_configurations(
         ``"I"``: minimise ``phi = tr(A (M + Pi)^-1)``, the mean predicted variance
         of a task quantity (``A = target``), from the greedy log-det start; its
         ``history`` holds ``sqrt(phi)`` (non-increasing) and ``value`` the final one.
+        ``"I_orient"``: the same criterion, for a weight built from the TCP's
+        angular Jacobian (:func:`wrenchcal.jacobian.orientation_task_weight`).
     rng : numpy.random.Generator, optional
         Required for ``settings.start == "random"``; unused otherwise (the
         greedy start and DETMAX are deterministic).
@@ -1235,7 +1245,7 @@ def select_configurations(
         ``progress(iteration, value)`` after the start (iteration 0) and after
         every excursion, with the index value of the current design.
     target : array_like, shape (m, m), optional
-        Index I (required there): the symmetric positive semi-definite weight
+        Index I or I_orient (required there): the symmetric positive semi-definite weight
         ``A`` in the blocks' scaled parameters, e.g. the mean of ``P^T P`` over a
         target set (``P``: the TCP position Jacobian with respect to the
         identifiable parameters, columns divided by the blocks' scale).
@@ -1274,7 +1284,7 @@ def select_configurations(
     if index not in DESIGN_INDEX_NAMES:
         raise ValueError(f"index must be one of {DESIGN_INDEX_NAMES}; got {index!r}")
     task: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
-    if index == INDEX_I:
+    if index in TASK_INDEX_NAMES:
         task = _check_task(target, prior, arr, settings)
 
     pool = _Pool(arr, settings.chunk_size)

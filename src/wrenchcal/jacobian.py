@@ -189,7 +189,9 @@ def position_task_weight(robot: Robot, q: Array, blocks: ScaledBlocks, chunk: in
     parameters ``blocks.free`` at nominal, its columns divided by ``blocks.scale``,
     so that ``tr(A (M + Pi)^-1)`` with ``M`` from the scaled blocks is the mean
     predicted TCP position variance over the targets (up to the common noise
-    variance of the wrench rows), m².
+    variance of the wrench rows), m². Entries of ``blocks.free`` past the robot's
+    parameters (a plan's sensor bias, :func:`wrenchcal.cache.recording_blocks`)
+    do not move the TCP: zero columns.
 
     Parameters
     ----------
@@ -204,10 +206,43 @@ def position_task_weight(robot: Robot, q: Array, blocks: ScaledBlocks, chunk: in
     -------
     ndarray, shape (m, m)
     """
-    weight = np.zeros((blocks.free.shape[0], blocks.free.shape[0]))
+    return _task_weight(lambda part: robot.jacobians(part, robot.params.nominal).d_position, q, blocks, chunk)
+
+
+def orientation_task_weight(robot: Robot, q: Array, blocks: ScaledBlocks, chunk: int = 8192) -> Array:
+    """Index I_orient's weight ``A``: the mean of ``W^T W`` over the targets ``q``, ``W`` the TCP's angular Jacobian.
+
+    As :func:`position_task_weight` with ``W`` (3 x m), the tool's angular
+    Jacobian with respect to ``blocks.free`` at nominal
+    (:func:`wrenchcal.arm_study.tool_angular_jacobian`, base frame), columns
+    divided by ``blocks.scale``: ``tr(A (M + Pi)^-1)`` is then the mean predicted
+    TCP orientation variance, rad².
+
+    Raises
+    ------
+    ValueError
+        If the robot is not a serial arm (the MedRUE's tool orientation is not
+        modelled this way).
+    """
+    from wrenchcal.arm_study import tool_angular_jacobian
+    from wrenchcal.robots.base import GravityRobot
+
+    if not isinstance(robot, GravityRobot):
+        raise ValueError(f"{robot.name}: the TCP orientation Jacobian needs a serial arm")
+    arm = robot
+    return _task_weight(lambda part: tool_angular_jacobian(arm, part, arm.params.nominal), q, blocks, chunk)
+
+
+def _task_weight(task_jacobian: Callable[[Array], Array], q: Array, blocks: ScaledBlocks, chunk: int) -> Array:
+    """Mean over ``q`` of ``K^T K``, ``K = task_jacobian(q)[:, :, free] / scale`` (3 x m); free entries past its P columns are zero."""
+    free = blocks.free
+    weight = np.zeros((free.shape[0], free.shape[0]))
     for start in range(0, q.shape[0], chunk):
-        position = robot.jacobians(q[start : start + chunk], robot.params.nominal).d_position[:, :, blocks.free] / blocks.scale
-        weight += np.einsum("nik,nil->kl", position, position)
+        full = task_jacobian(q[start : start + chunk])
+        inside = free < full.shape[2]
+        task = np.zeros((full.shape[0], full.shape[1], free.shape[0]))
+        task[:, :, inside] = full[:, :, free[inside]] / blocks.scale[inside]
+        weight += np.einsum("nik,nil->kl", task, task)
     return weight / q.shape[0]
 
 

@@ -20,6 +20,7 @@ from wrenchcal.errors import InputError
 
 if TYPE_CHECKING:
     from wrenchcal.design import SelectionResult
+    from wrenchcal.jacobian import ScaledBlocks
     from wrenchcal.robots.base import Robot
 
 Array = NDArray[np.float64]
@@ -117,7 +118,8 @@ class PlanResult:
     ----------
     robot : Robot
     index : str
-        The observability index maximised (``"O1"`` … ``"O5"``).
+        The observability index maximised (``"O1"`` … ``"O5"``), or the task
+        index minimised (``"I"``, ``"I_orient"``: :attr:`value` is ``sqrt(phi)``).
     q : ndarray, shape (n, n_joints)
         Joint targets in visiting order, SI (m, rad).
     config_ids : tuple of str, length n
@@ -200,7 +202,7 @@ class PlanResult:
 def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None) -> SelectionResult:
     """DETMAX (:func:`wrenchcal.design.select_configurations`) with a usable message when ``n`` is too small.
 
-    ``target`` is index I's weight (:func:`wrenchcal.jacobian.position_task_weight`).
+    ``target`` is index I's or I_orient's weight (:func:`task_weight`).
 
     Raises
     ------
@@ -222,6 +224,29 @@ def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress 
         ) from None
 
 
+def task_weight(robot: Robot, index: str, target_q: Array, blocks: ScaledBlocks) -> Array:
+    """The weight ``A`` (m, m) of task index ``index`` over the target configurations ``target_q`` (T, n_joints) SI.
+
+    ``"I"``: :func:`wrenchcal.jacobian.position_task_weight` (TCP position);
+    ``"I_orient"``: :func:`wrenchcal.jacobian.orientation_task_weight` (TCP
+    orientation, serial arms only).
+
+    Raises
+    ------
+    InputError
+        ``--index I_orient`` on a robot that is not a serial arm.
+    """
+    from wrenchcal.design import INDEX_I_ORIENT
+    from wrenchcal.jacobian import orientation_task_weight, position_task_weight
+
+    if index != INDEX_I_ORIENT:
+        return position_task_weight(robot, target_q, blocks)
+    try:
+        return orientation_task_weight(robot, target_q, blocks)
+    except ValueError:
+        raise InputError(f"--index {INDEX_I_ORIENT} is for serial arms (ur5e, panda, URDF/DH robot files): {robot.name} has no tool angular Jacobian; use --index I") from None
+
+
 def make_plan(
     robot: Robot,
     n: int,
@@ -233,6 +258,7 @@ def make_plan(
     *,
     log: Callable[[str], None] | None = None,
     fit: str = "all",
+    target_q: Array | None = None,
 ) -> PlanResult:
     """The calibration configurations to visit on a real robot, ordered to keep joint travel short.
 
@@ -246,8 +272,10 @@ def make_plan(
     robot : Robot
     n : int
         Configurations to visit, ``>= 1``.
-    index : {"O1", "O2", "O3", "O4", "O5"}
-        Observability index to maximise.
+    index : {"O1", "O2", "O3", "O4", "O5", "I", "I_orient"}
+        Observability index to maximise, or task index to minimise (I: mean
+        predicted TCP position variance over the targets; I_orient: orientation,
+        serial arms).
     seed : int
         Seed of the pool sampling, of the identifiable set's reference pool and of DETMAX.
     pool : ndarray, shape (N, n_joints), optional
@@ -263,6 +291,10 @@ def make_plan(
         The parameters the recording is for (``calibrate --fit``): ``"payload"``
         plans for the bias, tool mass and centre of gravity and mounting tilt
         only, which a handful of poses identify.
+    target_q : ndarray, shape (T, n_joints), optional
+        I and I_orient: the target configurations (SI, valid at nominal); default
+        the target workspace Ω_t drawn with the pool (``pool_size``, ``seed``).
+        Refused with the other indices.
 
     Returns
     -------
@@ -274,9 +306,14 @@ def make_plan(
         If ``n`` is larger than the pool, or too small to identify the parameters
         (the messages name the CLI's ``--n``).
     """
-    from wrenchcal.cache import recording_blocks
+    from wrenchcal.cache import recording_scaled_blocks
     from wrenchcal.calibrate import CalibrateSettings, select_parameters
+    from wrenchcal.design import TASK_INDEX_NAMES
 
+    if target_q is not None and index not in TASK_INDEX_NAMES:
+        raise InputError("--target is used by --index I_orient or --index I only")
+    if index in TASK_INDEX_NAMES and fit != "all":
+        raise InputError(f"--index {index} plans for the tool's accuracy, which only the kinematics change: use it with --fit all")
     if pool is None:
         if log is not None:
             log(f"sampling the pool Ω (seed {seed})")
@@ -287,7 +324,15 @@ def make_plan(
         whole_q = check_joint_array(pool, len(robot.joints.columns), "pool")
     free = select_parameters(robot, CalibrateSettings(seed=seed), fit, explain=False).free
     check_plan_size(n, len(whole_q), len(free), fit)
-    return plan_from_blocks(robot, whole_q, free, recording_blocks(robot, whole_q, free), n, index, seed, progress, log=log, fit=fit)
+    scaled = recording_scaled_blocks(robot, whole_q, free)
+    weight = None
+    if index in TASK_INDEX_NAMES:
+        if target_q is None:
+            target_q = plan_pool(robot, pool_size, seed, progress, target=True)
+        if log is not None:
+            log(f"index {index} over {len(target_q)} target configurations")
+        weight = task_weight(robot, index, target_q, scaled)
+    return plan_from_blocks(robot, whole_q, free, scaled.blocks, n, index, seed, progress, log=log, fit=fit, target=weight)
 
 
 def holdout_configurations(robot: Robot, pool_q: Array, calibration_q: Array, n: int) -> Array:
@@ -328,12 +373,15 @@ def holdout_configurations(robot: Robot, pool_q: Array, calibration_q: Array, n:
     return q
 
 
-def plan_pool(robot: Robot, pool_size: int | None, seed: int, progress: Progress | None = None) -> Array:
-    """The pool Ω a plan of ``seed`` chooses from, joints (N, n_joints) SI (``pool_size`` configurations, default the robot's data; kept in the cache)."""
+def plan_pool(robot: Robot, pool_size: int | None, seed: int, progress: Progress | None = None, *, target: bool = False) -> Array:
+    """The pool Ω a plan of ``seed`` chooses from, joints (N, n_joints) SI (``pool_size`` configurations, default the robot's data; kept in the cache).
+
+    With ``target``, the target workspace Ω_t drawn with it instead (index I's default targets).
+    """
     from wrenchcal.cache import make_pools
 
     pool_progress = None if progress is None else (lambda d, t: progress("pool", d, t, ""))
-    return make_pools(robot, pool_size, np.random.default_rng(seed), pool_progress)[0].q
+    return make_pools(robot, pool_size, np.random.default_rng(seed), pool_progress)[1 if target else 0].q
 
 
 def check_plan_size(n: int, pool_size: int, n_free: int, fit: str = "all") -> None:
@@ -357,6 +405,7 @@ def plan_from_blocks(
     *,
     log: Callable[[str], None] | None = None,
     fit: str = "all",
+    target: Array | None = None,
 ) -> PlanResult:
     """:func:`make_plan` on a pool whose scaled Jacobian blocks are already computed (several plans from one pool).
 
@@ -370,13 +419,15 @@ def plan_from_blocks(
         The scaled Jacobian blocks of Ω on ``free`` (:func:`wrenchcal.jacobian.scaled_blocks`).
     n, index, seed, progress, log, fit
         As :func:`make_plan`.
+    target : ndarray, shape (k, k), optional
+        I and I_orient (required there): the weight on ``blocks``' columns (:func:`task_weight`).
     """
     from wrenchcal.robots.base import GravityRobot
 
     check_plan_size(n, len(whole_q), len(free), fit)
     if log is not None:
         log(f"DETMAX on {index}: {n} of {len(whole_q)} configurations, {len(free)} parameters")
-    selection = run_detmax(blocks, n, index, seed, progress)
+    selection = run_detmax(blocks, n, index, seed, progress, target)
     chosen_q = whole_q[np.asarray(selection.indices)]
     if not isinstance(robot, GravityRobot):
         raise TypeError(f"{robot.name}: no joint speeds to order the plan by")
