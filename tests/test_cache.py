@@ -157,7 +157,14 @@ COMMANDS = {
 }
 
 
-@pytest.mark.parametrize(("command", "robot"), [("identifiability", "ur5e"), ("select", "medrue"), ("select", "ur5e"), ("plan", "medrue"), ("plan", "ur5e")])
+#: The default run keeps one command; the others (seconds each) run with the slow tests.
+_SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize(
+    ("command", "robot"),
+    [("identifiability", "ur5e"), pytest.param("select", "medrue", marks=_SLOW), pytest.param("select", "ur5e", marks=_SLOW), pytest.param("plan", "medrue", marks=_SLOW), pytest.param("plan", "ur5e", marks=_SLOW)],
+)
 def test_command_outputs_are_identical_without_the_cache_cold_and_warm(folder, tmp_path, robot, command) -> None:
     outputs = {}
     for run_name, extra in (("no-cache", ["--no-cache"]), ("cold", []), ("warm", [])):
@@ -171,6 +178,7 @@ def test_command_outputs_are_identical_without_the_cache_cold_and_warm(folder, t
     assert entry_files(folder)
 
 
+@pytest.mark.slow
 def test_two_processes_filling_one_entry_at_once_both_succeed(folder, tmp_path) -> None:
     env = dict(os.environ, **{cache.ENV_FOLDER: str(folder)})
     args = [sys.executable, "-c", "from wrenchcal.cli import main; main()", "identifiability", "--robot", "ur5e", "--pool-size", "1000", "--json"]
@@ -186,6 +194,7 @@ def test_two_processes_filling_one_entry_at_once_both_succeed(folder, tmp_path) 
         assert cache.load_entry(*path.stem.rsplit("-", 1)) is not None
 
 
+@pytest.mark.slow
 def test_entries_hold_no_pickles(folder, tmp_path) -> None:
     run(["select", "--robot", "ur5e", "--pool-size", "300", "--n", "20", "--out", str(tmp_path / "s.csv")])
     run(["plan", "--robot", "ur5e", "--pool-size", "300", "--n", "20", "--out", str(tmp_path / "p.csv")])

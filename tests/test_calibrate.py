@@ -99,6 +99,7 @@ def loop_files(tmp_path_factory):
     return folder
 
 
+@pytest.mark.slow
 def test_cli_loop_writes_a_complete_calibration(loop_files) -> None:
     cal = json.loads((loop_files / "cal.json").read_text())
     assert set(cal) >= {"parameters", "standard_errors", "sensor_bias", "sensor_bias_standard_errors", "intervals_95", "calibration"}
@@ -116,6 +117,7 @@ def test_cli_loop_writes_a_complete_calibration(loop_files) -> None:
     assert written[0].startswith("config_id,q1_mm") and written[1].startswith("c001,")
 
 
+@pytest.mark.slow
 def test_cli_validate_improves_held_out_residuals(loop_files) -> None:
     result = CliRunner().invoke(main, ["validate", "--params", str(loop_files / "cal.json"), "--data", str(loop_files / "holdout.csv"), "--json", str(loop_files / "val.json")])
     assert result.exit_code == 0, result.output
@@ -128,6 +130,7 @@ def _recording_text(loop_files: Path) -> list[str]:
     return (loop_files / "rec.csv").read_text().splitlines()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("mutate", "message"),
     [
@@ -155,6 +158,7 @@ def test_calibrate_bad_input(loop_files, tmp_path, mutate, message) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv"]
 
 
+@pytest.mark.slow
 def test_rank_deficient_recording_exits_3_and_writes_nothing(loop_files, tmp_path) -> None:
     lines = _recording_text(loop_files)
     first_joints = lines[3].split(",")[1:7]
@@ -165,6 +169,7 @@ def test_rank_deficient_recording_exits_3_and_writes_nothing(loop_files, tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["same.csv"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("poses", [3, 8])
 def test_too_few_poses_get_the_same_answer_as_too_similar_ones(loop_files, tmp_path, poses) -> None:
     """1–5 poses (fewer rows than parameters) and 6–12 (rank-deficient) both exit 3, one line, nothing written."""
@@ -180,6 +185,7 @@ def test_too_few_poses_get_the_same_answer_as_too_similar_ones(loop_files, tmp_p
 # --------------------------------------------------------------------------- the CLI is a thin layer over the library
 
 
+@pytest.mark.slow
 def test_validate_recording_is_what_the_cli_writes(loop_files, tmp_path) -> None:
     from wrenchcal.io import read_parameters, read_sensor_bias, write_json
     from wrenchcal.recording import read_recording

@@ -17,6 +17,9 @@ from wrenchcal.report.calibration_report import COG_KEYS, FIGURES, figure_data, 
 from wrenchcal.robots import get_robot
 from wrenchcal.robots.base import WRENCH_COLUMNS
 
+#: A full MedRUE and UR5e calibration builds the reports (a module fixture, ~15 s): with the slow tests.
+pytestmark = pytest.mark.slow
+
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

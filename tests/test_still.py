@@ -161,7 +161,7 @@ def _check(rec, logs: Logs, wrench_hz: float, settings: StillnessSettings = SETT
     assert np.all(np.abs(rec.mean_wrench - truth) < [0.02] * 3 + [0.001] * 3), rec.mean_wrench - truth
 
 
-@pytest.mark.parametrize("wrench_hz", [500.0, 100.0])
+@pytest.mark.parametrize("wrench_hz", [pytest.param(500.0, marks=pytest.mark.slow), 100.0])
 def test_logs_in_file_units_give_the_planted_poses(tmp_path, valid_q, wrench_hz) -> None:
     logs = make_logs(valid_q[:5], np.random.default_rng(int(wrench_hz)), wrench_hz=wrench_hz)
     joints, wrench = write_logs(tmp_path, logs)

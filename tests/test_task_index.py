@@ -47,6 +47,7 @@ def test_target_without_index_i_is_an_error(tmp_path: Path) -> None:
     assert "--index I only" in one_error_line(result)
 
 
+@pytest.mark.slow
 def test_index_i_lowers_the_predicted_target_variance_below_o1(tmp_path: Path) -> None:
     """On the same pool and target set, the I design's sqrt(phi) is at most O1's (I minimises it; same start)."""
     from wrenchcal.design import select_configurations

@@ -34,6 +34,7 @@ def phi_of(blocks: np.ndarray, rows, weight: np.ndarray, prior: np.ndarray) -> f
     return float(np.trace(np.linalg.solve(stacked.T @ stacked + np.diag(prior), weight)))
 
 
+@pytest.mark.slow
 def test_plan_index_i_lowers_the_predicted_target_variance_below_o1() -> None:
     """make_plan(index="I") on the plan's own (p, bias) blocks: its sqrt(phi) is the reported value and below O1's."""
     from wrenchcal.cache import recording_scaled_blocks

@@ -275,6 +275,7 @@ def test_implausible_recordings_get_the_inconsistent_verdict(recording_dir: Path
     assert any(needle in f["message"] for f in document["calibration"]["plausibility"])
 
 
+@pytest.mark.slow
 def test_ten_times_the_mass_calibrates_from_the_measured_mass(recording_dir: Path, tmp_path: Path) -> None:
     rec = tmp_path / "heavy.csv"
     _rewrite(recording_dir / "rec.csv", rec, _scale(("Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm"), 10.0))
@@ -301,6 +302,14 @@ def test_verdict_keys_prior_and_strict(recording_dir: Path, tmp_path: Path) -> N
     assert prior["dd1_mm"]["posterior_sigma"] == pytest.approx(prior["dd1_mm"]["prior_sigma"], rel=1e-6)
     assert "dalpha1_deg" in cal["prior"]["informed_by_data"] and "dd1_mm" not in cal["prior"]["informed_by_data"]
     assert result.output.splitlines()[-1].startswith(("calibrated: " + cal["verdict"], "wrenchcal: verdict: " + cal["verdict"]))
+
+
+@pytest.mark.slow
+def test_no_prior_and_strict(recording_dir: Path, tmp_path: Path) -> None:
+    runner = CliRunner()
+    out = tmp_path / "cal.json"
+    assert runner.invoke(main, ["calibrate", "--robot", "ur5e", "--data", str(recording_dir / "rec.csv"), "--out", str(out)]).exit_code in (0, 4)
+    cal = json.loads(out.read_text())["calibration"]
     plain = tmp_path / "plain.json"
     result = runner.invoke(main, ["calibrate", "--robot", "ur5e", "--data", str(recording_dir / "rec.csv"), "--out", str(plain), "--no-prior"])
     assert result.exit_code in (0, 4), result.output
@@ -375,6 +384,7 @@ def test_target_accuracy_sizes_the_plan_or_says_what_stops_it(tmp_path: Path) ->
     assert chosen in out.read_text()  # the plan file says what it was sized for
 
 
+@pytest.mark.slow
 def test_sizing_predictions_fall_with_samples_and_stay_above_the_floor(ur5e, ur5e_selection) -> None:
     from wrenchcal.cache import recording_blocks
     from wrenchcal.sizing import size_recording

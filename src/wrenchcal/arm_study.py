@@ -54,9 +54,10 @@ from wrenchcal.identify import Prediction, identify
 from wrenchcal.jacobian import ScaledBlocks, robot_identifiability, scaled_blocks
 from wrenchcal.robots.base import ForwardResult, GravityRobot
 from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_POSITION, SENSOR_ROTATION
-from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives, quaternion_from_rotation
+from wrenchcal.rotations import euler_xyz, quaternion_from_rotation
 from wrenchcal.simulate import RecordingModel, simulate_recording
 from wrenchcal.study import StageTimes
+from wrenchcal.tool_orientation import tool_angular_jacobian  # noqa: F401  (re-exported: wrenchcal.arm_study.tool_angular_jacobian)
 from wrenchcal.workspace import make_pools
 from wrenchcal.validate import predicted_position_rms
 from wrenchcal.workspace import ConfigurationPool
@@ -345,31 +346,6 @@ def swing_angle(rotation: Array, axis: Array) -> Array:
     along = v @ a
     across = np.linalg.norm(v - along[:, None] * a, axis=1)  # not √(|v|² − (v·a)²): no cancellation
     return 2.0 * np.arctan2(across, np.sqrt(w**2 + along**2))
-
-
-def tool_angular_jacobian(robot: GravityRobot, q: Array, p: Array) -> Array:
-    """``ω`` (N, 3, P) with ``∂R_tool/∂p_k = [ω_k]× R_tool`` (base frame): the tool-rotation derivative.
-
-    Kinematic parameters turn the flange (their twist), the sensor-rotation
-    angles turn the sensor on it; nothing else turns the tool of an arm (the
-    mounting only turns gravity).
-    """
-    if robot.core.layout.world_frame or robot.core.layout.tool_frame:
-        raise ValueError("tool_angular_jacobian: only for arms (orientations in the base frame, fixed tool centre)")
-    q = robot.check_joints(q)
-    p = robot.check_params(p)
-    flange = robot.flange(q, p[: robot.n_kinematic], jacobian=True)
-    assert flange.omega is not None
-    out = np.zeros((q.shape[0], 3, len(robot.params)))
-    out[:, :, : robot.n_kinematic] = flange.omega.transpose(2, 1, 0)
-    index = robot.params.index
-    angles = [p[index[name]] for name in SENSOR_ROTATION]
-    rs, da, db, dg = euler_xyz_with_derivatives(*angles)
-    for name, dr in zip(SENSOR_ROTATION, (da, db, dg)):
-        m = dr @ rs.T
-        local = 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
-        out[:, :, index[name]] = flange.rotation @ local
-    return out
 
 
 def predicted_orientation_rms(robot: GravityRobot, q: Array, p: Array, free: NDArray[np.intp], covariance: Array) -> Array:

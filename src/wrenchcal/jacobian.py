@@ -224,7 +224,7 @@ def orientation_task_weight(robot: Robot, q: Array, blocks: ScaledBlocks, chunk:
         If the robot is not a serial arm (the MedRUE's tool orientation is not
         modelled this way).
     """
-    from wrenchcal.arm_study import tool_angular_jacobian
+    from wrenchcal.tool_orientation import tool_angular_jacobian
     from wrenchcal.robots.base import GravityRobot
 
     if not isinstance(robot, GravityRobot):

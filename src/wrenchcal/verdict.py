@@ -190,7 +190,7 @@ def quantity_jacobians(robot: Robot, q: Array, p: Array, fit: str) -> list[tuple
     if fit == "payload":
         return [("force", "N", 1.0, result.d_wrench[:, :3]), ("torque", "N·m", 1.0, result.d_wrench[:, 3:])]
     out = [("position", "mm", 1e3, result.d_position)]
-    from wrenchcal.arm_study import tool_angular_jacobian
+    from wrenchcal.tool_orientation import tool_angular_jacobian
     from wrenchcal.robots.base import GravityRobot
 
     if isinstance(robot, GravityRobot) and not (robot.core.layout.world_frame or robot.core.layout.tool_frame):

@@ -1,0 +1,41 @@
+"""The tool's orientation and its derivative with respect to the parameters, for serial arms.
+
+Light on purpose (numpy and the robot core only): the verdict, the sizing and the
+task-oriented design index ``I_orient`` need it without importing the studies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wrenchcal.robots.base import GravityRobot
+from wrenchcal.robots.core import SENSOR_ROTATION
+from wrenchcal.rotations import euler_xyz_with_derivatives
+
+Array = NDArray[np.float64]
+
+
+def tool_angular_jacobian(robot: GravityRobot, q: Array, p: Array) -> Array:
+    """``ω`` (N, 3, P) with ``∂R_tool/∂p_k = [ω_k]× R_tool`` (base frame): the tool-rotation derivative.
+
+    Kinematic parameters turn the flange (their twist), the sensor-rotation
+    angles turn the sensor on it; nothing else turns the tool of an arm (the
+    mounting only turns gravity).
+    """
+    if robot.core.layout.world_frame or robot.core.layout.tool_frame:
+        raise ValueError("tool_angular_jacobian: only for arms (orientations in the base frame, fixed tool centre)")
+    q = robot.check_joints(q)
+    p = robot.check_params(p)
+    flange = robot.flange(q, p[: robot.n_kinematic], jacobian=True)
+    assert flange.omega is not None
+    out = np.zeros((q.shape[0], 3, len(robot.params)))
+    out[:, :, : robot.n_kinematic] = flange.omega.transpose(2, 1, 0)
+    index = robot.params.index
+    angles = [p[index[name]] for name in SENSOR_ROTATION]
+    rs, da, db, dg = euler_xyz_with_derivatives(*angles)
+    for name, dr in zip(SENSOR_ROTATION, (da, db, dg)):
+        m = dr @ rs.T
+        local = 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+        out[:, :, index[name]] = flange.rotation @ local
+    return out
