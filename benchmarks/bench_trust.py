@@ -28,6 +28,7 @@ import wrenchcal
 from wrenchcal.calibrate import CalibrateSettings, accuracy_pools, calibrate_recording, select_parameters
 from wrenchcal.errors import CalibrationFailed
 from wrenchcal.plan import make_plan
+from wrenchcal.rotations import rotation_angle
 from wrenchcal.simulate import simulate_plan
 
 
@@ -42,8 +43,7 @@ def orientation_rms(robot: wrenchcal.Robot, q: np.ndarray, p_model: np.ndarray, 
     a, b = robot.forward(q, p_model).rotation, robot.forward(q, p_true).rotation
     if a is None or b is None:
         return float("nan")
-    cos = (np.trace(np.einsum("nji,njk->nik", a, b), axis1=1, axis2=2) - 1.0) / 2.0
-    return float(np.sqrt(np.mean(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) ** 2)))
+    return float(np.sqrt(np.mean(np.degrees(rotation_angle(np.einsum("nji,njk->nik", a, b))) ** 2)))
 
 
 def run_case(robot_name: str, n: int, samples: int, robots: int, seed: int) -> dict[str, object]:

@@ -53,11 +53,11 @@ from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import Prediction, identify
 from wrenchcal.jacobian import ScaledBlocks, robot_identifiability, scaled_blocks
 from wrenchcal.robots.base import ForwardResult, GravityRobot
-from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_POSITION, SENSOR_ROTATION
-from wrenchcal.rotations import euler_xyz, quaternion_from_rotation
+from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_ROTATION
+from wrenchcal.rotations import quaternion_from_rotation, rotation_angle  # noqa: F401  (rotation_angle re-exported)
 from wrenchcal.simulate import RecordingModel, simulate_recording
 from wrenchcal.study import StageTimes
-from wrenchcal.tool_orientation import tool_angular_jacobian  # noqa: F401  (re-exported: wrenchcal.arm_study.tool_angular_jacobian)
+from wrenchcal.tool_orientation import cog_in_sensor_frame, tool_angular_jacobian  # noqa: F401  (re-exported from wrenchcal.arm_study)
 from wrenchcal.workspace import make_pools
 from wrenchcal.validate import predicted_position_rms
 from wrenchcal.workspace import ConfigurationPool
@@ -325,12 +325,6 @@ def floor_parameters(robot: GravityRobot, q_cal: Array, free: NDArray[np.intp], 
 
 
 # -- stage 5: errors ---------------------------------------------------------------------
-def rotation_angle(rotation: Array) -> Array:
-    """Angle of each rotation (N, 3, 3), rad, accurate for small angles."""
-    quat = quaternion_from_rotation(rotation)
-    return 2.0 * np.arctan2(np.linalg.norm(quat[:, 1:], axis=1), np.abs(quat[:, 0]))
-
-
 def swing_angle(rotation: Array, axis: Array) -> Array:
     """Angle of each rotation (N, 3, 3) with its twist about the unit ``axis`` (3,) removed, rad.
 
@@ -352,14 +346,6 @@ def predicted_orientation_rms(robot: GravityRobot, q: Array, p: Array, free: NDA
     """First-order RMS orientation error at each configuration, ``sqrt(trace(J_ω Σ J_ωᵀ))``, rad, (N,)."""
     jw = tool_angular_jacobian(robot, q, p)[:, :, free]
     return np.sqrt(np.sum((jw @ covariance) * jw, axis=(1, 2)))
-
-
-def cog_in_sensor_frame(robot: GravityRobot, p: Array) -> Array:
-    """The tool's centre of gravity in the sensor frame, ``R_Sᵀ (p_G − p_S)``, m, (3,)."""
-    index = robot.params.index
-    rs = euler_xyz(*(p[index[name]] for name in SENSOR_ROTATION))
-    lever = np.array([p[index[g]] - p[index[s]] for g, s in zip(CENTRE_OF_GRAVITY, SENSOR_POSITION)])
-    return rs.T @ lever
 
 
 @dataclass(frozen=True)

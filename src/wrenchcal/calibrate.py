@@ -47,7 +47,8 @@ from wrenchcal.jacobian import robot_identifiability
 from wrenchcal.plausibility import Finding
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
-from wrenchcal.scaling import DEFAULT_RANK_RTOL, column_norms, numerical_rank, singular_values
+from wrenchcal.tool_orientation import cog_in_sensor_frame
+from wrenchcal.scaling import DEFAULT_RANK_RTOL, column_norms, numerical_rank, scaled_inverse, singular_values
 from wrenchcal.verdict import Verdict
 from wrenchcal.workspace import ConfigurationPool
 
@@ -442,21 +443,6 @@ def calibrate(
         bad = [data.config_ids[k] for k in np.flatnonzero(~closed)]
         raise InputError(f"the start parameters cannot assemble {len(bad)} configuration(s): {', '.join(bad[:5])}")
     _check_rank(check.jacobian[:, free], f"these {n} configurations do not identify the {len(free)} parameters")
-    measured = data.wrench.reshape(-1)
-    if data.sigma_mean is not None:
-        sigma_mean = data.sigma_mean
-    else:
-        if prior_sigma is None:
-            first = identify(predict, measured, start, free)
-        else:  # the prior steadies a first fit of few poses; the data unweighted (N, N·m), as without it
-            weights = np.concatenate([np.ones(measured.shape[0]), 1.0 / prior_sigma[fit_set]])
-            first = identify(_with_prior(predict, fit_set), np.concatenate([measured, centre[fit_set]]), start, fit_set, weights=weights)
-        if not first.success:
-            raise CalibrationFailed(f"did not converge: {first.message}")
-        # one sample per configuration: noise from the residuals, robustly (scaled MAD)
-        mad = 1.4826 * np.median(np.abs(first.residuals[: n * 6].reshape(n, 6)), axis=0) * np.sqrt(6 * n / (6 * n - len(free)))
-        sigma_mean = np.broadcast_to(np.maximum(mad, np.finfo(float).tiny), (n, 6)).copy()
-
     def fit(q_rows: NDArray[np.bool_], x0: Array, sigma: Array, method: IdentifySettings = IdentifySettings()) -> IdentificationResult:
         """One fit of the rows ``q_rows`` from ``x0``, the data weighted by ``1/sigma`` (plus the prior rows)."""
         rows_predict = predict if np.all(q_rows) else augmented_predictor(robot, data.q[q_rows])
@@ -466,6 +452,18 @@ def calibrate(
         return identify(_with_prior(rows_predict, fit_set), np.concatenate([y, centre[fit_set]]), x0, fit_set, weights=np.concatenate([w, 1.0 / prior_sigma[fit_set]]), settings=method)
 
     every = np.ones(n, dtype=bool)
+    if data.sigma_mean is not None:
+        sigma_mean = data.sigma_mean
+    else:
+        # one sample per configuration: a first fit with the data unweighted (N, N·m; with the
+        # prior's rows, which steady a fit of few poses), then the noise from its residuals,
+        # robustly (scaled MAD)
+        first = fit(every, start, np.ones((n, 6)))
+        if not first.success:
+            raise CalibrationFailed(f"did not converge: {first.message}")
+        mad = 1.4826 * np.median(np.abs(first.residuals[: n * 6].reshape(n, 6)), axis=0) * np.sqrt(6 * n / (6 * n - len(free)))
+        sigma_mean = np.broadcast_to(np.maximum(mad, np.finfo(float).tiny), (n, 6)).copy()
+
     plain = fit(every, start, sigma_mean)
     if not plain.success:
         raise CalibrationFailed(f"did not converge: {plain.message}")
@@ -557,14 +555,9 @@ def _posterior_covariance(weighted_jacobian: Array, chi2: float, prior_sigma: Ar
     """
     a = weighted_jacobian.T @ weighted_jacobian
     precision = np.diag(prior_sigma**-2.0)
-    scale = np.sqrt(np.diag(a) + np.diag(precision))  # symmetric column scaling (Eq. 27's idea) before inverting
-    inv_scaled = np.linalg.inv((a + precision) / np.outer(scale, scale))
-    effective = float(np.trace((a / np.outer(scale, scale)) @ inv_scaled))
-    m = weighted_jacobian.shape[0]
-    s2 = chi2 / max(m - effective, 1.0)
-    h = (a / s2 + precision) / np.outer(scale, scale)
-    cov = np.linalg.inv(h) / np.outer(scale, scale)
-    return 0.5 * (cov + cov.T), effective
+    effective = float(np.trace(a @ scaled_inverse(a + precision)))
+    s2 = chi2 / max(weighted_jacobian.shape[0] - effective, 1.0)
+    return scaled_inverse(a / s2 + precision), effective
 
 
 def _chi2_quantile(probability: float, dof: int) -> float:
@@ -615,7 +608,7 @@ def outcome_document(
     intervals = {keys[j]: [float(outcome.interval_95[j, 0] * factor[j]), float(outcome.interval_95[j, 1] * factor[j])] for j in sorted(free)}
     names = spec.names
     names_all = names + BIAS_NAMES
-    cog_sensor = _cog_sensor(robot, outcome.p)
+    cog_sensor = cog_in_sensor_frame(robot, outcome.p)
     m_index = names.index("m")
     result = outcome.result
     dof = max(int(outcome.used.sum()) * 6 - int(round(outcome.effective_parameters)), 1)
@@ -936,7 +929,7 @@ def calibrate_recording(
     findings = check_samples(data.config_ids, data.frozen, data.wrench)
     mass_findings, measured_mass = check_mass_before_fit(data.wrench, float(p0[m_index]))
     findings += mass_findings
-    findings += check_lever_before_fit(data.wrench, _cog_sensor(robot, p0), robot.tolerances.cog_radius)
+    findings += check_lever_before_fit(data.wrench, cog_in_sensor_frame(robot, p0), robot.tolerances.cog_radius)
     for finding in findings:
         say(f"check: {finding.message}")
     if selection is None:
@@ -995,8 +988,8 @@ def assess(robot: Robot, outcome: CalibrationOutcome, belief: CalibrationOutcome
     from wrenchcal.verdict import judge, mean_information, predict_quantity, quantity_jacobians
     n_params = len(robot.params)
     m_index = robot.params.index["m"]
-    cog_fit = _cog_sensor(robot, outcome.p)
-    cog_start = _cog_sensor(robot, outcome.start[:n_params])
+    cog_fit = cog_in_sensor_frame(robot, outcome.p)
+    cog_start = cog_in_sensor_frame(robot, outcome.start[:n_params])
     all_findings = list(findings) + check_fit(
         cog_fit, cog_start, float(outcome.p[m_index]), float(outcome.start[m_index]), outcome.residuals, outcome.used, outcome.flagged, robot.tolerances.cog_radius,
         lever_checked=any(f.check == "cog_distance" for f in findings),
@@ -1015,13 +1008,3 @@ def assess(robot: Robot, outcome: CalibrationOutcome, belief: CalibrationOutcome
     if position is not None and position.status != "improves":
         extra = "gravity sees orientation only: translations and heading about gravity keep the drawing's error"
     return judge(quantities, all_findings, extra)
-
-
-def _cog_sensor(robot: Robot, p: Array) -> Array:
-    """The tool's centre of gravity in the sensor frame, ``R_Sᵀ (p_G − p_S)``, m, (3,)."""
-    from wrenchcal.rotations import euler_xyz
-
-    names = robot.params.names
-    rs = euler_xyz(*(p[names.index(k)] for k in ("alphaS", "betaS", "gammaS")))
-    lever = np.array([p[names.index(a)] - p[names.index(b)] for a, b in (("xG", "xS"), ("yG", "yS"), ("zG", "zS"))])
-    return rs.T @ lever

@@ -97,3 +97,9 @@ def quaternion_from_rotation(rotation: Array) -> Array:
     q = np.take_along_axis(candidates, pick[..., None, None], axis=-2)[..., 0, :]
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def rotation_angle(rotation: Array) -> Array:
+    """Angle of each rotation (N, 3, 3), rad, accurate for small angles."""
+    quat = quaternion_from_rotation(rotation)
+    return 2.0 * np.arctan2(np.linalg.norm(quat[:, 1:], axis=1), np.abs(quat[:, 0]))

@@ -260,3 +260,17 @@ def numerical_rank(sigma: NDArray[np.float64], rtol: float = DEFAULT_RANK_RTOL, 
     """
     reference = float(sigma[0]) if largest is None else float(largest)
     return int(np.count_nonzero(sigma > rtol * reference))
+
+
+def scaled_inverse(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse of a symmetric positive definite ``matrix`` (k, k), computed on its unit-diagonal form.
+
+    ``D⁻¹ (D⁻¹ H D⁻¹)⁻¹ D⁻¹`` with ``D = sqrt(diag(H))`` (the idea of Eq. 27's
+    column scaling: an information matrix mixing metres, radians, kilograms and
+    newtons is inverted at a condition number of its correlations, not of its
+    units), symmetrised.
+    """
+    scale = np.sqrt(np.diag(matrix))
+    outer = np.outer(scale, scale)
+    inverse = np.linalg.inv(matrix / outer) / outer
+    return 0.5 * (inverse + inverse.T)

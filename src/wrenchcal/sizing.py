@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.robots.base import Robot
+from wrenchcal.scaling import scaled_inverse
 
 Array = NDArray[np.float64]
 
@@ -97,9 +98,7 @@ class Sizing:
 
 def _posterior_trace(m: Array, information: Array, precision: Array) -> float:
     """``tr(M (I + Λ)⁻¹)`` over the robot parameters ``(P, P)`` of an augmented ``(P + 6)`` information ``I``."""
-    h = information + np.diag(precision)
-    scale = np.sqrt(np.diag(h))
-    cov = np.linalg.inv(h / np.outer(scale, scale)) / np.outer(scale, scale)
+    cov = scaled_inverse(information + np.diag(precision))
     p = m.shape[0]
     return float(np.sum(m * cov[:p, :p]))
 
@@ -181,9 +180,7 @@ def size_recording(
     choice = min(reaching, key=lambda row: (row.recording_time_s, row.n)) if reaching else None
     # the floor: data on every direction the largest design sees, without limit (t A ≫ Λ there)
     t = 1e8 * float(np.max(precision)) / max(float(np.max(np.diag(information_max))), 1e-300)
-    h = t * information_max + np.diag(precision)
-    scale = np.sqrt(np.diag(h))
-    cov = np.linalg.inv(h / np.outer(scale, scale)) / np.outer(scale, scale)
+    cov = scaled_inverse(t * information_max + np.diag(precision))
     p = m.shape[0]
     contributions = np.diag(cov[:p, :p] @ m)
     floor_sq = float(np.sum(contributions))

@@ -226,7 +226,7 @@ def _rms(values: Array) -> float:
 
 def _pose_errors_rms(robot: Robot, target_q: Array, p_model: Array, actual: Any) -> tuple[float | str, float | str]:
     """RMS TCP position (mm) and orientation (deg) error of ``p_model`` against the ``actual`` forward result on Ω_t."""
-    from wrenchcal.arm_study import rotation_angle
+    from wrenchcal.rotations import rotation_angle
 
     model = robot.forward(target_q, p_model)
     both = model.assembled & actual.assembled

@@ -1,7 +1,8 @@
-"""The tool's orientation and its derivative with respect to the parameters, for serial arms.
+"""The tool on the sensor: its orientation's derivative with respect to the parameters (serial arms), and its centre of gravity in the sensor frame.
 
-Light on purpose (numpy and the robot core only): the verdict, the sizing and the
-task-oriented design index ``I_orient`` need it without importing the studies.
+Light on purpose (numpy and the robot core only): calibrate, the verdict, the
+sizing and the task-oriented design index ``I_orient`` need them without
+importing the studies.
 """
 
 from __future__ import annotations
@@ -9,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.robots.base import GravityRobot
-from wrenchcal.robots.core import SENSOR_ROTATION
-from wrenchcal.rotations import euler_xyz_with_derivatives
+from wrenchcal.robots.base import GravityRobot, Robot
+from wrenchcal.robots.core import CENTRE_OF_GRAVITY, SENSOR_POSITION, SENSOR_ROTATION
+from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives
 
 Array = NDArray[np.float64]
 
@@ -39,3 +40,11 @@ def tool_angular_jacobian(robot: GravityRobot, q: Array, p: Array) -> Array:
         local = 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
         out[:, :, index[name]] = flange.rotation @ local
     return out
+
+
+def cog_in_sensor_frame(robot: Robot, p: Array) -> Array:
+    """The tool's centre of gravity in the sensor frame, ``R_Sᵀ (p_G − p_S)``, m, (3,)."""
+    index = robot.params.index
+    rs = euler_xyz(*(p[index[name]] for name in SENSOR_ROTATION))
+    lever = np.array([p[index[g]] - p[index[s]] for g, s in zip(CENTRE_OF_GRAVITY, SENSOR_POSITION)])
+    return rs.T @ lever

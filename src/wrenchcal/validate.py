@@ -248,8 +248,9 @@ def tcp_change(robot: Robot, q: Array, p_from: Array, p_to: Array) -> dict[str, 
     moved = np.linalg.norm(b.position - a.position, axis=1) * 1e3
     out = {"position_mm": {"rms": float(np.sqrt(np.mean(moved**2))), "max": float(np.max(moved))}}
     if a.rotation is not None and b.rotation is not None:
-        relative = np.einsum("nji,njk->nik", a.rotation, b.rotation)
-        angle = np.degrees(np.arccos(np.clip((np.trace(relative, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)))
+        from wrenchcal.rotations import rotation_angle
+
+        angle = np.degrees(rotation_angle(np.einsum("nji,njk->nik", a.rotation, b.rotation)))
         out["orientation_deg"] = {"rms": float(np.sqrt(np.mean(angle**2))), "max": float(np.max(angle))}
     return out
 
