@@ -453,6 +453,41 @@ def test_task_changes_equal_the_recomputed_criterion() -> None:
     np.testing.assert_allclose(losses, want, rtol=1e-8, atol=1e-12)
 
 
+def test_task_trace_bounds_hold_for_every_subspace_cut() -> None:
+    """The screening bound of tr(T_i) (leading directions in float32, the tail by mu_{s+1}) is >= the
+    exact trace for every candidate, whatever the cut; with float32 blocks too."""
+    for blocks in (toy_blocks(500, 6, 12, seed=26), toy_blocks(500, 6, 12, seed=26).astype(np.float32)):
+        weight, prior = task_weight(12, 27), np.full(12, 1e-3)
+        engine = design._TaskOptimal(design._Pool(blocks, 128), DetmaxSettings(), weight, prior)
+        engine.load(np.arange(0, 500, 25))
+        _, root, mu = engine._factors()
+        exact = np.einsum("nij,jk->nik", np.asarray(blocks, dtype=float), root)
+        exact = np.sum(exact * exact, axis=(1, 2))
+        for previous in (0.0, 1e-6 * exact.max(), 0.1 * exact.max(), exact.max(), 1e3 * exact.max()):
+            engine._previous_best = previous
+            upper = engine._trace_bounds()
+            assert np.all(upper >= exact * (1.0 - 1e-12))
+            if previous == 0.0:  # every direction kept: the bound is the trace up to float32 rounding
+                np.testing.assert_allclose(upper, exact, rtol=1e-4)
+
+
+def test_task_best_addition_is_the_brute_force_argmax() -> None:
+    blocks = toy_blocks(3000, 6, 10, seed=28)
+    weight, prior = task_weight(10, 29), np.full(10, 1e-3)
+    engine = design._TaskOptimal(design._Pool(blocks, 512), DetmaxSettings(), weight, prior)
+    chosen = np.arange(0, 3000, 150)
+    engine.load(chosen)
+    excluded = np.zeros(3000, dtype=bool)
+    excluded[chosen] = True
+    for _ in range(5):  # later calls cut the bound's subspace by the previous best change
+        best = engine.best_addition(excluded)
+        changes = engine._change(np.arange(3000), 1.0)
+        changes[excluded] = -np.inf
+        assert best == int(np.argmax(changes))
+        excluded[best] = True
+        engine.update(best, 1.0)
+
+
 def test_index_i_finds_the_brute_force_optimum_of_most_tiny_pools() -> None:
     """DETMAX is a local search: on 6 tiny pools it reaches the optimum of all 4-subsets of 12 in 5
     (the sixth ends 4 % above it); the value it reports is phi of its design, and never rises."""

@@ -448,6 +448,34 @@ LOG_BOUND_SAFETY: Final[float] = 1e-9
 (the bounds are products of exact values and shrink factors)."""
 
 
+def _float32_gemm_error(matrix: NDArray[np.float64], params: int) -> float:
+    """``gamma_{m+2} ||matrix||_F``: with a row's norm, the error bound of that row of ``J_i matrix^T`` in float32.
+
+    Higham's bound for a dot product of length ``m`` in float32, with the two
+    inputs rounded to float32: ``|fl(x.y) - x.y| <= gamma_{m+2} |x|.|y|``, and
+    ``|x|.|y| <= ||x|| ||y||`` by Cauchy-Schwarz.
+    """
+    terms = (params + 2) * FLOAT32_UNIT
+    return terms / (1.0 - terms) * float(np.linalg.norm(matrix)) * (1.0 + 1e-6)
+
+
+def _float32_row_norm_bounds(
+    rows32: NDArray[np.float32], norms: NDArray[np.float32], matrix: NDArray[np.float64], rows: int
+) -> NDArray[np.float64]:
+    """Upper bounds of ``||matrix J_ia^T||`` of every row, from one float32 product; shape ``(c, r)``.
+
+    ``rows32`` are the candidates' rows ``(c r, m)``, ``norms`` their row norms
+    ``(c, r)`` (rounded up), ``matrix`` is ``(p, m)``.  With ``x = matrix J_ia^T``
+    and its float32 value ``x'``, ``||x - x'|| <= e = gamma ||matrix||_F ||J_ia||``
+    (:func:`_float32_gemm_error`), so ``||x|| <= ||x'|| + e``; the float32 sum of
+    squares adds its own relative error ``gamma_p``.
+    """
+    proj = rows32 @ matrix.T.astype(np.float32)
+    squares = np.einsum("ij,ij->i", proj, proj).reshape(-1, rows).astype(np.float64)
+    terms = max(matrix.shape[0], 1) * FLOAT32_UNIT
+    return np.sqrt(squares * (1.0 + terms / (1.0 - terms))) + norms * _float32_gemm_error(matrix, matrix.shape[1])
+
+
 class _GainBounds:
     r"""Upper bounds of every candidate's O1 gain ``g_i(M) = log det(I + J_i M^-1 J_i^T)``.
 
@@ -495,8 +523,7 @@ class _GainBounds:
         inputs rounded to float32: ``|fl(x.y) - x.y| <= gamma_{m+2} |x|.|y|``, and
         ``|x|.|y| <= ||x|| ||y||`` by Cauchy-Schwarz.
         """
-        terms = (self.pool.params + 2) * FLOAT32_UNIT
-        return terms / (1.0 - terms) * float(np.linalg.norm(whitener)) * (1.0 + 1e-6)
+        return _float32_gemm_error(whitener, self.pool.params)
 
     def _hadamard(self, rows32: NDArray[np.float32], norms: NDArray[np.float32], whitener: NDArray[np.float64]) -> NDArray[np.float64]:
         """Upper bounds of Hadamard's bound ``sum_a log(1 + (Q_i)_aa)``, computed in float32.
@@ -507,10 +534,7 @@ class _GainBounds:
         ``(Q_i)_aa = ||x||^2 <= (||x'|| + e)^2``; the float32 sum of squares adds its own
         relative error ``gamma_m``.
         """
-        proj = rows32 @ whitener.T.astype(np.float32)
-        squares = np.einsum("ij,ij->i", proj, proj).reshape(-1, self.pool.rows).astype(np.float64)
-        terms = self.pool.params * FLOAT32_UNIT
-        root = np.sqrt(squares * (1.0 + terms / (1.0 - terms))) + norms * self._gemm_error(whitener)
+        root = _float32_row_norm_bounds(rows32, norms, whitener, self.pool.rows)
         return np.log1p(root * root).sum(axis=1)
 
     def full_pass(self, whitener: NDArray[np.float64]) -> None:
@@ -1056,12 +1080,22 @@ class _TaskOptimal:
     so the best addition maximises ``tr((I + Q_i)^{-1} T_i)`` and the best removal
     minimises ``tr((I - Q_j)^{-1} T_j)``.  An update of ``a`` changes ``C`` by the
     rank-``r`` term ``-s u S^-1 u^T`` (``u = C J_a^T``, ``S = I + s J_a u``):
-    ``O(m^2 r)``.  An addition bounds every change by ``tr(T_i) = ||J_i H||_F^2``
-    (``(I + Q_i)^-1 ⪯ I``; ``C A C = H H^T``), one product of the pool with an
-    ``m x m`` matrix (``O(N r m^2)``), and computes ``Q_i``, ``T_i`` and the solve only
-    for the candidates whose bound beats the best exact change.  Removals need the
-    ``n`` design points only.
+    ``O(m^2 r)``.  Removals need the ``n`` design points only.
+
+    An addition bounds every candidate's change by ``tr(T_i)`` (``(I + Q_i)^-1 ⪯
+    I``), and ``tr(T_i)`` itself cheaply: with ``C A C = sum_k mu_k v_k v_k^T``
+    (descending ``mu``), ``tr(T_i) = sum_k mu_k ||J_i v_k||^2 <= sum_{k <= s} mu_k
+    ||J_i v_k||^2 + mu_{s+1} ||J_i||_F^2``.  ``s`` is the least count whose tail term
+    ``mu_{s+1} max_i ||J_i||_F^2`` is at most ``TAIL_SHARE`` of the best change of the
+    previous addition (all ``m`` at the first): the spectrum of ``C A C`` falls
+    steeply, so ``s`` is typically a third to a half of ``m``.  The ``s`` projections
+    come from one float32 product of the pool with an ``m x s`` matrix
+    (``O(N r m s)``), rounded up by Higham's bound (:func:`_float32_row_norm_bounds`).  ``Q_i``, ``T_i`` and the solve are computed
+    in float64 only for the candidates whose bound beats the best exact change.
     """
+
+    TAIL_SHARE: Final[float] = 0.05
+    """The bound's tail term at most this share of the previous best change (a speed setting; no choice depends on it)."""
 
     def __init__(self, pool: _Pool, settings: DetmaxSettings, target: NDArray[np.float64], prior: NDArray[np.float64]) -> None:
         self.pool = pool
@@ -1069,6 +1103,10 @@ class _TaskOptimal:
         self.target = target
         self.prior = prior
         self.evaluations = 0
+        self._cached: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._previous_best = 0.0
+        self._frobenius = np.sum(pool.row_norms.astype(np.float64) ** 2, axis=1)  # ||J_i||_F^2, rounded up
+        self._largest_norm = float(np.max(self._frobenius))
 
     def load(self, design: NDArray[np.intp]) -> None:
         """Recompute ``M`` and ``C`` from ``design``."""
@@ -1076,6 +1114,7 @@ class _TaskOptimal:
         inverse = cast(NDArray[np.float64], np.linalg.inv(self.info + np.diag(self.prior)))  # numpy's stubs widen float64
         self.cov = 0.5 * (inverse + inverse.T)
         self.updates = 0
+        self._cached = None
 
     @property
     def stale(self) -> bool:
@@ -1089,18 +1128,25 @@ class _TaskOptimal:
     def restore(self, saved: _Saved) -> None:
         self.info, self.updates = saved.info, saved.updates
         self.cov = saved.task_state[0]
+        self._cached = None
 
-    def _factors(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``L`` with ``C = L L^T`` and ``H`` with ``C A C = H H^T`` (symmetric square roots, by ``eigh``)."""
-        factors = []
-        for matrix in (self.cov, self.cov @ self.target @ self.cov):
-            lam, vec = np.linalg.eigh(0.5 * (matrix + matrix.T))
-            factors.append(cast(NDArray[np.float64], vec * np.sqrt(np.maximum(lam, 0.0))))
-        return factors[0], factors[1]
+    def _factors(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``L`` with ``C = L L^T``, ``H`` with ``C A C = H H^T`` (columns by descending ``mu_k``) and the ``mu_k``.
+
+        Symmetric square roots by ``eigh``, computed once per state of ``C``.
+        """
+        if self._cached is None:
+            lam, vec = np.linalg.eigh(0.5 * (self.cov + self.cov.T))
+            chol = cast(NDArray[np.float64], vec * np.sqrt(np.maximum(lam, 0.0)))
+            weighted = self.cov @ self.target @ self.cov
+            mu, vec = np.linalg.eigh(0.5 * (weighted + weighted.T))
+            mu, vec = np.maximum(mu[::-1], 0.0), vec[:, ::-1]
+            self._cached = (chol, cast(NDArray[np.float64], vec * np.sqrt(mu)), mu)
+        return self._cached
 
     def _change(self, candidates: NDArray[np.intp], sign: float) -> NDArray[np.float64]:
         """``tr((I + sign Q_i)^-1 T_i)`` from scratch; ``nan`` where ``I + sign Q_i`` is not positive definite."""
-        chol, root = self._factors()
+        chol, root, _ = self._factors()
         rows = self.pool.rows
         out = np.full(candidates.shape[0], np.nan)
         self.evaluations += candidates.shape[0]
@@ -1120,17 +1166,47 @@ class _TaskOptimal:
                 out[start : start + part.shape[0]][definite] = np.einsum("cii->c", solved)
         return out
 
-    def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
-        """Candidate maximising ``tr((I + Q_i)^-1 T_i)``, screened by its bound ``tr(T_i)``."""
-        _, root = self._factors()
-        upper = np.empty(self.pool.size)
+    def _trace_bounds(self) -> NDArray[np.float64]:
+        """Upper bounds of every candidate's ``tr(T_i)``, shape ``(N,)``: the leading ``s`` directions in float32, the rest by ``mu_{s+1}``.
+
+        With ``X_i = J_i H_s`` (``r x s``) and its float32 value ``X'_i``,
+        ``||X_i - X'_i||_F <= gamma_{m+2} ||J_i||_F ||H_s||_F`` (Higham, as in
+        :func:`_float32_row_norm_bounds`) and the float32 sum of the ``r s`` squares
+        adds its relative error ``gamma_{r s}``.
+        """
+        _, root, mu = self._factors()
+        allowed = self.TAIL_SHARE * self._previous_best / self._largest_norm
+        kept = int(np.count_nonzero(mu > allowed)) if self._previous_best > 0.0 else mu.shape[0]
+        tail = float(mu[kept]) if kept < mu.shape[0] else 0.0
+        upper = tail * self._frobenius
+        if kept == 0:
+            return upper
+        leading = root[:, :kept]  # (m, s): columns sqrt(mu_k) v_k
+        leading32 = leading.astype(np.float32)
+        error = _float32_gemm_error(leading.T, self.pool.params)
+        terms = self.pool.rows * kept * FLOAT32_UNIT
+        rounding = 1.0 + terms / (1.0 - terms)
+        blocks32 = self.pool.blocks32
         for a, b in self.pool.bounds:
-            tasked = self.pool.rows_of(a, b) @ root
-            upper[a:b] = np.einsum("ij,ij->i", tasked, tasked).reshape(b - a, self.pool.rows).sum(axis=1)
+            projected = blocks32[a:b].reshape(-1, self.pool.params) @ leading32
+            squares = np.einsum("ij,ij->i", projected, projected).reshape(b - a, self.pool.rows).sum(axis=1, dtype=np.float64)
+            norm = np.sqrt(squares * rounding) + np.sqrt(self._frobenius[a:b]) * error
+            upper[a:b] += norm * norm
+        return upper
+
+    def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
+        """Candidate maximising ``tr((I + Q_i)^-1 T_i)``, screened by its bound on ``tr(T_i)``."""
+        upper = self._trace_bounds()
         upper[excluded] = -np.inf
-        best, _ = _argmax_by_bounds(
-            upper * math.exp(LOG_BOUND_SAFETY), lambda idx: self._change(idx, 1.0), self.settings.screen_batch, self.settings.screen_growth
-        )
+        seen = [0.0]
+
+        def changes(candidates: NDArray[np.intp]) -> NDArray[np.float64]:
+            values = self._change(candidates, 1.0)
+            seen.append(float(np.max(values)))
+            return values
+
+        best, _ = _argmax_by_bounds(upper * math.exp(LOG_BOUND_SAFETY), changes, self.settings.screen_batch, self.settings.screen_growth)
+        self._previous_best = max(seen)
         return best
 
     def best_removal(self, design: NDArray[np.intp]) -> int | None:
@@ -1146,6 +1222,7 @@ class _TaskOptimal:
         self.cov = self.cov - sign * (u @ inverse @ u.T)
         self.info += sign * (block.T @ block)
         self.updates += 1
+        self._cached = None
 
 
 # ------------------------------------------------------------------ driver
