@@ -55,6 +55,8 @@ Progress = Callable[[int, int], None]
 
 _MM = 1e-3
 _DEG = math.pi / 180.0
+#: Slack of :meth:`CartesianWorkspace.contains` on every limit (m or rad): a sampled pose on a layer stays inside.
+_CONTAINS_ATOL = 1e-9
 
 
 class InverseSolution(Protocol):
@@ -257,6 +259,31 @@ class CartesianWorkspace:
         whole = whole_workspace_pool(robot, whole_config, rng, progress)
         return whole, target_workspace_pool(robot, dict(self.target), rng)
 
+    def contains(self, robot: ForwardModel, q: Array) -> NDArray[np.bool_]:
+        """Which configurations ``q`` (N, n_joints) SI lie in Ω's limits, at nominal parameters, (N,).
+
+        The tool centre inside Ω's ``x`` and ``y`` ranges and between its lowest
+        and highest layer ``z``; the tool orientation's Euler angles ``(α, β, γ)``
+        (:func:`~wrenchcal.rotations.euler_xyz_angles`) inside Ω's ranges (``γ``
+        modulo 360°). Mechanism limits are the robot's ``forward(q).valid``,
+        not checked here. Every configuration of Ω is contained.
+        """
+        config = self.whole
+        result = robot.forward(q)
+        if result.rotation is None:
+            raise TypeError("workspace: a Cartesian workspace needs a forward model that reports the tool orientation")
+        position = result.position
+        layers = [z * _MM for z in config["layers_z_mm"]]
+        ok = np.ones(position.shape[0], dtype=bool)
+        for axis, (low, high) in enumerate((_range(config, "x_mm", _MM), _range(config, "y_mm", _MM), (min(layers), max(layers)))):
+            ok &= (position[:, axis] >= low - _CONTAINS_ATOL) & (position[:, axis] <= high + _CONTAINS_ATOL)
+        for key, angle in zip(("alpha_deg", "beta_deg", "gamma_deg"), euler_xyz_angles(result.rotation)):
+            low, high = _range(config, key, _DEG)
+            if high - low >= 2 * math.pi:
+                continue
+            ok &= np.mod(angle - low + _CONTAINS_ATOL, 2 * math.pi) <= high - low + 2 * _CONTAINS_ATOL  # a range may wrap (150° to 210°)
+        return ok
+
 
 class ForwardModel(Protocol):
     """What joint-box sampling needs of a robot: a batched forward model with validity."""
@@ -274,6 +301,8 @@ class WorkspaceSampler(Protocol):
     def pools(  # noqa: E704
         self, robot: Any, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None
     ) -> tuple[ConfigurationPool, ConfigurationPool]: ...
+
+    def contains(self, robot: Any, q: Array) -> NDArray[np.bool_]: ...  # noqa: E704
 
 
 @dataclass(frozen=True)
@@ -320,11 +349,7 @@ class JointBoxWorkspace:
             batch = min(max(2 * (count - kept), 256), 100_000)
             q = rng.uniform(self.lower, self.upper, size=(batch, self.lower.size))
             result = robot.forward(q)
-            height = result.position[:, 2]  # base frame: z is the normal of the mounting plane (floor, wall or ceiling)
-            origins = getattr(robot, "joint_origins", None)
-            if origins is not None:  # every link above the plane, not only the tool (the first joint sits on it)
-                height = np.minimum(height, np.min(origins(q)[:, 1:, 2], axis=1, initial=np.inf))
-            ok = result.valid & (height >= self.min_height)
+            ok = result.valid & (self._lowest_height(robot, q, result.position) >= self.min_height)
             parts.append(q[ok])
             kept += int(np.count_nonzero(ok))
             drawn += batch
@@ -338,6 +363,26 @@ class JointBoxWorkspace:
             raise TypeError("workspace: joint-box sampling needs a forward model that reports the tool orientation")
         alpha, beta, gamma = euler_xyz_angles(result.rotation)
         return ConfigurationPool(name, q, result.position, np.column_stack([alpha, beta, gamma]), np.zeros(count, dtype=np.int_), 0)
+
+    @staticmethod
+    def _lowest_height(robot: ForwardModel, q: Array, position: Array) -> Array:
+        """Least height (N,) above the mounting plane of the tool centre ``position`` (N, 3) and the joint origins after the first, m."""
+        height = position[:, 2]  # base frame: z is the normal of the mounting plane (floor, wall or ceiling)
+        origins = getattr(robot, "joint_origins", None)
+        if origins is not None:  # every link above the plane, not only the tool (the first joint sits on it)
+            height = np.minimum(height, np.min(origins(q)[:, 1:, 2], axis=1, initial=np.inf))
+        return height
+
+    def contains(self, robot: ForwardModel, q: Array) -> NDArray[np.bool_]:
+        """Which configurations ``q`` (N, n_joints) SI :meth:`sample` could keep, (N,).
+
+        Inside the sampling box and ``min_height`` above the mounting plane (tool
+        centre and joint origins after the first), at nominal parameters; the
+        joint limits are the robot's ``forward(q).valid``, not checked here.
+        """
+        q = np.asarray(q, dtype=float)
+        inside = np.all((q >= self.lower) & (q <= self.upper), axis=1)
+        return inside & (self._lowest_height(robot, q, robot.forward(q).position) >= self.min_height)
 
     def pools(
         self, robot: ForwardModel, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None
