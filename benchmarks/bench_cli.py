@@ -3,8 +3,10 @@
 Targets (issue 12, a quiet 2-core machine): with a warm cache `select --index O1
 --n 100` <= 1.5 s, `plan --n 60` <= 2 s, `calibrate` (60 poses) <= 1 s; cold
 <= 4 s; `import wrenchcal` <= 0.3 s. Every figure is the median of --repeats
-runs of a fresh process (`python -c "from wrenchcal.cli import main; main()"`,
-what the `wrenchcal` script runs), measured in this one run:
+runs of a fresh process (`python -c "from wrenchcal.console import main; main()"`,
+what the `wrenchcal` script runs: one BLAS thread unless the environment sets one;
+a baseline without `wrenchcal.console` runs `wrenchcal.cli.main`, as its script
+did), measured in this one run:
 
 * no-cache: `--no-cache`, the behaviour before the cache (pools sampled, Jacobians computed);
 * cold: the cache folder emptied before every run (sample, compute and write the entries);
@@ -35,7 +37,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 REPO = Path(__file__).resolve().parents[1]
-CLI = "import sys; from wrenchcal.cli import main; sys.exit(main())"
+CLI = "import sys\ntry:\n    from wrenchcal.console import main\nexcept ImportError:\n    from wrenchcal.cli import main\nsys.exit(main())"
 #: In one process: CPU seconds of sampling Ω, of its analysis, and of the cache's own work (miss: compute + store; hit: load + verify).
 STAGES = """
 import sys, time

@@ -24,7 +24,7 @@ from pathlib import Path
 def run(label: str, grid: list[str], extra: list[str], folder: Path) -> tuple[float, bytes]:
     out = folder / label.replace(" ", "_")
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "from wrenchcal.cli import main; main()", *grid, *extra, "--out", str(out)], check=True, stderr=subprocess.DEVNULL)
+    subprocess.run([sys.executable, "-c", "from wrenchcal.console import main; main()", *grid, *extra, "--out", str(out)], check=True, stderr=subprocess.DEVNULL)
     seconds = time.perf_counter() - start
     return seconds, (out / "sweep.csv").read_bytes()
 
