@@ -44,15 +44,18 @@ pose), and a step is projected onto the box by clipping, so a pose on a limit (a
 D-optimal design sits on the lowest and highest layers) slides along it.
 
 Each pose has its own trust radius ``t_i``: its largest move, as a fraction of each
-coordinate's range.  An iteration computes the gradient at the current design,
-proposes for every pose the projected step
-:math:`x_i' = \mathrm{clip}(x_i - t_i\, w \odot \hat g_i)` (:math:`w` the ranges,
-:math:`\hat g_i` the pose's range-scaled gradient divided by its largest entry),
-and keeps a proposal only if the pose stays valid (joint limits, the robot's
-``forward(q).valid``, the workspace's ``contains``) and distinct from every other
-pose (not within 0.5° / 0.5 mm on every joint, as ``validate``'s coinciding poses),
-and if moving that pose alone, the others fixed, strictly improves the criterion
-(computed exactly).  A pose whose proposal is kept doubles its radius (up to
+coordinate's range.  An iteration computes the gradient at the current design and,
+for every pose, the projected steps :math:`x_i' = \mathrm{clip}(x_i + t_i\, w \odot
+d)` (:math:`w` the ranges) along ``1 + 2d`` directions :math:`d`: the steepest
+descent of the range-scaled gradient, the same without each one coordinate, and
+each coordinate alone (each scaled to a largest entry of 1) — a limit that the
+coordinates do not box (the MedRUE's transmission, knee and universal-joint
+angles) stops the first and often not the others.  Of the steps that keep the pose
+valid (joint limits, the robot's ``forward(q).valid``, the workspace's
+``contains``) and distinct from every other pose (not within 0.5° / 0.5 mm on every
+joint, as ``validate``'s coinciding poses), the one of the largest first-order
+decrease is the pose's proposal, kept only if moving that pose alone, the others
+fixed, strictly improves the criterion (computed exactly).  A pose whose proposal is kept doubles its radius (up to
 ``max_step``), the others halve it.  The kept proposals are then applied together if
 that strictly improves the criterion, else the best half of them by their own gain,
 and so on down to the single best one, which improves it by construction.  So every
@@ -368,10 +371,26 @@ def _wrap(angle: Array) -> Array:
 
 def _project(x: Array, lower: Array, upper: Array) -> Array:
     """Clip ``x`` (k, d) into the box; coordinates spanning a full turn are wrapped into it instead."""
-    periodic = upper - lower >= 2 * math.pi - 1e-12
+    periodic = upper - lower >= 2 * math.pi - 1e-12  # as refine_design's
     out = np.clip(x, lower, upper)
     out[:, periodic] = lower[periodic] + np.mod(x[:, periodic] - lower[periodic], 2 * math.pi)
     return out
+
+
+def _directions(scaled: Array) -> tuple[NDArray[np.intp], Array]:
+    """Each pose's step directions from its range-scaled gradients ``scaled`` (k, d): ``(pose of each (c,), direction (c, d))``.
+
+    The steepest descent, then, in case a limit the coordinates do not box stops it,
+    the same without each one coordinate and along each coordinate alone; each
+    direction scaled to a largest entry of 1, zero ones left out.
+    """
+    k, d = scaled.shape
+    masks = np.vstack([np.ones((1, d)), 1.0 - np.eye(d), np.eye(d)])  # (1 + 2d, d)
+    directions = -(scaled[:, None, :] * masks[None, :, :])
+    largest = np.max(np.abs(directions), axis=2)
+    keep = largest > 0
+    slots = np.broadcast_to(np.arange(k)[:, None], keep.shape)[keep]
+    return slots.astype(np.intp), directions[keep] / largest[keep][:, None]
 
 
 def refine_design(
@@ -418,6 +437,7 @@ def refine_design(
     n = q.shape[0]
     lower, upper = np.asarray(coordinates.lower, dtype=float), np.asarray(coordinates.upper, dtype=float)
     span = upper - lower
+    periodic = span >= 2 * math.pi - 1e-12
     if not np.all(valid(q)):
         raise ValueError("refine: the start design holds invalid poses")
     radius = np.full(n, settings.initial_step)
@@ -440,23 +460,34 @@ def refine_design(
             break
         here = q[active]
         scaled = np.einsum("kj,kjd->kd", grad[active], coordinates.joint_jacobian(here)) * span  # the gradient in coordinates / range
-        largest = np.max(np.abs(scaled), axis=1)
-        moving = largest > 0
-        direction = np.zeros_like(scaled)
-        direction[moving] = -scaled[moving] / largest[moving, None]
-        trial, exists = coordinates.joints(_project(coordinates.of(here) + radius[active, None] * direction * span, lower, upper))
-        ok = moving & exists
+        slots, directions = _directions(scaled)
+        x_here = coordinates.of(here)
+        trial_x = _project(x_here[slots] + radius[active[slots], None] * directions * span, lower, upper)
+        candidates, ok = coordinates.joints(trial_x)
         if np.any(ok):
-            ok[ok] = valid(trial[ok])
-        for slot in np.flatnonzero(ok):  # distinct from every other pose of the current design
-            ok[slot] = not _coincides(trial[slot : slot + 1], np.delete(q, active[slot], axis=0), same_pose)[0]
+            ok[ok] = valid(candidates[ok])
+        close = np.all(np.abs(candidates[:, None, :] - q[None, :, :]) < same_pose, axis=2)  # distinct from every other pose
+        close[np.arange(slots.size), active[slots]] = False
+        ok &= ~np.any(close, axis=1)
+        step = trial_x - x_here[slots]
+        step[:, periodic] = _wrap(step[:, periodic])
+        predicted = np.where(ok, np.sum(scaled[slots] * step / span, axis=1), np.inf)  # first-order change of the loss
+        best = np.full(active.size, -1)  # each pose's valid candidate of the largest predicted decrease
+        for c in np.argsort(predicted, kind="stable"):
+            if predicted[c] >= 0:
+                break
+            if best[slots[c]] < 0:
+                best[slots[c]] = c
+        proposing = best >= 0
+        trial = np.array(here)
+        trial[proposing] = candidates[best[proposing]]
         info = np.einsum("nri,nrj->ij", blocks, blocks)
         gains = np.full(active.size, -np.inf)
-        if np.any(ok):
-            rows = active[ok]
-            new_blocks = np.asarray(block_function(trial[ok]), dtype=float)
+        if np.any(proposing):
+            rows = active[proposing]
+            new_blocks = np.asarray(block_function(trial[proposing]), dtype=float)
             single = info - np.einsum("nri,nrj->nij", blocks[rows], blocks[rows]) + np.einsum("nri,nrj->nij", new_blocks, new_blocks)
-            gains[ok] = loss - criterion.loss(single)
+            gains[proposing] = loss - criterion.loss(single)
             evaluations += rows.size
         better = gains > 0
         radius[active[better]] = np.minimum(2 * radius[active[better]], settings.max_step)
@@ -664,3 +695,101 @@ def predicted_target_rms(blocks: Array, target: Array, sigma: Array) -> float:
     weighted = blocks / np.asarray(sigma, dtype=float)[None, :, None]
     info = np.einsum("nri,nrj->ij", weighted, weighted)
     return math.sqrt(float(np.trace(np.linalg.solve(info, target))))
+
+
+class TaskProblem(Protocol):
+    """What :func:`refine_selection` reads of index I's or I_orient's criterion (:class:`wrenchcal.task_criterion.TaskCriterion`)."""
+
+    @property
+    def unit(self) -> str: ...  # noqa: E704
+
+    @property
+    def target(self) -> Array: ...  # noqa: E704
+
+    @property
+    def prior(self) -> Array: ...  # noqa: E704
+
+    def rows(self, scaled: Array) -> Array: ...  # noqa: E704
+
+    def predicted_rms(self, value: float) -> float: ...  # noqa: E704
+
+
+@dataclass(frozen=True)
+class SelectionRefinement:
+    """A refined ``select`` design (:func:`refine_selection`): the search's result and the predicted error before and after.
+
+    Attributes
+    ----------
+    result : RefineResult
+    unit : str or None
+        I and I_orient: the unit of the predicted error (``"mm"``, ``"deg"``); None for O1.
+    predicted_before, predicted_after : float or None
+        I and I_orient: the predicted RMS tool error over the targets of the pool-only
+        and of the refined design (``TaskCriterion.predicted_rms``: the identified
+        part ``√φ`` and the floor no design changes), ``unit``.
+    """
+
+    result: RefineResult
+    unit: str | None = None
+    predicted_before: float | None = None
+    predicted_after: float | None = None
+
+    def comment(self) -> str:
+        """The selection file's ``#`` line on the refinement."""
+        line = self.result.message
+        if self.unit is not None and self.predicted_before is not None and self.predicted_after is not None:
+            line += f"; predicted RMS error {self.predicted_before:.4g} -> {self.predicted_after:.4g} {self.unit}"
+        return line
+
+    def as_dict(self, columns: tuple[str, ...], to_si: Array) -> dict[str, object]:
+        """``select --json``'s ``refine`` object: :meth:`RefineResult.as_dict`, and for I / I_orient ``predicted_rms_<unit>`` before, after and their ratio."""
+        document = self.result.as_dict(columns, to_si)
+        if self.unit is not None and self.predicted_before is not None and self.predicted_after is not None:
+            document[f"predicted_rms_{self.unit}"] = {"before": self.predicted_before, "after": self.predicted_after, "ratio": self.predicted_before / self.predicted_after}
+        return document
+
+
+def refine_selection(
+    robot: Robot,
+    free: NDArray[np.intp],
+    scale: Array,
+    q_start: Array,
+    index: str,
+    task: TaskProblem | None = None,
+    *,
+    settings: RefineSettings = RefineSettings(),
+    progress: RefineProgress | None = None,
+) -> SelectionRefinement:
+    """``select --refine``: refine a DETMAX design of the robot's wrench blocks on the criterion it was chosen on.
+
+    Parameters
+    ----------
+    robot : Robot
+    free, scale : ndarray, shape (m,)
+        The blocks' identifiable parameters and column scale (:class:`wrenchcal.jacobian.ScaledBlocks`).
+    q_start : ndarray, shape (n, n_joints)
+        The DETMAX design, SI.
+    index : {"O1", "I", "I_orient"}
+    task : TaskCriterion, optional
+        I and I_orient (required there): DETMAX's criterion; the new poses' blocks
+        go through its ``rows`` (noise weighting and prior whitening), its
+        ``target`` and ``prior`` are kept.
+    settings, progress
+        As :func:`refine_design`.
+
+    Raises
+    ------
+    InputError
+        For an index that is not smooth (O2–O5).
+    """
+    check_refine_index(index)
+    wrench_blocks = wrench_block_function(robot, free, scale)
+    if index == "O1":
+        result = refine_robot_design(robot, q_start, wrench_blocks, Criterion("O1"), settings=settings, progress=progress)
+        return SelectionRefinement(result)
+    if task is None:
+        raise ValueError(f"refine_selection: index {index} needs its task criterion")
+    result = refine_robot_design(
+        robot, q_start, lambda q: task.rows(wrench_blocks(q)), Criterion(index, task.target, task.prior), settings=settings, progress=progress
+    )
+    return SelectionRefinement(result, task.unit, task.predicted_rms(result.value_start), task.predicted_rms(result.value))
