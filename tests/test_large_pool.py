@@ -1,14 +1,17 @@
-"""The bounded-memory analysis of large pools (jacobian.analyse_large_pool) equals analyse_pool."""
+"""Large pools: the bounded-memory analysis (jacobian.analyse_large_pool) equals analyse_pool, and the
+faster pool generation and Jacobians equal the straightforward code they replace, bit for bit."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from wrenchcal import workspace
 from wrenchcal.design import select_configurations
-from wrenchcal.jacobian import analyse_large_pool, analyse_pool
-from wrenchcal.robots import get_robot
-from wrenchcal.workspace import make_pools
+from wrenchcal.jacobian import _TriangularFactor, analyse_large_pool, analyse_pool
+from wrenchcal.robots import get_robot, medrue
+from wrenchcal.rotations import euler_xyz, euler_xyz_with_derivatives
+from wrenchcal.workspace import make_pools, pool_generator
 
 
 @pytest.mark.parametrize("name", ["medrue", "ur5e"])
@@ -31,3 +34,81 @@ def test_chunked_float32_analysis_equals_the_whole_pool_analysis(name: str) -> N
     single = select_configurations(big_blocks.blocks, 15, "O1")
     double = select_configurations(blocks.blocks, 15, "O1")
     assert single.value == pytest.approx(double.value, rel=1e-5)
+
+
+def test_frame_product_equals_numpy_einsum_bit_for_bit() -> None:
+    rng = np.random.default_rng(3)
+    for count in (1, 7, 8193):
+        angles = rng.uniform(-3.0, 3.0, (3, count))
+        rotation = euler_xyz(angles[0], angles[1], angles[2])
+        for left, right in ((euler_xyz(*rng.uniform(-3, 3, 3)), euler_xyz(*rng.uniform(-3, 3, 3))), (np.eye(3), rng.normal(size=(3, 3)))):
+            reference = np.einsum("ji,njk,lk->nil", left, rotation, right)
+            fast = medrue._frame_product(left, rotation, right)
+            assert fast.flags.c_contiguous
+            np.testing.assert_array_equal(fast, reference)
+
+
+def test_euler_xyz_is_the_value_of_euler_xyz_with_derivatives() -> None:
+    rng = np.random.default_rng(4)
+    a, b, g = rng.uniform(-4.0, 4.0, (3, 500))
+    np.testing.assert_array_equal(euler_xyz(a, b, g), euler_xyz_with_derivatives(a, b, g)[0])
+    np.testing.assert_array_equal(euler_xyz(0.3, -0.2, 1.1), euler_xyz_with_derivatives(0.3, -0.2, 1.1)[0])
+
+
+@pytest.mark.parametrize("name", ["medrue", "ur5e", "panda"])
+def test_wrench_jacobians_are_those_of_jacobians(name: str) -> None:
+    robot = get_robot(name)
+    whole, _ = make_pools(robot, 300, np.random.default_rng(1))
+    p = robot.params.nominal + np.random.default_rng(2).normal(0.0, 1e-3, len(robot.params))
+    full = robot.jacobians(whole.q, p)
+    assembled, d_wrench = robot.wrench_jacobians(whole.q, p)
+    np.testing.assert_array_equal(assembled, full.forward.assembled)
+    np.testing.assert_array_equal(d_wrench, full.d_wrench)
+
+
+def test_medrue_pool_equals_the_straightforward_sampler(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ω of 3,000 through the fast inverse kinematics equals, byte for byte, Ω through the code it replaced:
+    numpy's einsum for the wrist rotation, Euler matrices with their derivatives."""
+    robot = get_robot("medrue")
+    fast, fast_target = make_pools(robot, 3000, pool_generator(0))
+    monkeypatch.setattr(medrue, "_frame_product", lambda left, rotation, right: np.einsum("ji,njk,lk->nil", left, rotation, right))
+    monkeypatch.setattr(workspace, "euler_xyz", lambda a, b, g: euler_xyz_with_derivatives(a, b, g)[0])
+    reference, reference_target = make_pools(robot, 3000, pool_generator(0))
+    for pool, other in ((fast, reference), (fast_target, reference_target)):
+        for field in ("q", "position", "orientation", "layer"):
+            np.testing.assert_array_equal(getattr(pool, field), getattr(other, field))
+        assert pool.dropped_positions == other.dropped_positions
+
+
+def test_inverse_validity_is_that_of_forward() -> None:
+    """The inverse kinematics checks its solutions with the flange's validity: forward(q).valid, without the wrench."""
+    robot = get_robot("medrue")
+    rng = np.random.default_rng(6)
+    config = robot.config["pools"]["whole"]
+    count = 4000
+    position = np.column_stack([rng.uniform(*config["x_mm"], count), rng.uniform(*config["y_mm"], count), rng.choice(config["layers_z_mm"], count)]) * 1e-3
+    angles = np.deg2rad([rng.uniform(*config[key], count) for key in ("alpha_deg", "beta_deg", "gamma_deg")])
+    solution = robot.inverse(position, euler_xyz(angles[0], angles[1], angles[2]))
+    reachable = solution.reachable
+    assert 0 < np.count_nonzero(solution.valid) < np.count_nonzero(reachable) < count  # every branch is exercised
+    expected = reachable.copy()
+    expected[reachable] = robot.forward(solution.q[reachable]).valid
+    np.testing.assert_array_equal(solution.valid, expected)
+
+
+def test_triangular_factor_of_chunks_with_growing_zero_columns() -> None:
+    """R^T R = J^T J when columns become nonzero only in later chunks, and stay zero columns of R otherwise."""
+    rng = np.random.default_rng(7)
+    jac = rng.normal(size=(90, 6, 8)) * np.array([1.0, 1e3, 1e-4, 0.0, 1.0, 1.0, 0.0, 2.0])
+    jac[:40, :, 2] = 0.0  # zero in the first chunks only
+    jac[:, :, 7] = 3.0 * jac[:, :, 0]  # an exact redundancy
+    factor = _TriangularFactor(8)
+    for start in range(0, 90, 25):
+        factor.add(np.ascontiguousarray(jac[start : start + 25].transpose(2, 1, 0)).transpose(2, 1, 0))  # parameter-major, as the robots return it
+    r = factor.factor()
+    flat = jac.reshape(-1, 8)
+    gram = flat.T @ flat
+    np.testing.assert_allclose(r.T @ r, gram, rtol=1e-12, atol=1e-12 * np.abs(gram).max())
+    np.testing.assert_array_equal(r[:, [3, 6]], 0.0)
+    sigma = np.concatenate([np.linalg.svd(r, compute_uv=False), np.zeros(8 - min(r.shape))])
+    np.testing.assert_allclose(sigma, np.linalg.svd(flat, compute_uv=False), rtol=1e-10, atol=1e-12 * np.abs(flat).max())

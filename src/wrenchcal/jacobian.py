@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Final, cast
+from typing import TYPE_CHECKING, Callable, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,10 +40,10 @@ def pool_wrench_jacobian(robot: Robot, q: Array, p: Array, chunk: int = 10000, p
     """
     out = np.empty((q.shape[0], 6, len(robot.params)))
     for start in range(0, q.shape[0], chunk):
-        result = robot.jacobians(q[start : start + chunk], p)
-        if not np.all(result.forward.assembled):
+        assembled, d_wrench = robot.wrench_jacobians(q[start : start + chunk], p)
+        if not np.all(assembled):
             raise ValueError("pool holds configurations that cannot be assembled")
-        out[start : start + chunk] = result.d_wrench
+        out[start : start + chunk] = d_wrench
         if progress is not None:
             progress(min(start + chunk, q.shape[0]), q.shape[0])
     return out
@@ -84,6 +84,52 @@ def scaled_blocks(jacobian: Array, free: NDArray[np.intp]) -> ScaledBlocks:
     if np.any(scale <= 0.0):
         raise ValueError("an identifiable parameter has a zero column over the pool")
     return ScaledBlocks(sub / scale, np.asarray(free, dtype=np.intp), scale)
+
+
+class _TriangularFactor:
+    """The ``P x P`` factor ``R`` (``R^T R = J^T J``) of a Jacobian ``J`` whose rows come chunk by chunk.
+
+    Each chunk ``B`` updates ``R <- qr([R; B])`` (Householder QR, LAPACK ``dgeqrf``:
+    backward stable column by column, as a QR of the whole stacked ``J``), on the
+    columns not zero in every row so far only: a column zero in every row of ``J``
+    is a zero column of ``R``, and the QR of the others does not depend on it.
+    The MedRUE's wrench Jacobian has 12 such columns of 49 (the base position,
+    heading and tool frame: "no effect"), which makes each update about 0.6 of
+    the work.  A chunk is taken as the robot returns it, parameter-major, which
+    is already LAPACK's column-major layout (the order of rows changes ``R`` only
+    by rounding: ``R^T R`` is that of the rows in any order).
+    """
+
+    def __init__(self, params: int) -> None:
+        self.params = params
+        self.columns = np.zeros(0, dtype=np.intp)  # the columns nonzero so far, increasing
+        self.r = np.zeros((0, 0))  # the factor on those columns
+
+    def add(self, jac: Array) -> None:
+        """Stack the rows of ``jac`` (n, 6, P): any layout; parameter-major is copied fastest."""
+        rows = jac.transpose(2, 1, 0).reshape(self.params, -1)  # (P, 6n): a view for parameter-major blocks
+        nonzero = np.flatnonzero(np.any(rows != 0.0, axis=1))
+        columns = np.union1d(self.columns, nonzero).astype(np.intp)
+        if columns.shape[0] == 0:  # every column zero so far: R stays empty
+            return
+        kept = self.r.shape[0]
+        stacked = np.zeros((kept + rows.shape[1], columns.shape[0]), order="F")
+        stacked[:kept, np.searchsorted(columns, self.columns)] = self.r
+        stacked[kept:] = rows[columns].T
+        from scipy.linalg import lapack  # here: importing scipy.linalg costs every command about 0.1 s and 30 MB
+
+        factored, _, _, info = lapack.dgeqrf(stacked, overwrite_a=True)
+        if info != 0:
+            raise ValueError(f"LAPACK dgeqrf failed (info {info})")
+        size = min(factored.shape)
+        self.r = np.triu(factored[:size])
+        self.columns = columns
+
+    def factor(self) -> Array:
+        """``R`` on all ``P`` columns, shape ``(k, P)`` with ``k <= P`` (zero columns where ``J``'s are zero)."""
+        out = np.zeros((self.r.shape[0], self.params))
+        out[:, self.columns] = self.r
+        return out if out.shape[0] else np.zeros((1, self.params))
 
 
 LARGE_POOL: Final[int] = 200_000
@@ -156,20 +202,20 @@ def analyse_large_pool(
 
     def chunks():
         for start in range(0, size, chunk):
-            result = robot.jacobians(q[start : start + chunk], nominal)
-            if not np.all(result.forward.assembled):
+            assembled, d_wrench = robot.wrench_jacobians(q[start : start + chunk], nominal)
+            if not np.all(assembled):
                 raise ValueError("pool holds configurations that cannot be assembled")
-            yield start, result.d_wrench
+            yield start, d_wrench
 
-    r_factor = np.zeros((0, params))
+    triangular = _TriangularFactor(params)
     squares = np.zeros(params)
     for start, jac in chunks():
         flat = jac.reshape(-1, params)
-        r_factor = cast(Array, np.linalg.qr(np.vstack([r_factor, flat]), mode="r"))  # numpy types mode="r" as QRResult
+        triangular.add(jac)
         squares += np.einsum("ij,ij->j", flat, flat)
         if progress is not None:
             progress(min(start + chunk, size), 2 * size)
-    ident = robot_identifiability(robot, r_factor, robot.params.names)
+    ident = robot_identifiability(robot, triangular.factor(), robot.params.names)
     free = np.asarray(ident.identifiable, dtype=np.intp)
     scale = np.sqrt(squares[free] / size)  # scaling.pool_block_scale of the free columns
     if np.any(scale <= 0.0):

@@ -12,8 +12,19 @@ Array = NDArray[np.float64]
 
 
 def euler_xyz(alpha: Array | float, beta: Array | float, gamma: Array | float) -> Array:
-    """``Rx(γ) Ry(β) Rz(α)`` for angles in rad; shape ``(..., 3, 3)``."""
-    return euler_xyz_with_derivatives(alpha, beta, gamma)[0]
+    """``Rx(γ) Ry(β) Rz(α)`` for angles in rad; shape ``(..., 3, 3)``.
+
+    The same operations as the value of :func:`euler_xyz_with_derivatives` (equal
+    bit for bit), without the derivatives: a third of the cost.
+    """
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    cb, sb = np.cos(beta), np.sin(beta)
+    cg, sg = np.cos(gamma), np.sin(gamma)
+    one, zero = np.ones_like(ca * cb * cg), np.zeros_like(ca * cb * cg)
+    rz = _stack([[ca, -sa, zero], [sa, ca, zero], [zero, zero, one]])
+    ry = _stack([[cb, zero, sb], [zero, one, zero], [-sb, zero, cb]])
+    rx = _stack([[one, zero, zero], [zero, cg, -sg], [zero, sg, cg]])
+    return rx @ ry @ rz
 
 
 def euler_xyz_with_derivatives(

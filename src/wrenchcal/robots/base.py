@@ -157,6 +157,11 @@ class Robot(abc.ABC):
     def jacobians(self, q: Array, p: Array | None = None) -> JacobianResult:
         """Evaluate the model and its exact derivatives with respect to ``p``."""
 
+    def wrench_jacobians(self, q: Array, p: Array | None = None) -> tuple[NDArray[np.bool_], Array]:
+        """``jacobians(q, p).forward.assembled`` (N,) and ``.d_wrench`` (N, 6, P) only (a robot may skip the rest)."""
+        result = self.jacobians(q, p)
+        return result.forward.assembled, result.d_wrench
+
     def check_joints(self, q: object, name: str = "q") -> Array:
         """Convert ``q`` to a finite float array of shape ``(N, n_joints)``.
 
@@ -270,6 +275,20 @@ class GravityRobot(Robot):
         d_position = self.core.position_jacobian(p, rot, trans, flange.omega, flange.velocity, frames, n_params)
         d_wrench = self.core.wrench_jacobian(p, rot, flange.omega, frames, n_params)
         return JacobianResult(forward, d_position.transpose(2, 1, 0), d_wrench.transpose(2, 1, 0))
+
+    def wrench_jacobians(self, q: Array, p: Array | None = None) -> tuple[NDArray[np.bool_], Array]:
+        """``jacobians(q, p).forward.assembled`` (N,) and ``.d_wrench`` (N, 6, P) only, equal bit for bit.
+
+        The pool analyses need no position, tool orientation or wrench value:
+        about a quarter less work than :meth:`jacobians`. ``d_wrench`` is a view
+        of a parameter-major ``(P, 6, N)`` array.
+        """
+        q = self.check_joints(q)
+        p = self.check_params(p)
+        flange = self.flange(q, p[: self.n_kinematic], jacobian=True)
+        assert flange.omega is not None
+        d_wrench = self.core.wrench_jacobian(p, flange.rotation, flange.omega, self.core.frames(p), len(self.params))
+        return flange.assembled, d_wrench.transpose(2, 1, 0)
 
     def tool_rotation(self, q: Array, p: Array | None = None) -> Array:
         """Tool orientation (N, 3, 3) in the frame of the reported positions."""

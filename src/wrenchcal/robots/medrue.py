@@ -486,6 +486,29 @@ def _circle_intersection(
     return c1_x + along * ux - side * height * uy, c1_y + along * uy + side * height * ux, ok
 
 
+def _frame_product(left: Array, rotation: Array, right: Array) -> Array:
+    """``leftᵀ R_n rightᵀ`` for every ``R_n`` of ``rotation`` (N, 3, 3); ``left``, ``right`` (3, 3).
+
+    Equal bit for bit to ``np.einsum("ji,njk,lk->nil", left, rotation, right)``
+    (numpy's three-operand loop: for each ``j`` a sum over ``k`` of
+    ``(left[j, i] R[n, j, k]) right[l, k]``, the partial sums added in ``j``
+    order), at a tenth of its cost: the inverse kinematics of a pool draws
+    every candidate pose through it.
+    """
+    entries = np.ascontiguousarray(rotation.transpose(1, 2, 0))  # (3, 3, N): contiguous rows of every entry
+    out = np.zeros_like(entries)
+    partial, term = np.empty_like(entries), np.empty_like(entries)
+    scaled = np.empty((3, entries.shape[2]))
+    for j in range(3):
+        partial.fill(0.0)
+        for k in range(3):
+            np.multiply(left[j][:, None], entries[j, k][None, :], out=scaled)
+            np.multiply(scaled[:, None, :], right[:, k][None, :, None], out=term)
+            partial += term
+        out += partial
+    return np.ascontiguousarray(out.transpose(2, 0, 1))  # (N, 3, 3), C order as einsum's
+
+
 def medrue_inverse(robot: MedRUE, position: Array, rotation: Array, p: Array | None = None) -> InverseResult:
     """Closed-form inverse kinematics of the MedRUE: tool pose -> joints.
 
@@ -524,7 +547,7 @@ def medrue_inverse(robot: MedRUE, position: Array, rotation: Array, p: Array | N
     # wrist pose in F_base: A_wrist^0 = (A_base^world)⁻¹ A_tool^world (A_sensor^wrist A_tool^sensor)⁻¹
     r0 = frames.r0
     r_sensor_tool = frames.rs @ frames.rt
-    r_wrist = np.einsum("ji,njk,lk->nil", r0, rotation, r_sensor_tool)
+    r_wrist = _frame_product(r0, rotation, r_sensor_tool)
     tool_in_wrist = frames.tool_in_flange
     t_wrist = (position - frames.t0) @ r0 - r_wrist @ tool_in_wrist
     u = r_wrist[:, :, 0]
@@ -560,8 +583,8 @@ def medrue_inverse(robot: MedRUE, position: Array, rotation: Array, p: Array | N
     q[:, 1:5] = _wrap(q[:, 1:5])
     q[~reachable] = np.nan
     valid = reachable.copy()
-    if np.any(reachable):
-        valid[reachable] = robot.forward(q[reachable], p).valid
+    if np.any(reachable):  # the flange's validity is forward(q, p).valid, without the tool and wrench
+        valid[reachable] = robot.flange(q[reachable], p[:_K]).valid
     return InverseResult(q, reachable, valid)
 
 
