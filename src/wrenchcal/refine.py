@@ -79,6 +79,7 @@ from numpy.typing import NDArray
 from wrenchcal.errors import InputError
 
 if TYPE_CHECKING:
+    from wrenchcal.observability import ObservabilityIndices
     from wrenchcal.robots.base import Robot
 
 Array = NDArray[np.float64]
@@ -723,6 +724,8 @@ class SelectionRefinement:
     result : RefineResult
     unit : str or None
         I and I_orient: the unit of the predicted error (``"mm"``, ``"deg"``); None for O1.
+    final_indices : ObservabilityIndices
+        O1–O5 of the refined design (its unweighted scaled blocks, as ``select``'s ``final_indices``).
     predicted_before, predicted_after : float or None
         I and I_orient: the predicted RMS tool error over the targets of the pool-only
         and of the refined design (``TaskCriterion.predicted_rms``: the identified
@@ -730,6 +733,7 @@ class SelectionRefinement:
     """
 
     result: RefineResult
+    final_indices: ObservabilityIndices
     unit: str | None = None
     predicted_before: float | None = None
     predicted_after: float | None = None
@@ -742,8 +746,8 @@ class SelectionRefinement:
         return line
 
     def as_dict(self, columns: tuple[str, ...], to_si: Array) -> dict[str, object]:
-        """``select --json``'s ``refine`` object: :meth:`RefineResult.as_dict`, and for I / I_orient ``predicted_rms_<unit>`` before, after and their ratio."""
-        document = self.result.as_dict(columns, to_si)
+        """``select --json``'s ``refine`` object: :meth:`RefineResult.as_dict`, ``final_indices``, and for I / I_orient ``predicted_rms_<unit>`` before, after and their ratio."""
+        document = self.result.as_dict(columns, to_si) | {"final_indices": self.final_indices.as_dict()}
         if self.unit is not None and self.predicted_before is not None and self.predicted_after is not None:
             document[f"predicted_rms_{self.unit}"] = {"before": self.predicted_before, "after": self.predicted_after, "ratio": self.predicted_before / self.predicted_after}
         return document
@@ -782,14 +786,20 @@ def refine_selection(
     InputError
         For an index that is not smooth (O2–O5).
     """
+    from wrenchcal.observability import indices_of_jacobian
+
     check_refine_index(index)
     wrench_blocks = wrench_block_function(robot, free, scale)
+
+    def final_indices(q: Array) -> ObservabilityIndices:
+        return indices_of_jacobian(wrench_blocks(q).reshape(-1, len(free)), q.shape[0])
+
     if index == "O1":
         result = refine_robot_design(robot, q_start, wrench_blocks, Criterion("O1"), settings=settings, progress=progress)
-        return SelectionRefinement(result)
+        return SelectionRefinement(result, final_indices(result.q))
     if task is None:
         raise ValueError(f"refine_selection: index {index} needs its task criterion")
     result = refine_robot_design(
         robot, q_start, lambda q: task.rows(wrench_blocks(q)), Criterion(index, task.target, task.prior), settings=settings, progress=progress
     )
-    return SelectionRefinement(result, task.unit, task.predicted_rms(result.value_start), task.predicted_rms(result.value))
+    return SelectionRefinement(result, final_indices(result.q), task.unit, task.predicted_rms(result.value_start), task.predicted_rms(result.value))
