@@ -182,8 +182,9 @@ def test_a_finished_reproduce_replaces_the_whole_folder(work, monkeypatch) -> No
     (work / "rep" / "results.json").write_text('{"seed": 5}')
     (work / "rep" / "stale.csv").write_text("from an older run")
 
-    def write(study, out: Path) -> None:
+    def write(study, out: Path) -> dict:
         (out / "results.json").write_text('{"seed": 6}')
+        return {"seed": 6, "task_index": None}  # write_study returns results.json's content
 
     _fake_study(monkeypatch, write)
     result = run(["reproduce", "--out", "rep"])

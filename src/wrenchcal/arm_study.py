@@ -28,7 +28,14 @@ of arrays and frozen dataclasses (no files, no terminal):
    infinitely many noise-free readings (:func:`floor_parameters`); predicted RMS
    errors from the calibration's covariance and from the Cramér–Rao bound;
 6. **sensor calibration matrix** — one robot recorded through ``(I + E)`` with
-   ``E`` of relative size ε (:func:`sensor_matrix_error`).
+   ``E`` of relative size ε (:func:`sensor_matrix_error`);
+7. **task indices** — DETMAX on I_orient (TCP orientation) and I (TCP position)
+   over target configurations (default Ω_t) beside O1: each selection's predicted
+   Ω_t errors at nominal (Cramér–Rao bound at the study's noise), and every Monte
+   Carlo robot recorded again at each selection's poses, with the same draws
+   (the robot, its bias and the recording's random stream), and calibrated: the
+   indices are compared on matched robots (:class:`IndexRun`, paired tests in the
+   report).
 
 Randomness: one :class:`numpy.random.SeedSequence` from the seed, spawned into
 independent streams per purpose (pools, selection, robots, recordings, sensor
@@ -47,7 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.calibrate import BIAS_NAMES, CalibrationOutcome, PreparedData, calibrate, prepare
-from wrenchcal.design import select_configurations
+from wrenchcal.design import INDEX_I, INDEX_I_ORIENT, TASK_INDEX_NAMES, select_configurations
 from wrenchcal.executor import map_tasks
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import Prediction, identify
@@ -122,6 +129,9 @@ class ArmStudySettings:
     tolerances : Tolerances
     sensor_matrix_levels : tuple of float
         Relative sizes ε of the sensor calibration-matrix error (0, 0.1 %, 0.3 %, 1 %).
+    task_indices : tuple of str
+        Task indices compared with O1 (:data:`wrenchcal.design.TASK_INDEX_NAMES`;
+        default I_orient and I; empty: O1 only).
     quick : bool
         Marks the reduced ``--quick`` study in its outputs.
     """
@@ -137,6 +147,7 @@ class ArmStudySettings:
     pulled_configurations: int = 0
     tolerances: Tolerances = field(default_factory=Tolerances)
     sensor_matrix_levels: tuple[float, ...] = (0.0, 1e-3, 3e-3, 1e-2)
+    task_indices: tuple[str, ...] = (INDEX_I_ORIENT, INDEX_I)
     quick: bool = False
 
     def __post_init__(self) -> None:
@@ -148,6 +159,9 @@ class ArmStudySettings:
             raise ValueError("noise sigmas must be >= 0")
         if any(not (level >= 0 and math.isfinite(level)) for level in self.sensor_matrix_levels):
             raise ValueError("sensor_matrix_levels must be finite and >= 0")
+        unknown = [name for name in self.task_indices if name not in TASK_INDEX_NAMES]
+        if unknown or len(set(self.task_indices)) != len(self.task_indices):
+            raise ValueError(f"task_indices must be distinct names of {TASK_INDEX_NAMES}; got {self.task_indices}")
 
     @property
     def sigma(self) -> Array:
@@ -450,6 +464,74 @@ def evaluate_robot(
     return RobotResult(cal, p_floor, errs["before"], errs["after"], errs["floor"], correctable, estimation, predicted, crb_full)
 
 
+# -- stage 7: task indices -----------------------------------------------------------------
+@dataclass(frozen=True)
+class ArmSelection:
+    """One index's DETMAX selection in the arm study.
+
+    Attributes
+    ----------
+    index : str
+    chosen : ndarray of int, shape (n,)
+        Rows of Ω.
+    history : ndarray
+        The index after every excursion (I and I_orient: ``sqrt(phi)``, non-increasing).
+    final_indices : dict of str to float
+        O1–O5 of the chosen design.
+    predicted : dict of str to float
+        Predicted RMS over Ω_t after calibrating from these poses, at nominal
+        parameters, from the Cramér–Rao bound at the study's noise:
+        ``orientation`` (rad) and ``position`` (m).
+    """
+
+    index: str
+    chosen: NDArray[np.intp]
+    history: Array
+    final_indices: dict[str, float]
+    predicted: dict[str, float]
+
+
+def predicted_from_poses(robot: GravityRobot, q_cal: Array, target_q: Array, free: NDArray[np.intp], settings: ArmStudySettings) -> dict[str, float]:
+    """Predicted RMS TCP orientation (rad) and position (m) error over ``target_q`` after calibrating at ``q_cal``.
+
+    First order at nominal: the Cramér–Rao bound of ``(p, b)`` (:func:`crb_covariance`,
+    ``settings.samples`` samples of ``settings.sigma`` per pose), its kinematic block
+    mapped by the tool's angular and position Jacobians, aggregated as
+    ``sqrt(mean(pred²))`` over the targets. Zeros without noise.
+    """
+    if not np.all(settings.sigma > 0):
+        return {"orientation": 0.0, "position": 0.0}
+    nominal = robot.params.nominal
+    kinematic = free < len(robot.params)
+    crb = crb_covariance(robot, q_cal, nominal, free, settings.sigma, settings.samples)[np.ix_(kinematic, kinematic)]
+    orientation = predicted_orientation_rms(robot, target_q, nominal, free[kinematic], crb)
+    position = predicted_position_rms(robot, target_q, nominal, free[kinematic], {"crb": crb})
+    assert isinstance(position, dict)
+    return {"orientation": float(np.sqrt(np.mean(orientation**2))), "position": float(np.sqrt(np.mean(position["crb"] ** 2)))}
+
+
+@dataclass(frozen=True)
+class IndexRun:
+    """One Monte Carlo robot calibrated from one index's poses: RMS errors over Ω_t after calibration.
+
+    Attributes
+    ----------
+    orientation : float
+        RMS TCP orientation error, rad.
+    position : float
+        RMS TCP position error, m.
+    converged : bool
+    """
+
+    orientation: float
+    position: float
+    converged: bool
+
+    @staticmethod
+    def of(errors: PoseErrors, converged: bool) -> "IndexRun":
+        return IndexRun(float(np.sqrt(np.mean(errors.orientation**2))), float(np.sqrt(np.mean(errors.position**2))), bool(converged))
+
+
 # -- stage 6: sensor calibration matrix ----------------------------------------------------
 @dataclass(frozen=True)
 class SensorMatrixRun:
@@ -476,6 +558,14 @@ class ArmStudy:
     robots: list[RobotResult]
     sensor_matrix: list[SensorMatrixRun]
     times: StageTimes
+    selections: dict[str, ArmSelection] = field(default_factory=dict)
+    """Every index's selection, O1 first, then ``settings.task_indices``."""
+    by_index: dict[str, list[IndexRun]] = field(default_factory=dict)
+    """Per index, one :class:`IndexRun` per Monte Carlo robot (the same robots and draws)."""
+    task_target_q: Array | None = None
+    """The task indices' target configurations (T, n_joints), SI; None without task indices."""
+    task_target_source: str = "omega_t"
+    """``"omega_t"`` (the study's Ω_t) or the name of the ``--target`` file."""
 
 
 STREAMS: tuple[str, ...] = ("pools", "selection", "robots", "recordings", "sensor_matrix")
@@ -495,14 +585,32 @@ class ArmMonteCarloContext:
     q_cal: Array
     free: NDArray[np.intp]
     settings: ArmStudySettings
+    task_q: dict[str, Array] = field(default_factory=dict)
+    """Each task index's calibration poses (n, n_joints)."""
 
 
-def arm_monte_carlo_robot(context: ArmMonteCarloContext, seeds: tuple[np.random.SeedSequence, np.random.SeedSequence]) -> RobotResult:
-    """Stages 4–5 for one robot: drawn from the first seed, recorded with the second, calibrated and evaluated."""
+def arm_monte_carlo_robot(
+    context: ArmMonteCarloContext, seeds: tuple[np.random.SeedSequence, np.random.SeedSequence]
+) -> tuple[RobotResult, dict[str, IndexRun]]:
+    """Stages 4–5 for one robot, drawn from the first seed, recorded with the second, calibrated and evaluated; stage 7's calibrations of it.
+
+    Every task index's recording of the robot starts the recording stream anew from
+    the second seed: the same noise draws, at that index's poses (paired).
+    """
     robot, settings = context.robot, context.settings
     p_actual, bias = draw_robot(robot, settings.tolerances, np.random.default_rng(seeds[0]))
-    cal = calibrate_robot(robot, context.q_cal, context.free, p_actual, bias, settings.recording_model(), np.random.default_rng(seeds[1]))
-    return evaluate_robot(robot, context.target, context.q_cal, context.free, cal, settings)
+    model = settings.recording_model()
+    cal = calibrate_robot(robot, context.q_cal, context.free, p_actual, bias, model, np.random.default_rng(seeds[1]))
+    result = evaluate_robot(robot, context.target, context.q_cal, context.free, cal, settings)
+    runs = {"O1": IndexRun.of(result.after, cal.outcome.result.success)}
+    if context.task_q:
+        actual = robot.forward(context.target.q, p_actual)
+        up = -robot.core.frames(p_actual).gravity_base
+        for name, q_task in context.task_q.items():
+            task_cal = calibrate_robot(robot, q_task, context.free, p_actual, bias, model, np.random.default_rng(seeds[1]))
+            after = _forward_pose_errors(robot.forward(context.target.q, task_cal.outcome.p), actual, up)
+            runs[name] = IndexRun.of(after, task_cal.outcome.result.success)
+    return result, runs
 
 
 def run_arm_study(
@@ -513,8 +621,14 @@ def run_arm_study(
     *,
     workers: int = 1,
     scheduler: str | None = None,
+    task_target_q: Array | None = None,
+    task_target_source: str = "omega_t",
 ) -> ArmStudy:
     """Run the study (see the module docstring).
+
+    ``task_target_q`` (T, n_joints), SI, are the task indices' target
+    configurations (default: Ω_t; ``task_target_source`` names them); the
+    errors are reported on Ω_t.
 
     ``on_stage(name)`` is called at the start of each stage; ``on_progress(label,
     done, total, note)`` during the long ones. The Monte Carlo robots run through
@@ -543,6 +657,17 @@ def run_arm_study(
     selection = select_configurations(analysis.blocks.blocks, settings.n_poses, index="O1", rng=np.random.default_rng(seeds["selection"]), progress=detmax_progress)
     chosen = np.asarray(selection.indices, dtype=np.intp)
     q_cal = whole.q[chosen]
+    selections = {"O1": ArmSelection("O1", chosen, np.asarray(selection.history, dtype=float), selection.observability.as_dict(), predicted_from_poses(robot, q_cal, target.q, free, settings))}
+    targets = target.q if task_target_q is None else np.asarray(task_target_q, dtype=float)
+    for name in settings.task_indices:
+        from wrenchcal.plan import task_weight
+
+        stage(f"selection {name}")
+        weight = task_weight(robot, name, targets, analysis.blocks)
+        task_progress = None if on_progress is None else (lambda it, value, n=name: on_progress(f"DETMAX {n}", it, 0, f"{n} = {value:.6g}"))
+        task = select_configurations(analysis.blocks.blocks, settings.n_poses, index=name, rng=np.random.default_rng(seeds["selection"]), progress=task_progress, target=weight)
+        rows = np.asarray(task.indices, dtype=np.intp)
+        selections[name] = ArmSelection(name, rows, np.asarray(task.history, dtype=float), task.observability.as_dict(), predicted_from_poses(robot, whole.q[rows], target.q, free, settings))
 
     stage("monte carlo")
     model = settings.recording_model()
@@ -555,8 +680,11 @@ def run_arm_study(
         if on_progress is not None:
             on_progress("Monte Carlo", finished[0], settings.robots, "")
 
-    context = ArmMonteCarloContext(robot, target, q_cal, free, settings)
-    results = map_tasks(arm_monte_carlo_robot, list(zip(robot_seeds, recording_seeds)), workers, scheduler, shared=context, on_done=on_done)
+    task_q = {name: whole.q[sel.chosen] for name, sel in selections.items() if name != "O1"}
+    context = ArmMonteCarloContext(robot, target, q_cal, free, settings, task_q)
+    outcomes = map_tasks(arm_monte_carlo_robot, list(zip(robot_seeds, recording_seeds)), workers, scheduler, shared=context, on_done=on_done)
+    results = [result for result, _ in outcomes]
+    by_index = {name: [runs[name] for _, runs in outcomes] for name in selections}
 
     stage("sensor calibration matrix")
     first = results[0].calibration
@@ -571,4 +699,7 @@ def run_arm_study(
         cal = calibrate_robot(robot, q_cal, free, first.p_actual, first.bias_actual, model, np.random.default_rng(recording_seeds[0]), matrix)
         runs.append(SensorMatrixRun(float(epsilon), matrix, evaluate_robot(robot, target, q_cal, free, cal, settings)))
     times.stop()
-    return ArmStudy(settings, robot, whole, target, analysis, chosen, np.asarray(selection.history, dtype=float), selection.observability.as_dict(), results, runs, times)
+    return ArmStudy(
+        settings, robot, whole, target, analysis, chosen, np.asarray(selection.history, dtype=float), selection.observability.as_dict(), results, runs, times,
+        selections, by_index, targets if settings.task_indices else None, task_target_source if settings.task_indices else "omega_t",
+    )

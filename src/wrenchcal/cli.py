@@ -909,6 +909,12 @@ def still(
 @click.option("--errors-on", type=click.Choice(["identifiable", "all"]), default="identifiable", show_default=True, help="MedRUE study only: parameters that get errors in the simulated robot of the headline study.")
 @click.option("--poses", type=click.IntRange(min=1), default=None, help="Arm study only: calibration poses chosen by DETMAX (default 60).")
 @click.option("--pool-size", "pool_size", type=click.IntRange(min=2), default=None, help="Arm study only: configurations of Ω (default 40,000; 4,000 with --quick).")
+@click.option(
+    "--index", "task_indices", multiple=True, type=click.Choice(TASK_INDEX_CHOICES),
+    help="Task index compared with the study's observability indices on the same robots and noise (paired; repeat for both on an arm): "
+    "I (TCP position) or I_orient (TCP orientation, serial arms). Default: I for the MedRUE, I_orient and I for an arm.",
+)
+@click.option("--target", "target_path", type=click.Path(dir_okay=False), help="The task index's target configurations (joint CSV; default: the study's target workspace Ω_t, where its errors are reported).")
 @robot_option
 @workers_option
 @scheduler_option
@@ -927,14 +933,17 @@ def reproduce(
     errors_on: Literal["identifiable", "all"] = "identifiable",  # click.Choice
     poses: int | None = None,
     pool_size: int | None = None,
+    task_indices: tuple[str, ...] = (),
+    target_path: str | None = None,
     robot_name: str = "medrue",
     workers: int = 1,
     scheduler: str | None = None,
 ) -> None:
     """Run the simulation study and write the report to --out.
 
-    With the default --robot medrue: the paper's study (MedRUE). With a serial arm
-    (--robot ur5e, panda or a robot file): the arm study (docs/arm_study.md).
+    With the default --robot medrue: the paper's study (MedRUE), O1–O5 and the
+    task index I compared. With a serial arm (--robot ur5e, panda or a robot
+    file): the arm study (docs/arm_study.md), O1 against I_orient and I.
     The Monte Carlo runs on --workers processes or a Dask --scheduler; the files
     are the same, byte for byte, whatever runs it.
     """
@@ -949,18 +958,24 @@ def reproduce(
     if robot_name != "medrue":
         if only_medrue:
             fail(f"{', '.join(only_medrue)}: only for the MedRUE study (reproduce --robot medrue), not for --robot {robot_name}")
-        _reproduce_arm(robot_name, out_dir, seed, quick, monte_carlo, samples, poses, pool_size, given, workers, scheduler)
+        _reproduce_arm(robot_name, out_dir, seed, quick, monte_carlo, samples, poses, pool_size, given, workers, scheduler, task_indices, target_path)
         return
     only_arm = [f"--{name.replace('_', '-')}" for name in ("poses", "pool_size") if name in given]
     if only_arm:
         fail(f"{', '.join(only_arm)}: only for the arm study (reproduce --robot ur5e, panda or a robot file), not for the MedRUE")
     samples = 100 if samples is None else samples
+    from wrenchcal.design import INDEX_I, INDEX_I_ORIENT
+
+    if INDEX_I_ORIENT in task_indices:
+        fail(f"--index {INDEX_I_ORIENT} is for serial arms (reproduce --robot ur5e, panda or a robot file): the MedRUE study compares --index I")
 
     from wrenchcal.identify import IdentifySettings
     from wrenchcal.report.study_report import write_study
     from wrenchcal.robots import MedRUE
     from wrenchcal.study import QUICK, StudySettings, run_study
 
+    medrue = MedRUE()
+    target_q = _read_targets(medrue, INDEX_I, target_path)
     settings = QUICK if quick else StudySettings()
     settings = replace(
         settings,
@@ -976,19 +991,56 @@ def reproduce(
     def on_stage(name: str) -> None:
         click.echo(f"[{time.perf_counter() - start:7.1f} s] {name}", err=True)
 
-    study = run_study(MedRUE(), settings, on_stage, _Progress(), workers=workers, scheduler=scheduler)
+    study = run_study(
+        medrue, settings, on_stage, _Progress(), workers=workers, scheduler=scheduler,
+        task_target_q=target_q, task_target_source="omega_t" if target_path is None else Path(target_path).name,
+    )
     on_stage("writing report")
     with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
-        write_study(study, staging)
+        results = write_study(study, staging)
+    _print_task_index(results["task_index"])
     click.echo("stage times (s):", err=True)
     for name, seconds in study.times.seconds.items():
         click.echo(f"    {name:28s} {seconds:8.2f}", err=True)
     click.echo(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}", err=True)
 
 
+def _print_arm_indices(by_index: dict) -> None:
+    """The arm study's line per task index: predicted (Cramér–Rao) and achieved TCP orientation RMS against O1, and the paired test."""
+    indices = by_index["indices"]
+    tests = {t["group_b"]: t for t in by_index.get("paired_t_tests_orientation", {}).get("tests", [])}
+    head = indices["O1"]
+    for name, v in indices.items():
+        if name == "O1":
+            continue
+        t = tests.get(name)
+        click.echo(
+            f"index {name} vs O1: TCP orientation RMS predicted {v['predicted_orientation_rms_crb_deg']:.4f}° vs {head['predicted_orientation_rms_crb_deg']:.4f}°, "
+            f"achieved {v['orientation_rms_mean_deg']:.4f}° vs {head['orientation_rms_mean_deg']:.4f}°"
+            + ("" if t is None else f", paired t = {t['t_stat']:.2f}, p = {t['pvalue']:.3g}"),
+            err=True,
+        )
+
+
+def _print_task_index(task: dict | None) -> None:
+    """The MedRUE study's line on index I against the headline index: predicted and achieved Ω_t RMS, the paired test."""
+    if task is None:
+        return
+    head, name = task["compared_with"], task["index"]
+    crb = task["predicted_target_rms_crb_mm"]
+    line = f"index {name} vs {head}: predicted Ω_t RMS (CRB) {crb[name]:.3f} vs {crb[head]:.3f} mm ({task['predicted_ratio_crb']:.2f}x lower)"
+    achieved = task.get("achieved_target_rms_mean_mm")
+    if achieved is not None:
+        line += f"; achieved, mean over robots, {achieved[name]:.3f} vs {achieved[head]:.3f} mm"
+    test = task.get("paired_t_test")
+    if test is not None:
+        line += f", paired t = {test['t_stat']:.2f}, p = {test['pvalue']:.3g}"
+    click.echo(line, err=True)
+
+
 def _reproduce_arm(
     robot_name: str, out_dir: str, seed: int, quick: bool, monte_carlo: int | None, samples: int | None, poses: int | None, pool_size: int | None, given: set[str],
-    workers: int = 1, scheduler: str | None = None,
+    workers: int = 1, scheduler: str | None = None, task_indices: tuple[str, ...] = (), target_path: str | None = None,
 ) -> None:
     """``reproduce --robot ARM``: the arm study (:mod:`wrenchcal.arm_study`), written by :mod:`wrenchcal.report.arm_report`."""
     from dataclasses import replace
@@ -1012,6 +1064,8 @@ def _reproduce_arm(
         changes["n_poses"] = poses
     if pool_size is not None:
         changes["pool_size"] = pool_size
+    if task_indices:
+        changes["task_indices"] = tuple(dict.fromkeys(task_indices))  # a repeated --index counts once
     try:
         settings = replace(settings, **changes)
     except ValueError as exc:
@@ -1020,13 +1074,19 @@ def _reproduce_arm(
         ["wrenchcal reproduce", f"--robot {robot_name}"] + (["--quick"] if quick else []) + [f"--seed {seed}"]
         + [f"--{opt} {value}" for opt, key, value in (("monte-carlo", "monte_carlo", monte_carlo), ("samples", "samples", samples), ("poses", "poses", poses), ("pool-size", "pool_size", pool_size))
            if key in given]
+        + [f"--index {name}" for name in settings.task_indices if task_indices]
+        + ([f"--target {Path(target_path).name}"] if target_path is not None else [])
     )
+    target_q = _read_targets(robot, settings.task_indices[0] if settings.task_indices else "I", target_path)
     start = time.perf_counter()
 
     def on_stage(name: str) -> None:
         click.echo(f"[{time.perf_counter() - start:7.1f} s] {name}", err=True)
 
-    study = run_arm_study(robot, settings, on_stage, _Progress(), workers=workers, scheduler=scheduler)
+    study = run_arm_study(
+        robot, settings, on_stage, _Progress(), workers=workers, scheduler=scheduler,
+        task_target_q=target_q, task_target_source="omega_t" if target_path is None else Path(target_path).name,
+    )
     on_stage("writing report")
     with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
         results = write_arm_study(study, staging, command, robot_name)
@@ -1038,6 +1098,7 @@ def _reproduce_arm(
     )
     mc = results["monte_carlo"]
     _print_arm_table(mc)
+    _print_arm_indices(results["by_index"])
     click.echo(
         f"TCP orientation {mc['orientation_deg']['before']['mean']:.4f}° -> {mc['orientation_deg']['after']['mean']:.4f}° "
         f"(floor {mc['orientation_deg']['floor']['mean']:.4f}°); position {mc['position_mm']['before']['mean']:.3f} -> "

@@ -22,6 +22,13 @@ Stages, each timed:
    with errors on all 49 parameters (what the wrench cannot see stays after
    calibration).
 
+The task index I (:data:`wrenchcal.design.INDEX_I`: DETMAX minimising the mean
+predicted TCP position variance over target configurations, by default Ω_t) is
+compared with O1–O5 the same way when it is in ``settings.indices`` (it is by
+default): its selection, the predicted Ω_t error of every selection before any
+robot is drawn (:attr:`Selection.predicted_target_rms`), Table 4 and the paired
+Monte Carlo. Table 5 keeps the paper's five indices.
+
 Randomness: one :class:`numpy.random.SeedSequence` from the seed, spawned into
 independent streams per purpose, so a seed gives the same study.
 """
@@ -36,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal import stats
-from wrenchcal.design import select_configurations
+from wrenchcal.design import INDEX_I, select_configurations
 from wrenchcal.executor import map_tasks
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
@@ -48,6 +55,9 @@ from wrenchcal.validate import Errors, errors_between, predicted_position_rms
 from wrenchcal.workspace import ConfigurationPool, make_pools
 
 Array = NDArray[np.float64]
+
+STUDY_INDEX_NAMES: tuple[str, ...] = (*INDEX_NAMES, INDEX_I)
+"""Indices the MedRUE study can compare: the paper's O1–O5 and the task index I."""
 
 
 @dataclass(frozen=True)
@@ -63,7 +73,8 @@ class StudySettings:
     pool_size : int or None
         Configurations in Ω; None takes the robot's workspace data (40,000).
     indices : tuple of str
-        Observability indices compared (Table 4).
+        Indices compared (Table 4, the paired Monte Carlo): of
+        :data:`STUDY_INDEX_NAMES`; default O1–O5 and the task index I.
     selection_index : str
         Index whose selection is the headline calibration (paper: O1).
     noise : NoiseModel
@@ -85,7 +96,7 @@ class StudySettings:
     seed: int = 0
     n_calibration: int = 100
     pool_size: int | None = None
-    indices: tuple[str, ...] = INDEX_NAMES
+    indices: tuple[str, ...] = STUDY_INDEX_NAMES
     selection_index: str = "O1"
     noise: NoiseModel = field(default_factory=NoiseModel)
     noise_levels: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
@@ -100,9 +111,11 @@ class StudySettings:
             raise ValueError(f"n_calibration must be >= 1, got {self.n_calibration}")
         if self.pool_size is not None and self.pool_size <= self.n_calibration:
             raise ValueError(f"pool_size ({self.pool_size}) must exceed n_calibration ({self.n_calibration})")
-        unknown = [name for name in self.indices if name not in INDEX_NAMES]
+        unknown = [name for name in self.indices if name not in STUDY_INDEX_NAMES]
         if unknown:
-            raise ValueError(f"unknown observability index: {', '.join(unknown)} (known: {', '.join(INDEX_NAMES)})")
+            raise ValueError(f"unknown observability index: {', '.join(unknown)} (known: {', '.join(STUDY_INDEX_NAMES)})")
+        if len(set(self.indices)) != len(self.indices):
+            raise ValueError(f"indices repeat a name: {self.indices}")
         if self.selection_index not in self.indices:
             raise ValueError(f"selection_index {self.selection_index!r} must be one of indices {self.indices}")
         if self.monte_carlo < 0:
@@ -187,13 +200,37 @@ class IndexRun:
 
 @dataclass(frozen=True)
 class Selection:
-    """A DETMAX selection for one index: chosen indices into Ω, the index history and final O1–O5."""
+    """A DETMAX selection for one index.
+
+    Attributes
+    ----------
+    index : str
+    chosen : ndarray of int, shape (n,)
+        Indices into Ω.
+    history : ndarray, shape (iterations + 1,)
+        The index after every excursion (for I: ``sqrt(phi)``, non-increasing).
+    final_indices : dict of str to float
+        O1–O5 of the chosen design.
+    seconds : float
+        Wall time of the selection (not written to files).
+    predicted_target_rms : dict of str to float
+        Predicted RMS composed position error over Ω_t after calibrating from this
+        selection, m, at nominal parameters and the study's noise, before any robot
+        is drawn: under ``"crb"`` (Cramér–Rao bound, weights 1/σ) and
+        ``"estimator"`` (the covariance of the estimator the study uses).
+    """
 
     index: str
     chosen: NDArray[np.intp]
     history: Array
     final_indices: dict[str, float]
     seconds: float
+    predicted_target_rms: dict[str, float]
+
+    @property
+    def value(self) -> float:
+        """The index value of the chosen design: ``final_indices[index]``, for I ``sqrt(phi)``."""
+        return float(self.history[-1]) if self.index == INDEX_I else self.final_indices[self.index]
 
 
 @dataclass
@@ -215,6 +252,10 @@ class Study:
     monte_carlo: list[Calibration]
     monte_carlo_by_index: dict[str, list["IndexRun"]]
     times: StageTimes
+    task_target_q: Array | None = None
+    """Index I's target configurations (T, n_joints), SI; None when I is not compared."""
+    task_target_source: str = "omega_t"
+    """Where they come from: ``"omega_t"`` (the study's Ω_t) or the name of the ``--target`` file."""
 
 
 StageCallback = Callable[[str], None]
@@ -241,6 +282,24 @@ def _covariances(robot: Robot, q: Array, p: Array, free: NDArray[np.intp], sigma
         return crb, crb
     normal_inv = cast(Array, np.linalg.inv(jac.T @ jac))
     return normal_inv @ (jac.T @ (jac * variance[:, None])) @ normal_inv, crb
+
+
+def predicted_target_error(robot: Robot, q_cal: Array, target_q: Array, free: NDArray[np.intp], noise: NoiseModel, weighted: bool) -> dict[str, float]:
+    """Predicted RMS position error over ``target_q`` (T, n_joints) after calibrating from ``q_cal`` (n, n_joints), m.
+
+    First order at nominal parameters: the covariances of :func:`_covariances` at
+    ``noise`` (the mean of ``noise.samples`` readings per configuration), mapped by
+    :func:`wrenchcal.validate.predicted_position_rms` and aggregated as
+    ``sqrt(mean(pred²))`` over the targets. Keys ``"crb"`` and ``"estimator"``;
+    zeros without noise.
+    """
+    sigma_mean = noise.sigma / np.sqrt(noise.samples)
+    if not np.all(sigma_mean > 0):
+        return {"crb": 0.0, "estimator": 0.0}
+    nominal = robot.params.nominal
+    estimator, crb = _covariances(robot, q_cal, nominal, free, sigma_mean, weighted)
+    predicted = predicted_position_rms(robot, target_q, nominal, free, {"estimator": estimator, "crb": crb})
+    return {name: float(np.sqrt(np.mean(predicted[name] ** 2))) for name in ("crb", "estimator")}
 
 
 def calibrate_simulated(
@@ -347,11 +406,16 @@ def run_study(
     *,
     workers: int = 1,
     scheduler: str | None = None,
+    task_target_q: Array | None = None,
+    task_target_source: str = "omega_t",
 ) -> Study:
     """Run the whole simulation study (see the module docstring).
 
     The Monte Carlo's calibrations run through :func:`wrenchcal.executor.map_tasks`
     on ``workers`` processes or a Dask ``scheduler``; the results do not depend on it.
+    ``task_target_q`` (T, n_joints), SI, are index I's target configurations
+    (default: Ω_t; ``task_target_source`` names them in the results); every
+    error the study reports stays on Ω_w and Ω_t.
     """
     times = StageTimes()
     streams = _streams(settings.seed)
@@ -372,14 +436,22 @@ def run_study(
     free = blocks.free
     nominal = robot.params.nominal
 
+    targets = None
+    if INDEX_I in settings.indices:
+        from wrenchcal.plan import task_weight
+
+        targets = target.q if task_target_q is None else np.asarray(task_target_q, dtype=float)
     selections: dict[str, Selection] = {}
     for name in settings.indices:
         stage(f"selection {name}")
         start = time.perf_counter()
         detmax_progress = None if on_progress is None else (lambda it, value, n=name: on_progress(f"DETMAX {n}", it, 0, f"{n} = {value:.6g}"))
-        chosen = select_configurations(blocks.blocks, settings.n_calibration, index=name, rng=streams["selection"], progress=detmax_progress)
+        weight = None if name != INDEX_I or targets is None else task_weight(robot, name, targets, blocks)
+        chosen = select_configurations(blocks.blocks, settings.n_calibration, index=name, rng=streams["selection"], progress=detmax_progress, target=weight)
         final = chosen.observability.as_dict()
-        selections[name] = Selection(name, np.asarray(chosen.indices, dtype=np.intp), np.asarray(chosen.history, dtype=float), final, time.perf_counter() - start)
+        rows = np.asarray(chosen.indices, dtype=np.intp)
+        predicted = predicted_target_error(robot, whole.q[rows], target.q, free, settings.noise, settings.weighted)
+        selections[name] = Selection(name, rows, np.asarray(chosen.history, dtype=float), final, time.perf_counter() - start, predicted)
 
     stage("headline calibration")
     p_actual = actual_parameters(nominal, robot.params.kinds, free, settings.errors, streams["robot"])
@@ -428,7 +500,10 @@ def run_study(
     monte_carlo = [cal for cal, _ in runs]
     by_index_mc: dict[str, list[IndexRun]] = {name: [index_runs[name] for _, index_runs in runs] for name in selections}
     times.stop()
-    return Study(settings, robot, whole, target, ident, blocks, selections, headline, noise_free, by_index, by_noise, all_parameters, monte_carlo, by_index_mc, times)
+    return Study(
+        settings, robot, whole, target, ident, blocks, selections, headline, noise_free, by_index, by_noise, all_parameters, monte_carlo, by_index_mc, times,
+        targets, task_target_source if targets is not None else "omega_t",
+    )
 
 
 def summary_before_after(before: Array, after: Array) -> dict[str, dict[str, float | None]]:

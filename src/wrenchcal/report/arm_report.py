@@ -15,8 +15,9 @@ Writes into the output folder (all named in ``results.json`` under ``files``):
 * ``parameters.csv`` — actual, calibrated and floor parameters of every robot
   (file units, the unit in the key);
 * ``errors_target_robot1.csv`` — robot 1's errors at every configuration of Ω_t;
-* ``chosen_O1.csv`` (the calibration poses, with their row in Ω) and
-  ``pool_target.csv`` (Ω_t);
+* ``chosen_O1.csv`` (the calibration poses, with their row in Ω),
+  ``chosen_I_orient.csv`` and ``chosen_I.csv`` (the task indices' poses, when
+  compared) and ``pool_target.csv`` (Ω_t);
 * ``fig_robots.png`` (from ``robots.csv``), ``fig_sensor_matrix.png`` (from
   ``sensor_matrix.csv``).
 """
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from wrenchcal import __version__
+from wrenchcal import __version__, stats
 from wrenchcal.arm_study import INDEPENDENT_RANK, ArmStudy, PoseErrors, RobotResult, cog_in_sensor_frame
 from wrenchcal.calibrate import BIAS_NAMES
 from wrenchcal.io import json_safe, write_json, write_table
@@ -239,6 +240,7 @@ def _results(study: ArmStudy, command: str, robot_source: str, files: dict, rows
             "target_size": len(study.target),
             "poses": settings.n_poses,
             "selection_index": "O1",
+            "task_indices": list(settings.task_indices),
             "robots": settings.robots,
             "samples_per_pose": settings.samples,
             "noise_sigma_per_sample": {"force_N": settings.sigma_force, "torque_Nm": settings.sigma_torque},
@@ -297,7 +299,50 @@ def _results(study: ArmStudy, command: str, robot_source: str, files: dict, rows
         },
         "sensor_matrix": sensor | {"robot": 1, "claim": SENSOR_MATRIX_CLAIM, "levels": sensor_rows},
         "independent_study": {"robot": "ur5e", "values": INDEPENDENT_UR5E, "ours": ours if robot.name == "ur5e" else None},
+        "by_index": _by_index(study),
     }
+
+
+def _by_index(study: ArmStudy) -> dict:
+    """O1 against the task indices on the same robots and draws: predicted and achieved Ω_t errors per index, paired differences and t-tests."""
+    k = len(study.robots)
+    out: dict = {
+        "robots": k,
+        "compared_with": "O1",
+        "target_source": study.task_target_source,
+        "target_configurations": None if study.task_target_q is None else int(study.task_target_q.shape[0]),
+        "indices": {},
+    }
+    head = study.by_index.get("O1", [])
+    head_orientation = np.array([run.orientation for run in head]) * DEG
+    head_position = np.array([run.position for run in head]) * MM
+    for name, sel in study.selections.items():
+        runs = study.by_index.get(name, [])
+        orientation = np.array([run.orientation for run in runs]) * DEG
+        position = np.array([run.position for run in runs]) * MM
+        entry = {
+            "poses": int(sel.chosen.shape[0]),
+            "value": float(sel.history[-1]) if name != "O1" else sel.final_indices["O1"],
+            "chosen_pool_rows": [int(v) for v in sel.chosen],
+            "predicted_orientation_rms_crb_deg": sel.predicted["orientation"] * DEG,
+            "predicted_position_rms_crb_mm": sel.predicted["position"] * MM,
+            "converged": int(sum(run.converged for run in runs)),
+            "orientation_rms_deg": [float(v) for v in orientation],
+            "position_rms_mm": [float(v) for v in position],
+            "orientation_rms_mean_deg": float(orientation.mean()) if k else None,
+            "position_rms_mean_mm": float(position.mean()) if k else None,
+        }
+        if name != "O1" and k:
+            entry["orientation_O1_minus_this_deg"] = [float(v) for v in head_orientation - orientation]
+            entry["position_O1_minus_this_mm"] = [float(v) for v in head_position - position]
+            entry["robots_better_orientation"] = int(np.sum(orientation < head_orientation))
+        out["indices"][name] = entry
+    if k >= 2 and len(study.by_index) >= 2:
+        pairs = [("O1", name) for name in study.by_index if name != "O1"]
+        for key, scale, attribute in (("paired_t_tests_orientation", DEG, "orientation"), ("paired_t_tests_position", MM, "position")):
+            groups = {name: [getattr(run, attribute) * scale for run in runs] for name, runs in study.by_index.items()}
+            out[key] = stats.pairwise_t_tests(groups, pairs=pairs, paired=True).as_dict()
+    return out
 
 
 def _sensor_verdict(rows: list[dict]) -> dict:
@@ -392,6 +437,15 @@ def write_arm_study(study: ArmStudy, out_dir: Path, command: str, robot_source: 
     write_table(out_dir / "pool_target.csv", target, comments=comments + ["Ω_t: tool centre at nominal parameters, base frame"])
     files["chosen"] = "chosen_O1.csv"
     files["pool_target"] = "pool_target.csv"
+    task_chosen = {}
+    for name, sel in study.selections.items():
+        if name == "O1":
+            continue
+        columns = {"pool_row": [int(v) for v in sel.chosen]} | {c: study.whole.q[sel.chosen, k] / to_file[k] for k, c in enumerate(joints.columns)}
+        write_table(out_dir / f"chosen_{name}.csv", columns, comments=comments + [f"{name} = {float(sel.history[-1])!r} (DETMAX, {len(sel.chosen)} of {len(study.whole)})"])
+        task_chosen[name] = f"chosen_{name}.csv"
+    if task_chosen:
+        files["chosen_task"] = task_chosen
 
     col = _columns(rows)
     fig_robots = _figure_robots(
@@ -584,6 +638,8 @@ def build_arm_document(results: dict, figs: dict) -> Document:
     sel = results["selection"]
     doc.paragraph(f"DETMAX on O1 chose {sel['poses']} of {s['pool_size']} configurations (O1 = {sel['final_indices']['O1']:.4g}; `chosen_O1.csv`).")
 
+    _task_index_section(doc, results)
+
     doc.heading("Monte Carlo: errors on Ω_t")
     rows = []
     for label, summary, unit in (("TCP orientation (°)", ori, 4), ("TCP orientation, heading removed (°)", ori_nh, 4), ("TCP position (mm)", pos, 3)):
@@ -647,6 +703,32 @@ def build_arm_document(results: dict, figs: dict) -> Document:
         f"`results.json` (keys in docs/arm_study.md). Figures: {', '.join('`' + v + '`' for v in files['figures'].values())}."
     )
     return doc
+
+
+def _task_index_section(doc: Document, results: dict) -> None:
+    """The report's comparison of O1 with the task indices (results.json ``by_index``), when any is compared."""
+    by = results["by_index"]
+    if len(by["indices"]) < 2:
+        return
+    doc.heading("O1 against the task indices I_orient and I")
+    tests = {t["group_b"]: t for t in by.get("paired_t_tests_orientation", {}).get("tests", [])}
+    rows = []
+    for name, v in by["indices"].items():
+        t = tests.get(name)
+        rows.append(
+            [name, _f(v["predicted_orientation_rms_crb_deg"], 4), _f(v["orientation_rms_mean_deg"], 4), _f(v["predicted_position_rms_crb_mm"]), _f(v["position_rms_mean_mm"]),
+             f"{v['converged']}/{by['robots']}", "–" if t is None else f"{t['t_stat']:+.2f}", "–" if t is None else f"{t['pvalue']:.3g}",
+             "–" if t is None else ("yes" if t["significant"] else "no")]
+        )
+    source = "Ω_t" if by["target_source"] == "omega_t" else f"`{by['target_source']}`"
+    doc.table(
+        ["index", "predicted orientation RMS (°)", "achieved (°)", "predicted position RMS (mm)", "achieved (mm)", "converged", "paired t vs O1 (orientation)", "p", "significant (Bonferroni)"],
+        rows,
+        caption=f"Each index's {results['settings']['poses']} DETMAX poses (I_orient and I over the targets {source}); every robot recorded at each index's poses "
+        "with the same draws and calibrated. Predicted: the Cramér–Rao bound at nominal and the study's noise, before any robot is drawn, RMS over Ω_t; "
+        "achieved: mean over robots of the per-robot RMS over Ω_t after calibration (the noise part only shrinks: the floor stays). "
+        "t > 0: O1 has the larger orientation error.",
+    )
 
 
 __all__ = ["ARM_RESULTS_FORMAT", "build_arm_document", "write_arm_study", "PoseErrors"]

@@ -31,15 +31,21 @@ def _save(fig: plt.Figure, path: Path) -> Path:
 def index_history(histories: dict[str, Array], path: Path) -> Path:
     """Figure 4: the observability index at every DETMAX iteration (one panel per index, each with its own y label).
 
-    ``histories`` maps an index name (``O1`` … ``O5``) to its value after every
-    iteration, shape (iterations + 1,), on the scaled Jacobian (dimensionless).
+    ``histories`` maps an index name (``O1`` … ``O5``, or the task index ``I``)
+    to its value after every iteration, shape (iterations + 1,), on the scaled
+    Jacobian (dimensionless; for ``I`` the square root of the mean predicted TCP
+    position variance in the scaled units, which DETMAX lowers).
     """
     fig, axes = plt.subplots(1, len(histories), figsize=(3.2 * len(histories), 3.0), squeeze=False)
     for ax, (name, history) in zip(axes[0], histories.items()):
         ax.plot(np.arange(len(history)), history, marker=".", lw=1)
-        ax.set_title(f"DETMAX maximising {name}", fontsize=9)
+        if name == "I":
+            ax.set_title("DETMAX minimising I", fontsize=9)
+            ax.set_ylabel("I = √φ of the chosen set (scaled)", fontsize=8)
+        else:
+            ax.set_title(f"DETMAX maximising {name}", fontsize=9)
+            ax.set_ylabel(f"{name} of the chosen set (scaled Jacobian)", fontsize=8)
         ax.set_xlabel("iteration")
-        ax.set_ylabel(f"{name} of the chosen set (scaled Jacobian)", fontsize=8)
         ax.grid(alpha=0.3)
     return _save(fig, path)
 

@@ -26,6 +26,35 @@ INVARIANCE_TEXT = [
 ]
 
 
+def _task_index_paragraph(doc: Document, results: dict) -> None:
+    """Index I against the headline index (results.json ``task_index``): predicted, achieved, the paired test."""
+    task = results.get("task_index")
+    if task is None:
+        return
+    head, name = task["compared_with"], task["index"]
+    crb, est = task["predicted_target_rms_crb_mm"], task["predicted_target_rms_estimator_mm"]
+    source = "Ω_t" if task["target_source"] == "omega_t" else f"the {task['target_configurations']} configurations of `{task['target_source']}`"
+    text = (
+        f"**The task index {name}** (DETMAX minimising the mean predicted TCP position variance over {source}) against {head}: predicted Ω_t RMS "
+        f"{_f(crb[name], 3)} mm against {_f(crb[head], 3)} mm (Cramér–Rao, {_f(task['predicted_ratio_crb'], 2)}× lower; estimator "
+        f"{_f(est[name], 3)} against {_f(est[head], 3)} mm, {_f(task['predicted_ratio_estimator'], 2)}×)."
+    )
+    achieved = task.get("achieved_target_rms_mean_mm")
+    if achieved is not None:
+        diff = task["paired_difference_mm"]
+        text += (
+            f" Achieved on the same {results['monte_carlo_by_index']['robots']} Monte Carlo robots with the same noise: {_f(achieved[name], 3)} mm against "
+            f"{_f(achieved[head], 3)} mm (mean of the per-robot Ω_t RMS, {_f(task['achieved_ratio'], 2)}×); per robot, {head} − {name} = "
+            f"{_f(diff['mean'], 3)} ± {_f(diff['std'], 3)} mm, {task['robots_better_with_I']} of {results['monte_carlo_by_index']['robots']} robots better with {name}"
+        )
+        test = task.get("paired_t_test")
+        if test is not None:
+            verdict = "significant" if test["significant"] else "not significant"
+            text += f"; paired t = {_f(test['t_stat'], 2)}, p = {test['pvalue']:.3g} ({verdict} at the Bonferroni level {results['monte_carlo_by_index']['paired_t_tests_target_vs_I']['bonferroni_alpha']:.3g})"
+        text += "."
+    doc.paragraph(text)
+
+
 def _f(value: object, digits: int = 4) -> str:
     if value is None:
         return "–"
@@ -171,11 +200,16 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
     doc.heading("Selection of calibration configurations (DETMAX, paper Figure 4)")
     sel = results["selection"]
     doc.table(
-        ["maximised", "O1", "O2", "O3", "O4", "O5", "DETMAX iterations"],
-        [[name] + [f"{v['final_indices'][k]:.4g}" for k in ("O1", "O2", "O3", "O4", "O5")] + [str(len(v["history"]) - 1)] for name, v in sel.items()],
-        caption="Observability indices of each chosen set (scaled Jacobian of the identifiable parameters).",
+        ["chosen on", "O1", "O2", "O3", "O4", "O5", "DETMAX iterations", "predicted Ω_t RMS, CRB (mm)", "estimator (mm)"],
+        [[name] + [f"{v['final_indices'][k]:.4g}" for k in ("O1", "O2", "O3", "O4", "O5")] + [str(len(v["history"]) - 1)]
+         + [_f(v["predicted_target_rms_crb_mm"], 3), _f(v["predicted_target_rms_estimator_mm"], 3)] for name, v in sel.items()],
+        caption="Observability indices of each chosen set (scaled Jacobian of the identifiable parameters), and the RMS position error over Ω_t it predicts "
+        "after calibration at the study's noise, before any robot is drawn (first order at nominal: Cramér–Rao bound, and the covariance of the "
+        "unweighted least squares the study uses)" + (
+            "; I is chosen by minimising the mean predicted TCP position variance over its targets, not by maximising an index." if "I" in sel else "."
+        ),
     )
-    doc.figure(figures["index_history"], "Each panel: the index DETMAX maximises (its y axis), at every iteration of that index's own selection (paper Figure 4).")
+    doc.figure(figures["index_history"], "Each panel: the index DETMAX maximises (for I: minimises), at every iteration of that index's own selection (paper Figure 4).")
 
     # -- table 1 -----------------------------------------------------------------
     doc.heading("Parameters (paper Table 1)")
@@ -298,6 +332,8 @@ def build_document(results: dict, figures: dict[str, Path]) -> Document:
             caption=f"The honest comparison (beyond the paper): {mci['robots']} simulated robots, each calibrated from every index's selection with the same noise; "
             f"paired t-tests of the per-robot Ω_t RMS error against {s['selection_index']} (t > 0: {s['selection_index']} has the larger error).",
         )
+
+    _task_index_paragraph(doc, results)
 
     # -- table 6 ------------------------------------------------------------------------
     doc.heading("Measurement noise (paper Table 6)")

@@ -30,7 +30,9 @@ from typing import Callable
 import numpy as np
 
 from wrenchcal import __version__, stats
+from wrenchcal.design import INDEX_I
 from wrenchcal.io import json_safe, write_json, write_parameters, write_table
+from wrenchcal.observability import INDEX_NAMES
 from wrenchcal.report import figures
 from wrenchcal.robots.base import POSITION_COLUMNS
 from wrenchcal.robots.medrue import MedRUE
@@ -160,7 +162,8 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
         }
         for where in ("whole", "target")
     }
-    groups = {name: cal.after_whole.position_norm * MM for name, cal in study.by_index.items()}
+    # Table 5 is the paper's comparison of its five indices; I is compared in the paired Monte Carlo
+    groups = {name: cal.after_whole.position_norm * MM for name, cal in study.by_index.items() if name in INDEX_NAMES}
     normal_rng = np.random.default_rng(np.random.SeedSequence(settings.seed).spawn(10)[-1])
     normality = {name: stats.normality_ks(values[:2000], rng=normal_rng, n_mc_samples=999).as_dict() for name, values in groups.items()}
     table5: dict = {"normality_whole_first_2000": normality}
@@ -236,21 +239,30 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
     }
     runs = study.monte_carlo_by_index
     by_index_mc: dict = {"robots": len(mc), "indices": {}}
+    task_rms = np.array([run.target_rms_mm for run in runs[INDEX_I]]) if INDEX_I in runs else None
     for name, items in runs.items():
         target_rms = np.array([run.target_rms_mm for run in items])
         whole_rms = np.array([run.whole_rms_mm for run in items])
+        predicted = study.selections[name].predicted_target_rms
         by_index_mc["indices"][name] = {
             "converged": int(sum(run.converged for run in items)),
             "target_rms_mm": [float(v) for v in target_rms],
             "target_rms_mean_mm": float(target_rms.mean()) if len(items) else None,
             "target_rms_std_mm": float(target_rms.std(ddof=1)) if len(items) > 1 else None,
             "whole_rms_mean_mm": float(whole_rms.mean()) if len(items) else None,
+            "predicted_target_rms_crb_mm": predicted["crb"] * MM,
+            "predicted_target_rms_estimator_mm": predicted["estimator"] * MM,
         }
+        if task_rms is not None:
+            by_index_mc["indices"][name]["target_rms_minus_I_mm"] = [float(v) for v in target_rms - task_rms]
     if len(mc) >= 2 and len(runs) >= 2:
         groups_mc = {name: [run.target_rms_mm for run in items] for name, items in runs.items()}
         head_name = settings.selection_index
         pairs = [(head_name, name) for name in runs if name != head_name]
         by_index_mc["paired_t_tests_target"] = stats.pairwise_t_tests(groups_mc, pairs=pairs, paired=True).as_dict()
+        if task_rms is not None:
+            pairs_i = [(name, INDEX_I) for name in runs if name != INDEX_I]
+            by_index_mc["paired_t_tests_target_vs_I"] = stats.pairwise_t_tests(groups_mc, pairs=pairs_i, paired=True).as_dict()
     if not isinstance(robot, MedRUE):
         raise TypeError(f"the paper's study report needs the MedRUE, got {robot.name}")
     config = robot.config
@@ -300,7 +312,13 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
             "condition_after": _finite(ident.condition_after),
         },
         "selection": {
-            name: {"history": sel.history.tolist(), "final_indices": sel.final_indices, "chosen_pool_rows": sel.chosen.tolist()}
+            name: {
+                "history": sel.history.tolist(),
+                "final_indices": sel.final_indices,
+                "chosen_pool_rows": sel.chosen.tolist(),
+                "predicted_target_rms_crb_mm": sel.predicted_target_rms["crb"] * MM,
+                "predicted_target_rms_estimator_mm": sel.predicted_target_rms["estimator"] * MM,
+            }
             for name, sel in study.selections.items()
         },
         "identification": {
@@ -319,8 +337,53 @@ def _results(study: Study, settings: StudySettings, files: dict) -> dict:
         "all_parameters_perturbed": _calibration_tables(study.all_parameters),
         "monte_carlo": monte_carlo,
         "monte_carlo_by_index": by_index_mc,
+        "task_index": _task_index(study, settings, by_index_mc),
         "paper": paper,
     }
+
+
+def _task_index(study: Study, settings: StudySettings, by_index_mc: dict) -> dict | None:
+    """Index I against the headline index: predicted and achieved Ω_t RMS errors, the paired differences and test; None without I."""
+    if INDEX_I not in study.selections or study.task_target_q is None:
+        return None
+    head = settings.selection_index
+    predicted = {name: study.selections[name].predicted_target_rms for name in (head, INDEX_I)}
+    out: dict = {
+        "index": INDEX_I,
+        "compared_with": head,
+        "target_source": study.task_target_source,
+        "target_configurations": int(study.task_target_q.shape[0]),
+        "predicted_target_rms_crb_mm": {name: p["crb"] * MM for name, p in predicted.items()},
+        "predicted_target_rms_estimator_mm": {name: p["estimator"] * MM for name, p in predicted.items()},
+        "predicted_ratio_crb": _ratio(predicted[head]["crb"], predicted[INDEX_I]["crb"]),
+        "predicted_ratio_estimator": _ratio(predicted[head]["estimator"], predicted[INDEX_I]["estimator"]),
+    }
+    if head == INDEX_I or by_index_mc["robots"] == 0:
+        return out
+    indices = by_index_mc["indices"]
+    achieved = {name: indices[name]["target_rms_mean_mm"] for name in (head, INDEX_I)}
+    differences = np.array(indices[head]["target_rms_minus_I_mm"])
+    out |= {
+        "achieved_target_rms_mean_mm": achieved,
+        "achieved_ratio": _ratio(achieved[head], achieved[INDEX_I]),
+        "paired_difference_mm": {
+            "mean": float(differences.mean()),
+            "std": float(differences.std(ddof=1)) if differences.size > 1 else None,
+            "min": float(differences.min()),
+            "max": float(differences.max()),
+        },
+        "robots_better_with_I": int(np.sum(differences > 0)),
+    }
+    tests = by_index_mc.get("paired_t_tests_target_vs_I", {}).get("tests", [])
+    out["paired_t_test"] = next((t for t in tests if t["group_a"] == head), None)
+    return out
+
+
+def _ratio(numerator: float | None, denominator: float | None) -> float | None:
+    """``numerator / denominator``, or None where either is missing or the denominator is 0."""
+    if numerator is None or denominator is None or denominator == 0:
+        return None
+    return float(numerator / denominator)
 
 
 def _finite(value: float) -> float | None:
@@ -378,7 +441,7 @@ def write_study(study: Study, out_dir: Path) -> dict:
     files["chosen"] = {}
     for name, sel in study.selections.items():
         columns = {"pool_row": sel.chosen.tolist()} | {c: study.whole.q[sel.chosen, k] / to_file[k] for k, c in enumerate(joints.columns)}
-        value = sel.final_indices[name]
+        value = sel.value
         write_table(out_dir / f"chosen_{name}.csv", columns, comments=[f"robot: {robot.name}", f"index: {name} = {value!r} (DETMAX, {len(sel.chosen)} of {len(study.whole)})"])
         files["chosen"][name] = f"chosen_{name}.csv"
 
