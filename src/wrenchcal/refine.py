@@ -245,6 +245,8 @@ class RefineResult:
     iterations : int
     moved_poses : int
         Poses that moved.
+    held_poses : int
+        Poses outside the limits from the start (a ``--pool`` of the user's own), never moved.
     evaluations : int
         Criterion evaluations of trial designs (single-pose trials and combined steps).
     stop_reason : str
@@ -258,6 +260,7 @@ class RefineResult:
     loss_history: Array = field(repr=False)
     iterations: int
     moved_poses: int
+    held_poses: int
     evaluations: int
     stop_reason: str
 
@@ -286,7 +289,7 @@ class RefineResult:
         """One line: the index before and after, iterations, poses moved."""
         return (
             f"refined {self.index}: {self.value_start:.6g} -> {self.value:.6g} ({self.ratio:.4f}x) in {self.iterations} iterations, "
-            f"{self.moved_poses} of {self.q.shape[0]} poses moved"
+            f"{self.moved_poses} of {self.q.shape[0]} poses moved" + (f", {self.held_poses} held outside the limits" if self.held_poses else "")
         )
 
     def joint_moves(self, to_file: Array) -> Array:
@@ -304,6 +307,7 @@ class RefineResult:
             "iterations": self.iterations,
             "evaluations": self.evaluations,
             "moved_poses": self.moved_poses,
+            "held_poses": self.held_poses,
             "stop_reason": self.stop_reason,
             "loss_history": [float(v) for v in self.loss_history],
             "max_joint_move": {c: float(moves[:, k].max(initial=0.0)) for k, c in enumerate(columns)},
@@ -410,7 +414,7 @@ def refine_design(
     Parameters
     ----------
     q_start : ndarray, shape (n, n_joints)
-        The DETMAX design, SI; every pose valid.
+        The DETMAX design, SI; a pose that is not ``valid`` is held where it is.
     block_function : callable
         ``blocks(q)`` (k, r, m): the scaled blocks DETMAX chose on, for any configurations.
     criterion : Criterion
@@ -432,16 +436,15 @@ def refine_design(
     Raises
     ------
     ValueError
-        If a start pose is invalid or the start design's information matrix is singular.
+        If the start design's information matrix is singular.
     """
     q = np.array(q_start, dtype=float)
     n = q.shape[0]
     lower, upper = np.asarray(coordinates.lower, dtype=float), np.asarray(coordinates.upper, dtype=float)
     span = upper - lower
     periodic = span >= 2 * math.pi - 1e-12
-    if not np.all(valid(q)):
-        raise ValueError("refine: the start design holds invalid poses")
-    radius = np.full(n, settings.initial_step)
+    held = ~valid(q)  # outside the limits already (a pool of the user's own): stays where it is
+    radius = np.where(held, 0.0, settings.initial_step)
     blocks, d_blocks = block_derivatives(block_function, q, settings.difference_step)
     m = blocks.shape[2]
     loss, grad = criterion.gradient(blocks, d_blocks)
@@ -453,7 +456,7 @@ def refine_design(
     iterations = 0
     for iterations in range(1, settings.max_iterations + 1):
         if np.all(radius < settings.min_step) and restarts < settings.restarts:
-            radius[:] = settings.initial_step
+            radius[~held] = settings.initial_step
             restarts += 1
         active = np.flatnonzero(radius >= settings.min_step)
         if active.size == 0:
@@ -535,6 +538,7 @@ def refine_design(
         loss_history=np.array(history),
         iterations=iterations,
         moved_poses=moved,
+        held_poses=int(np.count_nonzero(held)),
         evaluations=evaluations,
         stop_reason=stop,
     )
