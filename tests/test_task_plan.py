@@ -36,21 +36,28 @@ def phi_of(blocks: np.ndarray, rows, weight: np.ndarray, prior: np.ndarray) -> f
 
 @pytest.mark.slow
 def test_plan_index_i_lowers_the_predicted_target_variance_below_o1() -> None:
-    """make_plan(index="I") on the plan's own (p, bias) blocks: its sqrt(phi) is the reported value and below O1's."""
+    """make_plan(index="I") on the plan's own (p, bias) blocks: its value is sqrt(phi) of its criterion, and its predicted error below O1's."""
     from wrenchcal.cache import recording_scaled_blocks
     from wrenchcal.plan import make_plan, plan_pool, task_weight
     from wrenchcal.robots import get_robot
+    from wrenchcal.task_criterion import posterior_rms
 
     robot = get_robot("medrue")
     task = make_plan(robot, 12, "I", 0, pool_size=300)
     o1 = make_plan(robot, 12, "O1", 0, pool_size=300)
-    scaled = recording_scaled_blocks(robot, plan_pool(robot, 300, 0), task.free)
-    weight = task_weight(robot, "I", plan_pool(robot, 300, 0, target=True), scaled)
+    pool_q, target_q = plan_pool(robot, 300, 0), plan_pool(robot, 300, 0, target=True)
+    scaled = recording_scaled_blocks(robot, pool_q, task.free)
+    weight = task_weight(robot, "I", target_q, scaled)
     bias = task.free >= len(robot.params)
     assert np.any(bias) and np.all(weight[bias] == 0.0) and np.all(weight[:, bias] == 0.0)  # the bias does not move the TCP
-    prior = ridge_prior(scaled.blocks)
-    assert task.value == pytest.approx(np.sqrt(phi_of(scaled.blocks, task.selection.indices, weight, prior)), rel=1e-9)
-    assert phi_of(scaled.blocks, task.selection.indices, weight, prior) < phi_of(scaled.blocks, o1.selection.indices, weight, prior)
+    criterion = task.criterion
+    assert criterion is not None and criterion.samples == 50
+    assert task.value == pytest.approx(np.sqrt(criterion.phi(task.selection.indices)), rel=1e-9)
+    predicted = posterior_rms(robot, "I", target_q, pool_q[task.selection.indices], augmented=True)
+    assert task.predicted_rms == pytest.approx(predicted, rel=1e-9)
+    assert task.as_dict()["prediction"]["predicted_rms_mm"] == task.predicted_rms
+    assert predicted < posterior_rms(robot, "I", target_q, pool_q[o1.selection.indices], augmented=True)
+    assert o1.criterion is None and "prediction" not in o1.as_dict()
 
 
 def test_plan_index_i_with_a_target_file_and_holdout(tmp_path: Path) -> None:

@@ -349,12 +349,19 @@ def _read_targets(robot: Robot, index_name: str, target_path: str | None) -> np.
     return q
 
 
-def _task_weight(robot: Robot, blocks, index_name: str, target_path: str | None, pool_size: int | None, seed: int, progress: _Progress):
-    """Index I's or I_orient's weight over the target configurations (``--target``, else Ω_t of the pool's draw); None for O1–O5."""
+def _check_samples(index_name: str, samples: int | None) -> None:
+    """``--samples`` only with the task indices (:class:`InputError` otherwise)."""
+    if samples is not None and index_name not in TASK_INDEX_CHOICES:
+        raise InputError("--samples is used by --index I_orient or --index I only (O1–O5 weigh every wrench row alike)")
+
+
+def _task_criterion(robot: Robot, blocks, pool_q: np.ndarray, index_name: str, target_path: str | None, pool_size: int | None, seed: int, progress: _Progress, samples: int | None):
+    """Index I's or I_orient's criterion over the target configurations (``--target``, else Ω_t of the pool's draw); None for O1–O5."""
     q = _read_targets(robot, index_name, target_path)
+    _check_samples(index_name, samples)
     if index_name not in TASK_INDEX_CHOICES:
         return None
-    from wrenchcal.plan import task_weight
+    from wrenchcal.task_criterion import task_criterion
 
     if q is None:
         from wrenchcal.cache import make_pools
@@ -362,14 +369,16 @@ def _task_weight(robot: Robot, blocks, index_name: str, target_path: str | None,
 
         q = make_pools(robot, pool_size, pool_generator(seed), lambda d, t: progress("pool", d, t))[1].q
     click.echo(f"index {index_name} over {q.shape[0]} target configurations", err=True)
-    return task_weight(robot, index_name, q, blocks)
+    return task_criterion(robot, index_name, q, blocks, pool_q, augmented=False, samples=samples)
 
 
-def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress, target: np.ndarray | None = None):
-    """DETMAX with a usable message when ``n`` is too small to identify the parameters."""
+def _run_detmax(blocks: np.ndarray, n_configs: int, index_name: str, seed: int, progress: _Progress, criterion=None):
+    """DETMAX with a usable message when ``n`` is too small to identify the parameters (on ``criterion``'s problem for I and I_orient)."""
     from wrenchcal.plan import run_detmax
 
-    return run_detmax(blocks, n_configs, index_name, seed, progress, target)
+    if criterion is not None:
+        return run_detmax(criterion.blocks, n_configs, index_name, seed, progress, criterion.target, criterion.prior)
+    return run_detmax(blocks, n_configs, index_name, seed, progress)
 
 
 def _print_arm_table(mc: dict) -> None:
@@ -438,6 +447,10 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
     help="Observability index to maximise; I: minimise the mean predicted TCP position variance over the target configurations; I_orient: the TCP orientation variance (serial arms).",
 )
 @click.option("--target", "target_path", type=click.Path(dir_okay=False), help="--index I or I_orient: the target configurations (joint CSV; default: the robot's target workspace Ω_t).")
+@click.option(
+    "--samples", "samples", type=click.IntRange(min=1), default=None,
+    help="--index I or I_orient: samples per pose of the recording (default 50, simulate-recording's); the index is the predicted RMS tool error, mm or deg.",
+)
 @click.option("--n", "n_configs", default=100, show_default=True, type=click.IntRange(min=1), help="Calibration configurations to choose.")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CSV of the chosen configurations (pool_row and joints).")
 @click.option("--pool-out", "pool_out", type=click.Path(dir_okay=False), help="Also write the pool Ω as CSV.")
@@ -449,9 +462,17 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 @seed_option
 @reports_input_errors
 def select(
-    index_name: str, target_path: str | None, n_configs: int, out_path: str, pool_out: str | None, json_path: str | None, pool_path: str | None, robot_name: str, pool_size: int | None, seed: int
+    index_name: str, target_path: str | None, samples: int | None, n_configs: int, out_path: str, pool_out: str | None, json_path: str | None, pool_path: str | None,
+    robot_name: str, pool_size: int | None, seed: int,
 ) -> None:
-    """Choose calibration configurations by DETMAX on an observability index (paper §4.1)."""
+    """Choose calibration configurations by DETMAX on an observability index (paper §4.1).
+
+    --index I / I_orient minimise the predicted RMS tool position (mm) /
+    orientation (deg) error over the target configurations instead, with the
+    sensor noise of simulate-recording, --samples per pose and the robot's
+    tolerances as prior (docs/design_selection.md).
+    """
+    _check_samples(index_name, samples)
     robot = get_robot(robot_name)
     progress = _Progress()
     whole, ident, blocks = _pool_and_identifiability(robot, pool_size, seed, pool_path, progress)
@@ -460,14 +481,19 @@ def select(
     needed = -(-ident.rank // 6)
     if n_configs < needed:
         raise InputError(f"--n {n_configs} is too small: {ident.rank} identifiable parameters need at least {needed} configurations (6 wrench rows each)")
-    target = _task_weight(robot, blocks, index_name, target_path, pool_size, seed, progress)
+    criterion = _task_criterion(robot, blocks, whole.q, index_name, target_path, pool_size, seed, progress, samples)
     click.echo(f"DETMAX on {index_name}: {n_configs} of {len(whole)} configurations, {ident.rank} identifiable parameters", err=True)
-    result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress, target)
+    result = _run_detmax(blocks.blocks, n_configs, index_name, seed, progress, criterion)
     to_file = robot.joints.to_si
     chosen = np.asarray(result.indices)
     value = result.value
     columns = {"pool_row": chosen.tolist()} | {c: whole.q[chosen, k] / to_file[k] for k, c in enumerate(robot.joints.columns)}
-    write_table(out_path, columns, comments=[f"robot: {robot.name}", f"index: {index_name} = {value!r} (DETMAX, {n_configs} of {len(whole)})"])
+    unit = "" if criterion is None else f" {criterion.unit}"
+    comments = [f"robot: {robot.name}", f"index: {index_name} = {value!r}{unit} (DETMAX, {n_configs} of {len(whole)})"]
+    if criterion is not None:
+        comments.append(criterion.sentence(value))
+        click.echo(criterion.sentence(value), err=True)
+    write_table(out_path, columns, comments=comments)
     if pool_out is not None:
         pool_columns = {c: whole.q[:, k] / to_file[k] for k, c in enumerate(robot.joints.columns)}
         pool_columns |= {c: whole.position[:, k] * 1e3 for k, c in enumerate(POSITION_COLUMNS)}
@@ -476,7 +502,8 @@ def select(
         selection = result.as_dict()
         # the keys in the file's order: robot, index, n, pool_size, seed, then the selection's own, then identifiability
         document = {"robot": robot.name, "index": selection.pop("index"), "n": n_configs, "pool_size": len(whole), "seed": seed}
-        write_json(json_path, document | selection | {"identifiability": _identifiability_document(robot, ident, len(whole))})
+        prediction = {} if criterion is None else {"prediction": criterion.as_dict(value)}
+        write_json(json_path, document | selection | prediction | {"identifiability": _identifiability_document(robot, ident, len(whole))})
     click.echo(f"{result.message}; wrote {out_path}", err=True)
 
 
@@ -492,8 +519,12 @@ plan_index_option = click.option(
 @plan_index_option
 @click.option("--target", "target_path", type=click.Path(dir_okay=False), help="--index I or I_orient: the target configurations (joint CSV; default: the target workspace Ω_t drawn with the pool).")
 @click.option(
-    "--out", "out_path", required=True, type=OutputFile(side_files=lambda out: {"holdout": plan_holdout_path(out)}),
-    help="Plan CSV: config_id and joint targets, in visiting order (with --holdout, OUT's stem + _holdout.csv too).",
+    "--samples", "samples", type=click.IntRange(min=1), default=None,
+    help="--index I or I_orient: samples per pose the recording will take (default 50, simulate-recording's); the index is the predicted RMS tool error, mm or deg.",
+)
+@click.option(
+    "--out", "out_path", required=True, type=OutputFile(side_files=lambda out: {"holdout": plan_holdout_path(out)} | plan_sizing_paths(out)),
+    help="Plan CSV: config_id and joint targets, in visiting order (with --holdout, OUT's stem + _holdout.csv too; with --target-accuracy, _sizing.csv and _sizing.png).",
 )
 @click.option(
     "--holdout", "holdout", type=click.IntRange(min=0), default=0, show_default=True,
@@ -507,14 +538,18 @@ plan_index_option = click.option(
 @click.option(
     "--target-accuracy", "target_accuracy", type=str, default=None,
     help="Pick --n and the samples per pose for this predicted RMS tool error over the target workspace: '1.0' or '1.0mm' (position), '0.05deg' (orientation, serial arms). "
-    "Prints the table of predicted error against poses and samples and the recording time; exits 4 when gravity alone cannot reach it.",
+    "Prints the table of predicted error against poses and samples and the recording time, writes it to OUT's stem + _sizing.csv and _sizing.png "
+    "(with --index I|I_orient: sized by DETMAX on that index, O1's curve beside it); exits 4 when gravity alone cannot reach it.",
 )
 @robot_option
 @pool_size_option
 @no_cache_option
 @seed_option
 @reports_input_errors
-def plan(n_configs: int, index_name: str, target_path: str | None, out_path: str, holdout: int, pool_path: str | None, fit: str, target_accuracy: str | None, robot_name: str, pool_size: int | None, seed: int) -> None:
+def plan(
+    n_configs: int, index_name: str, target_path: str | None, samples: int | None, out_path: str, holdout: int, pool_path: str | None, fit: str, target_accuracy: str | None,
+    robot_name: str, pool_size: int | None, seed: int,
+) -> None:
     """The calibration configurations to visit, ordered to keep joint travel short.
 
     DETMAX on the chosen index over the parameters a recorded calibration
@@ -529,14 +564,21 @@ def plan(n_configs: int, index_name: str, target_path: str | None, out_path: str
     """
     from wrenchcal.plan import make_plan
 
+    _check_samples(index_name, samples)
+    if samples is not None and target_accuracy is not None:
+        raise InputError("--target-accuracy chooses the samples per pose: drop --samples")
     robot = get_robot(robot_name)
     progress = _Progress()
     pool = None if pool_path is None else _pool(robot, pool_size, seed, pool_path, progress).q
     target_q = _read_targets(robot, index_name, target_path)
     sizing_comments: list[str] = []
     if target_accuracy is not None:
-        n_configs, sizing_comments = _size_plan(robot, target_accuracy, fit, pool, pool_size, seed)
-    result = make_plan(robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit, target_q=target_q)
+        n_configs, samples, sizing_comments = _size_plan(robot, target_accuracy, fit, pool, pool_size, seed, index_name, target_q, out_path)
+        samples = samples if index_name in TASK_INDEX_CHOICES else None
+    result = make_plan(
+        robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit, target_q=target_q,
+        samples=samples,
+    )
     write_table(out_path, result.columns(), comments=result.comments() + sizing_comments)
     if holdout:
         from wrenchcal.plan import holdout_configurations, plan_pool
@@ -562,22 +604,54 @@ def parse_target_accuracy(text: str) -> tuple[float, str]:
     return value, ("orientation" if match.group(2) == "deg" else "position")
 
 
-def _size_plan(robot: Robot, text: str, fit: str, pool: np.ndarray | None, pool_size: int | None, seed: int) -> tuple[int, list[str]]:
-    """``plan --target-accuracy``: print the sizing table, return the chosen ``--n`` and the plan file's comment lines."""
-    from wrenchcal.cache import recording_blocks
+def plan_sizing_paths(out_path: str | os.PathLike[str]) -> dict[str, Path]:
+    """Where ``plan --target-accuracy`` writes its table and figure: OUT's stem + ``_sizing.csv``, ``_sizing.png``."""
+    out = Path(out_path)
+    return {"sizing_csv": out.with_name(out.stem + "_sizing.csv"), "sizing_png": out.with_name(out.stem + "_sizing.png")}
+
+
+def _size_plan(
+    robot: Robot, text: str, fit: str, pool: np.ndarray | None, pool_size: int | None, seed: int, index_name: str, target_q: np.ndarray | None, out_path: str
+) -> tuple[int, int, list[str]]:
+    """``plan --target-accuracy``: print the sizing table, write ``_sizing.csv`` and ``_sizing.png``; return the chosen ``--n``, samples and the plan file's comment lines.
+
+    The sizing index is O1 (also for O2–O5, as ever), or I / I_orient with ``--index I|I_orient``,
+    with O1's curve predicted beside it for comparison.
+    The target is ``--target``, else for I / I_orient the Ω_t their plan is made for, else the verdict's Ω_t.
+    """
+    from wrenchcal.cache import recording_scaled_blocks
     from wrenchcal.calibrate import CalibrateSettings, accuracy_pools, select_parameters
+    from wrenchcal.design import INDEX_I, INDEX_I_ORIENT
     from wrenchcal.plan import plan_pool
-    from wrenchcal.sizing import size_recording
+    from wrenchcal.report.sizing_figure import sizing_png
+    from wrenchcal.sizing import DESIGN_SAMPLES, size_recording
+    from wrenchcal.task_criterion import task_criterion
 
     target, quantity = parse_target_accuracy(text)
     if fit != "all":
         raise InputError("--target-accuracy sizes a kinematic calibration: use it with --fit all")
+    task = INDEX_I if quantity == "position" else INDEX_I_ORIENT
+    if index_name in TASK_INDEX_CHOICES and index_name != task:
+        unit = "mm ('1.0')" if index_name == INDEX_I else "degrees ('0.05deg')"
+        raise InputError(f"--index {index_name} sizes for the TCP {'position' if index_name == INDEX_I else 'orientation'}: give --target-accuracy in {unit}, or use --index {task}")
     pool_q = plan_pool(robot, pool_size, seed) if pool is None else pool
     free = select_parameters(robot, CalibrateSettings(seed=seed), fit, explain=False).free
-    target_q = accuracy_pools(robot, seed)[1].q[:1000]
-    sizing = size_recording(robot, target, quantity, pool_q, target_q, free, recording_blocks(robot, pool_q, free), seed)
+    if target_q is None:
+        target_q = plan_pool(robot, pool_size, seed, target=True) if index_name in TASK_INDEX_CHOICES else accuracy_pools(robot, seed)[1].q[:1000]
+    scaled = recording_scaled_blocks(robot, pool_q, free)
+    # O1 sizing as ever; with --index I|I_orient, DETMAX on it and O1's curve beside it (the I curve beside
+    # O1's by default would cost about 5x the O1 sizing's CPU: docs/calibration.md)
+    index, compare_with = (task, "O1") if index_name in TASK_INDEX_CHOICES else ("O1", None)
+    criteria = {task: task_criterion(robot, task, target_q, scaled, pool_q, augmented=True, samples=DESIGN_SAMPLES)} if compare_with else {}
+    click.echo(f"sizing: DETMAX on {index}" + (f", and on {compare_with} for comparison" if compare_with else "") + f", over {len(target_q)} target configurations", err=True)
+    sizing = size_recording(robot, target, quantity, pool_q, target_q, free, scaled.blocks, seed, index=index, compare=compare_with, criteria=criteria)
     for line in sizing.table_lines():
         click.echo(line)
+    sides = plan_sizing_paths(out_path)
+    write_table(sides["sizing_csv"], sizing.columns(), comments=[f"robot: {robot.name}", *sizing.table_lines()[:1], f"floor: {sizing.floor!r} {sizing.unit}", f"target: {target!r} {sizing.unit}"])
+    with atomic_write(sides["sizing_png"], "wb") as stream:
+        stream.write(sizing_png(sizing))
+    click.echo(f"wrote {sides['sizing_csv']} and {sides['sizing_png'].name}", err=True)
     if sizing.choice is None:
         raise VerdictError(
             f"gravity alone cannot reach {target:g} {sizing.unit} RMS {quantity}: the floor is {sizing.floor:.3g} {sizing.unit}, "
@@ -589,7 +663,7 @@ def _size_plan(robot: Robot, text: str, fit: str, pool: np.ndarray | None, pool_
         f"recording about {choice.recording_time_s:.0f} s (sensor noise only: a real recording does worse)"
     )
     click.echo(line)
-    return choice.n, [line]
+    return choice.n, choice.samples, [line]
 
 
 def plan_holdout_path(out_path: str | os.PathLike[str]) -> Path:

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from wrenchcal.design import SelectionResult
     from wrenchcal.jacobian import ScaledBlocks
     from wrenchcal.robots.base import Robot
+    from wrenchcal.task_criterion import TaskCriterion
 
 Array = NDArray[np.float64]
 
@@ -119,7 +120,8 @@ class PlanResult:
     robot : Robot
     index : str
         The observability index maximised (``"O1"`` … ``"O5"``), or the task
-        index minimised (``"I"``, ``"I_orient"``: :attr:`value` is ``sqrt(phi)``).
+        index minimised (``"I"``, ``"I_orient"``: :attr:`value` is ``sqrt(phi)``,
+        the predicted RMS error the recording lowers, mm or deg).
     q : ndarray, shape (n, n_joints)
         Joint targets in visiting order, SI (m, rad).
     config_ids : tuple of str, length n
@@ -139,6 +141,10 @@ class PlanResult:
         ``"ok"`` (a plan that cannot be made raises :class:`~wrenchcal.errors.InputError`).
     message : str
         One line: configurations and total move time.
+    criterion : TaskCriterion or None
+        I and I_orient: the criterion minimised (:mod:`wrenchcal.task_criterion`),
+        whose :meth:`~wrenchcal.task_criterion.TaskCriterion.predicted_rms` of
+        :attr:`value` is the plan's predicted RMS tool error over the target.
     """
 
     robot: Robot = field(repr=False)
@@ -152,6 +158,7 @@ class PlanResult:
     unordered_move_time_s: float
     status: str = STATUS_OK
     message: str = ""
+    criterion: TaskCriterion | None = field(default=None, repr=False)
 
     @property
     def success(self) -> bool:
@@ -163,6 +170,11 @@ class PlanResult:
         """Value of the maximised index for the chosen configurations."""
         return self.selection.value
 
+    @property
+    def predicted_rms(self) -> float | None:
+        """I and I_orient: the predicted RMS tool error over the target, mm or deg (None for O1–O5)."""
+        return None if self.criterion is None else self.criterion.predicted_rms(self.value)
+
     def columns(self) -> dict[str, Any]:
         """The plan file's columns: ``config_id``, then the joints in file units (mm, deg)."""
         joints = self.robot.joints
@@ -171,14 +183,23 @@ class PlanResult:
     def comments(self) -> list[str]:
         """The plan file's ``#`` lines: robot, index value, order and move times."""
         n = len(self.config_ids)
-        return [
+        unit = "" if self.criterion is None else f" {self.criterion.unit}"
+        lines = [
             f"robot: {self.robot.name}",
-            f"index: {self.index} = {self.value!r} (DETMAX, {n} of {self.pool_size} configurations, {len(self.free)} parameters incl. sensor bias)",
+            f"index: {self.index} = {self.value!r}{unit} (DETMAX, {n} of {self.pool_size} configurations, {len(self.free)} parameters incl. sensor bias)",
             f"order: nearest neighbour + 2-opt on move time; total move time {self.move_time_s:.1f} s (unordered {self.unordered_move_time_s:.1f} s)",
         ]
+        if self.criterion is not None:
+            lines.append(self.criterion.sentence(self.value))
+        return lines
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready summary: status, the index, the move times and the joint targets in file units."""
+        """JSON-ready summary: status, the index, the move times and the joint targets in file units.
+
+        I and I_orient add ``prediction``
+        (:meth:`wrenchcal.task_criterion.TaskCriterion.as_dict`: ``predicted_rms_mm``, …).
+        """
+        extra = {} if self.criterion is None else {"prediction": self.criterion.as_dict(self.value)}
         return {
             "status": self.status,
             "success": self.success,
@@ -196,13 +217,17 @@ class PlanResult:
                 {"config_id": cid} | {c: float(v) for c, v in zip(self.robot.joints.columns, self.q[k] / self.robot.joints.to_si)}
                 for k, cid in enumerate(self.config_ids)
             ],
-        }
+        } | extra
 
 
-def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None) -> SelectionResult:
+def run_detmax(
+    blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None, prior: Array | None = None
+) -> SelectionResult:
     """DETMAX (:func:`wrenchcal.design.select_configurations`) with a usable message when ``n`` is too small.
 
-    ``target`` is index I's or I_orient's weight (:func:`task_weight`).
+    ``target`` and ``prior`` are index I's or I_orient's weight and prior precision
+    (:class:`wrenchcal.task_criterion.TaskCriterion`'s ``target`` and ``prior``, on
+    its ``blocks``; without ``prior``, ``select_configurations``' default ridge).
 
     Raises
     ------
@@ -213,7 +238,7 @@ def run_detmax(blocks: Array, n: int, index: str, seed: int, progress: Progress 
 
     report = None if progress is None else (lambda it, v: progress(f"DETMAX {index}", it, 0, f"{index} = {v:.6g}"))
     try:
-        return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report, target=target)
+        return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report, target=target, prior=prior)
     except ValueError as exc:
         if "singular" not in str(exc):
             raise
@@ -229,7 +254,10 @@ def task_weight(robot: Robot, index: str, target_q: Array, blocks: ScaledBlocks)
 
     ``"I"``: :func:`wrenchcal.jacobian.position_task_weight` (TCP position);
     ``"I_orient"``: :func:`wrenchcal.jacobian.orientation_task_weight` (TCP
-    orientation, serial arms only).
+    orientation, serial arms only). This is the criterion on unweighted rows (up
+    to the noise variance, with ``select_configurations``' ridge as prior);
+    ``plan`` and ``select`` minimise the physical one,
+    :func:`wrenchcal.task_criterion.task_criterion` (sensor noise, tolerances).
 
     Raises
     ------
@@ -259,6 +287,7 @@ def make_plan(
     log: Callable[[str], None] | None = None,
     fit: str = "all",
     target_q: Array | None = None,
+    samples: int | None = None,
 ) -> PlanResult:
     """The calibration configurations to visit on a real robot, ordered to keep joint travel short.
 
@@ -295,6 +324,11 @@ def make_plan(
         I and I_orient: the target configurations (SI, valid at nominal); default
         the target workspace Ω_t drawn with the pool (``pool_size``, ``seed``).
         Refused with the other indices.
+    samples : int, optional
+        I and I_orient: samples per pose the recording will take (default
+        ``simulate-recording``'s 50): the criterion is the predicted RMS tool
+        error with the sensor's noise and the robot's tolerances
+        (:func:`wrenchcal.task_criterion.task_criterion`). Refused with the other indices.
 
     Returns
     -------
@@ -312,6 +346,8 @@ def make_plan(
 
     if target_q is not None and index not in TASK_INDEX_NAMES:
         raise InputError("--target is used by --index I_orient or --index I only")
+    if samples is not None and index not in TASK_INDEX_NAMES:
+        raise InputError("--samples is used by --index I_orient or --index I only (O1–O5 weigh every wrench row alike)")
     if index in TASK_INDEX_NAMES and fit != "all":
         raise InputError(f"--index {index} plans for the tool's accuracy, which only the kinematics change: use it with --fit all")
     if pool is None:
@@ -325,14 +361,16 @@ def make_plan(
     free = select_parameters(robot, CalibrateSettings(seed=seed), fit, explain=False).free
     check_plan_size(n, len(whole_q), len(free), fit)
     scaled = recording_scaled_blocks(robot, whole_q, free)
-    weight = None
+    criterion = None
     if index in TASK_INDEX_NAMES:
+        from wrenchcal.task_criterion import task_criterion
+
         if target_q is None:
             target_q = plan_pool(robot, pool_size, seed, progress, target=True)
         if log is not None:
             log(f"index {index} over {len(target_q)} target configurations")
-        weight = task_weight(robot, index, target_q, scaled)
-    return plan_from_blocks(robot, whole_q, free, scaled.blocks, n, index, seed, progress, log=log, fit=fit, target=weight)
+        criterion = task_criterion(robot, index, target_q, scaled, whole_q, augmented=True, samples=samples)
+    return plan_from_blocks(robot, whole_q, free, scaled.blocks, n, index, seed, progress, log=log, fit=fit, criterion=criterion)
 
 
 def holdout_configurations(robot: Robot, pool_q: Array, calibration_q: Array, n: int) -> Array:
@@ -406,6 +444,7 @@ def plan_from_blocks(
     log: Callable[[str], None] | None = None,
     fit: str = "all",
     target: Array | None = None,
+    criterion: TaskCriterion | None = None,
 ) -> PlanResult:
     """:func:`make_plan` on a pool whose scaled Jacobian blocks are already computed (several plans from one pool).
 
@@ -420,14 +459,22 @@ def plan_from_blocks(
     n, index, seed, progress, log, fit
         As :func:`make_plan`.
     target : ndarray, shape (k, k), optional
-        I and I_orient (required there): the weight on ``blocks``' columns (:func:`task_weight`).
+        I and I_orient without ``criterion``: the weight on ``blocks``' columns
+        (:func:`task_weight`; unweighted rows, ridge prior).
+    criterion : TaskCriterion, optional
+        I and I_orient: DETMAX runs on its blocks, weight and prior instead
+        (:func:`wrenchcal.task_criterion.task_criterion` of these blocks), and the
+        result carries its predicted error.
     """
     from wrenchcal.robots.base import GravityRobot
 
     check_plan_size(n, len(whole_q), len(free), fit)
     if log is not None:
         log(f"DETMAX on {index}: {n} of {len(whole_q)} configurations, {len(free)} parameters")
-    selection = run_detmax(blocks, n, index, seed, progress, target)
+    if criterion is not None:
+        selection = run_detmax(criterion.blocks, n, index, seed, progress, criterion.target, criterion.prior)
+    else:
+        selection = run_detmax(blocks, n, index, seed, progress, target)
     chosen_q = whole_q[np.asarray(selection.indices)]
     if not isinstance(robot, GravityRobot):
         raise TypeError(f"{robot.name}: no joint speeds to order the plan by")
@@ -445,5 +492,7 @@ def plan_from_blocks(
         selection=selection,
         move_time_s=total,
         unordered_move_time_s=path_length(np.arange(n), times),
-        message=f"{n} configurations, total move time {total:.1f} s",
+        message=f"{n} configurations, total move time {total:.1f} s"
+        + ("" if criterion is None else f", predicted RMS {criterion.quantity} error {criterion.predicted_rms(selection.value):.3g} {criterion.unit}"),
+        criterion=criterion,
     )
