@@ -11,15 +11,16 @@ memory (``wait4``), and whether the versions agree: the same pool (bytes), the s
 identifiable set and elimination order, singular values (largest relative difference),
 the same blocks (bytes) and the same chosen configurations.
 
-* this checkout: a copy of its ``src/`` taken at the start (edits made meanwhile do not count);
-* ``--baseline REV``: the ``src/`` of git revision REV (``git archive``), in the same run.
+* new: a copy of this checkout's ``src/`` taken at the start (edits made meanwhile do not
+  count), or with ``--new REV`` the ``src/`` of git revision REV (``git archive``);
+* old, ``--baseline REV``: the ``src/`` of git revision REV, in the same run.
 
 Every process runs with one BLAS thread, as the ``wrenchcal`` command does.  Wall
 times depend on what else runs on the machine; the load average is printed before
 each run, and CPU times are the steadier figure.
 
     python benchmarks/bench_large_pool.py [--sizes 100000,1000000] [--robots medrue,ur5e]
-                                          [--n 100] [--seed 0] [--baseline REV]
+                                          [--n 100] [--seed 0] [--baseline REV] [--new REV]
 """
 
 from __future__ import annotations
@@ -116,12 +117,13 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=100, help="configurations to choose (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="--seed of select (default 0)")
     parser.add_argument("--baseline", default=None, help="git revision to compare with, in the same run (default: none)")
+    parser.add_argument("--new", default=None, help="git revision to measure as new (default: this checkout's src/)")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     robots = args.robots.split(",")
     with tempfile.TemporaryDirectory(prefix="bench_large_pool_") as tmp:
         folder = Path(tmp)
-        versions = [("new", snapshot("new", None, folder))]
+        versions = [("new" if args.new is None else f"new ({args.new})", snapshot("new", args.new, folder))]
         if args.baseline:
             versions.insert(0, (f"old ({args.baseline})", snapshot("old", args.baseline, folder)))
         print(f"{os.cpu_count()} cores; one BLAS thread per process; n = {args.n}, seed {args.seed}")

@@ -112,3 +112,15 @@ def test_triangular_factor_of_chunks_with_growing_zero_columns() -> None:
     np.testing.assert_array_equal(r[:, [3, 6]], 0.0)
     sigma = np.concatenate([np.linalg.svd(r, compute_uv=False), np.zeros(8 - min(r.shape))])
     np.testing.assert_allclose(sigma, np.linalg.svd(flat, compute_uv=False), rtol=1e-10, atol=1e-12 * np.abs(flat).max())
+
+
+@pytest.mark.parametrize("name", ["ur5e", "panda"])
+def test_forward_carries_the_joint_origins_of_the_same_evaluation(name: str) -> None:
+    """The joint-box sampler reads the joint origins from forward(): equal to joint_origins(q), bit for bit."""
+    robot = get_robot(name)
+    q = np.random.default_rng(8).uniform(robot.joint_min, robot.joint_max, size=(500, len(robot.joints)))
+    origins = robot.forward(q).joint_origins
+    assert origins is not None
+    np.testing.assert_array_equal(origins, robot.joint_origins(q))
+    medrue_robot = get_robot("medrue")
+    assert medrue_robot.forward(make_pools(medrue_robot, 10, np.random.default_rng(0))[0].q).joint_origins is None

@@ -349,7 +349,7 @@ class JointBoxWorkspace:
             batch = min(max(2 * (count - kept), 256), 100_000)
             q = rng.uniform(self.lower, self.upper, size=(batch, self.lower.size))
             result = robot.forward(q)
-            ok = result.valid & (self._lowest_height(robot, q, result.position) >= self.min_height)
+            ok = result.valid & (self._lowest_height(robot, q, result) >= self.min_height)
             parts.append(q[ok])
             kept += int(np.count_nonzero(ok))
             drawn += batch
@@ -365,12 +365,19 @@ class JointBoxWorkspace:
         return ConfigurationPool(name, q, result.position, np.column_stack([alpha, beta, gamma]), np.zeros(count, dtype=np.int_), 0)
 
     @staticmethod
-    def _lowest_height(robot: ForwardModel, q: Array, position: Array) -> Array:
-        """Least height (N,) above the mounting plane of the tool centre ``position`` (N, 3) and the joint origins after the first, m."""
-        height = position[:, 2]  # base frame: z is the normal of the mounting plane (floor, wall or ceiling)
-        origins = getattr(robot, "joint_origins", None)
+    def _lowest_height(robot: ForwardModel, q: Array, result: ForwardResult) -> Array:
+        """Least height (N,) above the mounting plane of the tool centre and the joint origins after the first, m.
+
+        ``result`` is ``robot.forward(q)``; its ``joint_origins`` where it has them
+        (serial chains: one evaluation of the chain), else ``robot.joint_origins(q)``.
+        """
+        height = result.position[:, 2]  # base frame: z is the normal of the mounting plane (floor, wall or ceiling)
+        origins = result.joint_origins
+        if origins is None:
+            evaluate = getattr(robot, "joint_origins", None)
+            origins = None if evaluate is None else evaluate(q)
         if origins is not None:  # every link above the plane, not only the tool (the first joint sits on it)
-            height = np.minimum(height, np.min(origins(q)[:, 1:, 2], axis=1, initial=np.inf))
+            height = np.minimum(height, np.min(origins[:, 1:, 2], axis=1, initial=np.inf))
         return height
 
     def contains(self, robot: ForwardModel, q: Array) -> NDArray[np.bool_]:
@@ -382,7 +389,7 @@ class JointBoxWorkspace:
         """
         q = np.asarray(q, dtype=float)
         inside = np.all((q >= self.lower) & (q <= self.upper), axis=1)
-        return inside & (self._lowest_height(robot, q, robot.forward(q).position) >= self.min_height)
+        return inside & (self._lowest_height(robot, q, robot.forward(q)) >= self.min_height)
 
     def pools(
         self, robot: ForwardModel, pool_size: int | None, rng: np.random.Generator, progress: Progress | None = None

@@ -100,6 +100,9 @@ class ForwardResult:
         True where the configuration is assembled and within the workspace limits.
     rotation : ndarray, shape (N, 3, 3), optional
         Tool orientation in the frame of ``position`` (robots on the generic core).
+    joint_origins : ndarray, shape (N, n_joints, 3), optional
+        Origins of the frames the joints move, base frame, m (serial chains: what the
+        joint-box sampler checks above the mounting plane, from the same evaluation).
     """
 
     position: Array
@@ -107,6 +110,7 @@ class ForwardResult:
     assembled: NDArray[np.bool_]
     valid: NDArray[np.bool_]
     rotation: Array | None = None
+    joint_origins: Array | None = None
 
 
 @dataclass(frozen=True)
@@ -201,6 +205,8 @@ class FlangeResult:
     omega, velocity : ndarray, shape (K, 3, N), or None
         Twist-form Jacobian for the model's K parameters (see
         :mod:`wrenchcal.robots.core`); None unless asked for.
+    joint_origins : ndarray, shape (N, n_joints, 3), or None
+        Origins of the frames the joints move, base frame, m, where the model has them.
     """
 
     rotation: Array
@@ -209,6 +215,7 @@ class FlangeResult:
     valid: NDArray[np.bool_]
     omega: Array | None = None
     velocity: Array | None = None
+    joint_origins: Array | None = None
 
 
 class GravityRobot(Robot):
@@ -255,6 +262,7 @@ class GravityRobot(Robot):
             flange.assembled,
             flange.valid,
             self.core.tool_rotation(flange.rotation, frames),
+            flange.joint_origins,
         )
 
     def jacobians(self, q: Array, p: Array | None = None) -> JacobianResult:

@@ -92,7 +92,7 @@ class SerialArm(GravityRobot):
         assembled = np.ones(q.shape[0], dtype=bool)
         valid = self.within_limits(q)
         if not jacobian:
-            return FlangeResult(pose.rotation, pose.translation, assembled, valid)
+            return FlangeResult(pose.rotation, pose.translation, assembled, valid, joint_origins=pose.joint_origins)
         assert pose.omega is not None and pose.velocity is not None
         return FlangeResult(pose.rotation, pose.translation, assembled, valid, pose.omega.transpose(2, 1, 0), pose.velocity.transpose(2, 1, 0))
 
