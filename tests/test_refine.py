@@ -101,6 +101,18 @@ def test_a_design_at_its_optimum_is_returned_unchanged() -> None:
     assert np.array_equal(result.q, start) and result.moved_poses == 0 and result.ratio == 1.0
 
 
+def test_a_pose_outside_the_limits_is_held_where_it_is() -> None:
+    """A pool of the user's own may hold poses beyond the workspace: they stay, the others move."""
+    robot, whole, blocks, _, n = problem("ur5e")
+    start = whole.q[select_configurations(blocks.blocks, n, "O1").indices]
+    start[0, 0] += 2 * np.pi if start[0, 0] < 0 else -2 * np.pi  # the same pose kinematically, outside the ±180° box, within the ±360° limits
+    assert robot.forward(start[:1]).valid[0] and not robot.workspace.contains(robot, start[:1])[0]
+    result = refine_robot_design(robot, start, wrench_block_function(robot, blocks.free, blocks.scale), Criterion("O1"), settings=RefineSettings(max_iterations=10))
+    assert result.held_poses == 1 and np.array_equal(result.q[0], start[0])
+    assert result.moved_poses > 0 and result.ratio > 1
+    assert np.all(pose_validity(robot)(result.q[1:]))
+
+
 @pytest.mark.parametrize("name", ["medrue", "ur5e"])
 def test_contains_holds_for_the_pools_and_not_beyond_the_limits(name: str) -> None:
     robot, whole, _, _, _ = problem(name)
@@ -125,3 +137,56 @@ def test_contains_holds_for_the_pools_and_not_beyond_the_limits(name: str) -> No
     tilted = robot.inverse(result.position, euler_xyz(np.full(20, np.radians(35.0)), np.zeros(20), np.full(20, np.pi)))  # alpha beyond 30°
     reached = tilted.q[np.all(np.isfinite(tilted.q), axis=1)]
     assert reached.shape[0] > 0 and not np.any(workspace.contains(robot, reached))
+
+
+# ------------------------------------------------------------------ select --refine
+
+POOL = ["--pool-size", "400", "--no-cache"]
+
+
+def run_cli(args: list[str]):
+    from click.testing import CliRunner
+
+    from wrenchcal.cli import main
+
+    return CliRunner().invoke(main, args)
+
+
+@pytest.mark.parametrize("index", ["O2", "O5"])
+def test_refine_with_a_non_smooth_index_exits_2_with_one_line(tmp_path, index: str) -> None:
+    result = run_cli(["select", "--index", index, "--refine", "--n", "20", "--out", str(tmp_path / "sel.csv"), *POOL])
+    lines = [line for line in result.output.splitlines() if line.startswith("wrenchcal: error:")]
+    assert result.exit_code == 2, result.output
+    assert lines == ["wrenchcal: error: --refine needs a smooth index: O1, I or I_orient"]
+    assert not (tmp_path / "sel.csv").exists()
+
+
+@pytest.mark.slow
+def test_select_refine_round_trip_writes_valid_refined_poses_in_the_same_columns(tmp_path) -> None:
+    import json
+
+    from wrenchcal.io import read_joints
+
+    robot = get_robot("medrue")
+    plain, refined = tmp_path / "plain.csv", tmp_path / "refined.csv"
+    args = ["select", "--index", "I", "--n", "20", *POOL]
+    result = run_cli([*args, "--out", str(plain), "--json", str(tmp_path / "plain.json")])
+    assert result.exit_code == 0, result.output
+    result = run_cli([*args, "--refine", "--out", str(refined), "--json", str(tmp_path / "refined.json")])
+    assert result.exit_code == 0, result.output
+    header = [line for line in plain.read_text().splitlines() if not line.startswith("#")][0]
+    assert [line for line in refined.read_text().splitlines() if not line.startswith("#")][0] == header  # same columns
+    q_plain, _ = read_joints(str(plain), robot.joints.columns, robot.joints.to_si)
+    q_refined, _ = read_joints(str(refined), robot.joints.columns, robot.joints.to_si)
+    assert q_refined.shape == q_plain.shape and not np.allclose(q_refined, q_plain)
+    assert np.all(pose_validity(robot)(q_refined))
+    plain_doc, doc = json.loads((tmp_path / "plain.json").read_text()), json.loads((tmp_path / "refined.json").read_text())
+    assert doc["chosen_pool_rows"] == plain_doc["chosen_pool_rows"]  # pool_row: the row each pose started from
+    refine = doc["refine"]
+    assert refine["value_before"] == pytest.approx(plain_doc["history"][-1], rel=1e-12)
+    assert refine["value_after"] < refine["value_before"] and refine["ratio"] > 1
+    assert refine["predicted_rms_mm"]["after"] < refine["predicted_rms_mm"]["before"]
+    assert doc["prediction"]["predicted_rms_mm"] == pytest.approx(refine["predicted_rms_mm"]["after"], rel=1e-12)
+    assert plain_doc["prediction"]["predicted_rms_mm"] == pytest.approx(refine["predicted_rms_mm"]["before"], rel=1e-9)
+    moves = np.array([[row[c] for c in robot.joints.columns] for row in refine["joint_moves"]])
+    np.testing.assert_allclose(moves, (q_refined - q_plain) / robot.joints.to_si, atol=1e-6)

@@ -456,6 +456,10 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 @click.option("--pool-out", "pool_out", type=click.Path(dir_okay=False), help="Also write the pool Ω as CSV.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the index history, identifiable set and final O1–O5 as JSON.")
 @click.option("--pool", "pool_path", type=click.Path(dir_okay=False), help="Choose from the configurations of this joint CSV instead of sampling Ω.")
+@click.option(
+    "--refine", "refine", is_flag=True,
+    help="After DETMAX, move every chosen pose continuously within the joint and workspace limits to improve the index further (O1, I, I_orient; docs/design_selection.md).",
+)
 @robot_option
 @pool_size_option
 @no_cache_option
@@ -463,7 +467,7 @@ def identifiability(robot_name: str, pool_size: int | None, seed: int, pool_path
 @reports_input_errors
 def select(
     index_name: str, target_path: str | None, samples: int | None, n_configs: int, out_path: str, pool_out: str | None, json_path: str | None, pool_path: str | None,
-    robot_name: str, pool_size: int | None, seed: int,
+    refine: bool, robot_name: str, pool_size: int | None, seed: int,
 ) -> None:
     """Choose calibration configurations by DETMAX on an observability index (paper §4.1).
 
@@ -471,8 +475,16 @@ def select(
     orientation (deg) error over the target configurations instead, with the
     sensor noise of simulate-recording, --samples per pose and the robot's
     tolerances as prior (docs/design_selection.md).
+
+    --refine then moves the chosen poses off the pool, within the joint and
+    workspace limits, while the same criterion strictly improves; the file's
+    pool_row is the row each pose started from.
     """
     _check_samples(index_name, samples)
+    if refine:
+        from wrenchcal.refine import check_refine_index
+
+        check_refine_index(index_name)
     robot = get_robot(robot_name)
     progress = _Progress()
     whole, ident, blocks = _pool_and_identifiability(robot, pool_size, seed, pool_path, progress)
@@ -487,9 +499,23 @@ def select(
     to_file = robot.joints.to_si
     chosen = np.asarray(result.indices)
     value = result.value
-    columns = {"pool_row": chosen.tolist()} | {c: whole.q[chosen, k] / to_file[k] for k, c in enumerate(robot.joints.columns)}
+    chosen_q = whole.q[chosen]
+    refinement = None
+    if refine:
+        from wrenchcal.refine import refine_selection
+
+        click.echo(f"refining the {n_configs} poses beyond the pool on {index_name}", err=True)
+        refinement = refine_selection(
+            robot, blocks.free, blocks.scale, chosen_q, index_name, criterion, progress=lambda it, v: progress(f"refine {index_name}", it, 0, f"{index_name} = {v:.6g}")
+        )
+        click.echo(refinement.comment(), err=True)
+        chosen_q, value = refinement.result.q, refinement.result.value
+    columns = {"pool_row": chosen.tolist()} | {c: chosen_q[:, k] / to_file[k] for k, c in enumerate(robot.joints.columns)}
     unit = "" if criterion is None else f" {criterion.unit}"
-    comments = [f"robot: {robot.name}", f"index: {index_name} = {value!r}{unit} (DETMAX, {n_configs} of {len(whole)})"]
+    how = "DETMAX" if refinement is None else "DETMAX, then refined beyond the pool"
+    comments = [f"robot: {robot.name}", f"index: {index_name} = {value!r}{unit} ({how}, {n_configs} of {len(whole)})"]
+    if refinement is not None:
+        comments.append(refinement.comment())
     if criterion is not None:
         comments.append(criterion.sentence(value))
         click.echo(criterion.sentence(value), err=True)
@@ -503,7 +529,8 @@ def select(
         # the keys in the file's order: robot, index, n, pool_size, seed, then the selection's own, then identifiability
         document = {"robot": robot.name, "index": selection.pop("index"), "n": n_configs, "pool_size": len(whole), "seed": seed}
         prediction = {} if criterion is None else {"prediction": criterion.as_dict(value)}
-        write_json(json_path, document | selection | prediction | {"identifiability": _identifiability_document(robot, ident, len(whole))})
+        refined = {} if refinement is None else {"refine": refinement.as_dict(robot.joints.columns, to_file)}
+        write_json(json_path, document | selection | prediction | refined | {"identifiability": _identifiability_document(robot, ident, len(whole))})
     click.echo(f"{result.message}; wrote {out_path}", err=True)
 
 
