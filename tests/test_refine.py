@@ -190,3 +190,27 @@ def test_select_refine_round_trip_writes_valid_refined_poses_in_the_same_columns
     assert plain_doc["prediction"]["predicted_rms_mm"] == pytest.approx(refine["predicted_rms_mm"]["before"], rel=1e-9)
     moves = np.array([[row[c] for c in robot.joints.columns] for row in refine["joint_moves"]])
     np.testing.assert_allclose(moves, (q_refined - q_plain) / robot.joints.to_si, atol=1e-6)
+
+
+def test_plan_refine_with_a_non_smooth_index_is_refused() -> None:
+    from wrenchcal.errors import InputError
+    from wrenchcal.plan import make_plan
+
+    with pytest.raises(InputError, match="--refine needs a smooth index: O1, I or I_orient"):
+        make_plan(get_robot("ur5e"), 10, "O4", pool_size=200, refine=True)
+
+
+@pytest.mark.slow
+def test_plan_refine_orders_refined_valid_poses_and_reports_the_gain() -> None:
+    from wrenchcal.plan import make_plan
+
+    robot = get_robot("ur5e")
+    plain = make_plan(robot, 10, "O1", seed=0, pool_size=300)
+    refined = make_plan(robot, 10, "O1", seed=0, pool_size=300, refine=True)
+    assert refined.selection.indices.tolist() == plain.selection.indices.tolist()
+    assert refined.refinement is not None and refined.refinement.result.value_start == pytest.approx(plain.value, rel=1e-12)
+    assert refined.value > plain.value  # O1 of the (p, bias) blocks, strictly better
+    assert np.all(pose_validity(robot)(refined.q))
+    document = refined.as_dict()
+    assert document["value"] == refined.value and document["refine"]["ratio"] > 1
+    assert any(line.startswith("refined O1:") for line in refined.comments())

@@ -568,6 +568,10 @@ plan_index_option = click.option(
     "Prints the table of predicted error against poses and samples and the recording time, writes it to OUT's stem + _sizing.csv and _sizing.png "
     "(with --index I|I_orient: sized by DETMAX on that index, O1's curve beside it); exits 4 when gravity alone cannot reach it.",
 )
+@click.option(
+    "--refine", "refine", is_flag=True,
+    help="After DETMAX, move every chosen pose continuously within the joint and workspace limits to improve the index further, then order them (O1, I, I_orient; docs/design_selection.md).",
+)
 @robot_option
 @pool_size_option
 @no_cache_option
@@ -575,7 +579,7 @@ plan_index_option = click.option(
 @reports_input_errors
 def plan(
     n_configs: int, index_name: str, target_path: str | None, samples: int | None, out_path: str, holdout: int, pool_path: str | None, fit: str, target_accuracy: str | None,
-    robot_name: str, pool_size: int | None, seed: int,
+    refine: bool, robot_name: str, pool_size: int | None, seed: int,
 ) -> None:
     """The calibration configurations to visit, ordered to keep joint travel short.
 
@@ -594,6 +598,10 @@ def plan(
     _check_samples(index_name, samples)
     if samples is not None and target_accuracy is not None:
         raise InputError("--target-accuracy chooses the samples per pose: drop --samples")
+    if refine:
+        from wrenchcal.refine import check_refine_index
+
+        check_refine_index(index_name)
     robot = get_robot(robot_name)
     progress = _Progress()
     pool = None if pool_path is None else _pool(robot, pool_size, seed, pool_path, progress).q
@@ -604,7 +612,7 @@ def plan(
         samples = samples if index_name in TASK_INDEX_CHOICES else None
     result = make_plan(
         robot, n_configs, index_name, seed, pool=pool, pool_size=pool_size, progress=progress, log=lambda line: click.echo(line, err=True), fit=fit, target_q=target_q,
-        samples=samples,
+        samples=samples, refine=refine,
     )
     write_table(out_path, result.columns(), comments=result.comments() + sizing_comments)
     if holdout:

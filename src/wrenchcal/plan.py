@@ -21,6 +21,7 @@ from wrenchcal.errors import InputError
 if TYPE_CHECKING:
     from wrenchcal.design import SelectionResult
     from wrenchcal.jacobian import ScaledBlocks
+    from wrenchcal.refine import SelectionRefinement
     from wrenchcal.robots.base import Robot
     from wrenchcal.task_criterion import TaskCriterion
 
@@ -145,6 +146,9 @@ class PlanResult:
         I and I_orient: the criterion minimised (:mod:`wrenchcal.task_criterion`),
         whose :meth:`~wrenchcal.task_criterion.TaskCriterion.predicted_rms` of
         :attr:`value` is the plan's predicted RMS tool error over the target.
+    refinement : SelectionRefinement or None
+        With ``refine``: the poses moved beyond the pool (:func:`wrenchcal.refine.refine_selection`);
+        :attr:`q` holds the refined poses and :attr:`value` their index value.
     """
 
     robot: Robot = field(repr=False)
@@ -159,6 +163,7 @@ class PlanResult:
     status: str = STATUS_OK
     message: str = ""
     criterion: TaskCriterion | None = field(default=None, repr=False)
+    refinement: SelectionRefinement | None = field(default=None, repr=False)
 
     @property
     def success(self) -> bool:
@@ -167,8 +172,8 @@ class PlanResult:
 
     @property
     def value(self) -> float:
-        """Value of the maximised index for the chosen configurations."""
-        return self.selection.value
+        """Value of the index for the plan's configurations (refined ones with ``refine``)."""
+        return self.selection.value if self.refinement is None else self.refinement.result.value
 
     @property
     def predicted_rms(self) -> float | None:
@@ -186,9 +191,12 @@ class PlanResult:
         unit = "" if self.criterion is None else f" {self.criterion.unit}"
         lines = [
             f"robot: {self.robot.name}",
-            f"index: {self.index} = {self.value!r}{unit} (DETMAX, {n} of {self.pool_size} configurations, {len(self.free)} parameters incl. sensor bias)",
+            f"index: {self.index} = {self.value!r}{unit} (DETMAX{'' if self.refinement is None else ', then refined beyond the pool'}, {n} of {self.pool_size} configurations, "
+            f"{len(self.free)} parameters incl. sensor bias)",
             f"order: nearest neighbour + 2-opt on move time; total move time {self.move_time_s:.1f} s (unordered {self.unordered_move_time_s:.1f} s)",
         ]
+        if self.refinement is not None:
+            lines.append(self.refinement.comment())
         if self.criterion is not None:
             lines.append(self.criterion.sentence(self.value))
         return lines
@@ -200,6 +208,8 @@ class PlanResult:
         (:meth:`wrenchcal.task_criterion.TaskCriterion.as_dict`: ``predicted_rms_mm``, …).
         """
         extra = {} if self.criterion is None else {"prediction": self.criterion.as_dict(self.value)}
+        if self.refinement is not None:
+            extra["refine"] = self.refinement.as_dict(self.robot.joints.columns, self.robot.joints.to_si)
         return {
             "status": self.status,
             "success": self.success,
@@ -288,6 +298,7 @@ def make_plan(
     fit: str = "all",
     target_q: Array | None = None,
     samples: int | None = None,
+    refine: bool = False,
 ) -> PlanResult:
     """The calibration configurations to visit on a real robot, ordered to keep joint travel short.
 
@@ -329,6 +340,10 @@ def make_plan(
         ``simulate-recording``'s 50): the criterion is the predicted RMS tool
         error with the sensor's noise and the robot's tolerances
         (:func:`wrenchcal.task_criterion.task_criterion`). Refused with the other indices.
+    refine : bool
+        O1, I and I_orient: after DETMAX, move the poses beyond the pool while the
+        same criterion strictly improves (:func:`wrenchcal.refine.refine_selection`),
+        then order them.
 
     Returns
     -------
@@ -348,6 +363,10 @@ def make_plan(
         raise InputError("--target is used by --index I_orient or --index I only")
     if samples is not None and index not in TASK_INDEX_NAMES:
         raise InputError("--samples is used by --index I_orient or --index I only (O1–O5 weigh every wrench row alike)")
+    if refine:
+        from wrenchcal.refine import check_refine_index
+
+        check_refine_index(index)
     if index in TASK_INDEX_NAMES and fit != "all":
         raise InputError(f"--index {index} plans for the tool's accuracy, which only the kinematics change: use it with --fit all")
     if pool is None:
@@ -370,7 +389,9 @@ def make_plan(
         if log is not None:
             log(f"index {index} over {len(target_q)} target configurations")
         criterion = task_criterion(robot, index, target_q, scaled, whole_q, augmented=True, samples=samples)
-    return plan_from_blocks(robot, whole_q, free, scaled.blocks, n, index, seed, progress, log=log, fit=fit, criterion=criterion)
+    return plan_from_blocks(
+        robot, whole_q, free, scaled.blocks, n, index, seed, progress, log=log, fit=fit, criterion=criterion, refine_scale=scaled.scale if refine else None
+    )
 
 
 def holdout_configurations(robot: Robot, pool_q: Array, calibration_q: Array, n: int) -> Array:
@@ -445,6 +466,7 @@ def plan_from_blocks(
     fit: str = "all",
     target: Array | None = None,
     criterion: TaskCriterion | None = None,
+    refine_scale: Array | None = None,
 ) -> PlanResult:
     """:func:`make_plan` on a pool whose scaled Jacobian blocks are already computed (several plans from one pool).
 
@@ -465,6 +487,10 @@ def plan_from_blocks(
         I and I_orient: DETMAX runs on its blocks, weight and prior instead
         (:func:`wrenchcal.task_criterion.task_criterion` of these blocks), and the
         result carries its predicted error.
+    refine_scale : ndarray, shape (k,), optional
+        The blocks' column scale: given, the DETMAX poses are refined beyond the pool
+        (O1, or I / I_orient with ``criterion``; :func:`wrenchcal.refine.refine_selection`)
+        before they are ordered.
     """
     from wrenchcal.robots.base import GravityRobot
 
@@ -476,6 +502,20 @@ def plan_from_blocks(
     else:
         selection = run_detmax(blocks, n, index, seed, progress, target)
     chosen_q = whole_q[np.asarray(selection.indices)]
+    refinement = None
+    value = selection.value
+    if refine_scale is not None:
+        from wrenchcal.refine import recording_block_function, refine_selection
+
+        if log is not None:
+            log(f"refining the {n} poses beyond the pool on {index}")
+        report = None if progress is None else (lambda it, v: progress(f"refine {index}", it, 0, f"{index} = {v:.6g}"))
+        refinement = refine_selection(
+            robot, free, refine_scale, chosen_q, index, criterion, block_function=recording_block_function(robot, free, refine_scale), progress=report
+        )
+        if log is not None:
+            log(refinement.comment())
+        chosen_q, value = refinement.result.q, refinement.result.value
     if not isinstance(robot, GravityRobot):
         raise TypeError(f"{robot.name}: no joint speeds to order the plan by")
     speeds = robot.joint_speeds
@@ -493,6 +533,7 @@ def plan_from_blocks(
         move_time_s=total,
         unordered_move_time_s=path_length(np.arange(n), times),
         message=f"{n} configurations, total move time {total:.1f} s"
-        + ("" if criterion is None else f", predicted RMS {criterion.quantity} error {criterion.predicted_rms(selection.value):.3g} {criterion.unit}"),
+        + ("" if criterion is None else f", predicted RMS {criterion.quantity} error {criterion.predicted_rms(value):.3g} {criterion.unit}"),
         criterion=criterion,
+        refinement=refinement,
     )

@@ -599,6 +599,22 @@ def wrench_block_function(robot: Robot, free: NDArray[np.intp], scale: Array) ->
     return blocks
 
 
+def recording_block_function(robot: Robot, free: NDArray[np.intp], scale: Array) -> BlockFunction:
+    """The scaled blocks of ``plan``: the ``(p, bias)`` Jacobian at nominal, zero bias, on ``free``, divided by ``scale``.
+
+    As :func:`wrenchcal.cache.recording_scaled_blocks` (``calibrate.augmented_predictor``), for any configurations.
+    """
+    from wrenchcal.calibrate import augmented_predictor
+
+    x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
+
+    def blocks(q: Array) -> Array:
+        jacobian = augmented_predictor(robot, q)(x0).jacobian.reshape(len(q), 6, -1)
+        return np.asarray(jacobian[:, :, free], dtype=float) / scale
+
+    return blocks
+
+
 def detmax_default_prior(blocks: Array, ridge: float | None = None) -> Array:
     """The prior precision (m,) DETMAX's index I uses when none is given: ``ridge * diag(M_pool) / N`` of the pool ``blocks`` (N, r, m)."""
     from wrenchcal.design import DetmaxSettings
@@ -765,6 +781,7 @@ def refine_selection(
     index: str,
     task: TaskProblem | None = None,
     *,
+    block_function: BlockFunction | None = None,
     settings: RefineSettings = RefineSettings(),
     progress: RefineProgress | None = None,
 ) -> SelectionRefinement:
@@ -782,6 +799,10 @@ def refine_selection(
         I and I_orient (required there): DETMAX's criterion; the new poses' blocks
         go through its ``rows`` (noise weighting and prior whitening), its
         ``target`` and ``prior`` are kept.
+    block_function : callable, optional
+        The blocks DETMAX chose on, for any configurations, on ``free`` and
+        ``scale``: default ``select``'s (:func:`wrench_block_function`); ``plan``'s
+        are :func:`recording_block_function`.
     settings, progress
         As :func:`refine_design`.
 
@@ -793,7 +814,7 @@ def refine_selection(
     from wrenchcal.observability import indices_of_jacobian
 
     check_refine_index(index)
-    wrench_blocks = wrench_block_function(robot, free, scale)
+    wrench_blocks = wrench_block_function(robot, free, scale) if block_function is None else block_function
 
     def final_indices(q: Array) -> ObservabilityIndices:
         return indices_of_jacobian(wrench_blocks(q).reshape(-1, len(free)), q.shape[0])
