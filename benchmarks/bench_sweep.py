@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--no-dask", action="store_true", help="skip the LocalCluster run")
     args = parser.parse_args()
     grid = [
-        "sweep", "--robot", "medrue", "--n", "20,30,40,60", "--index", "O1,O2", "--noise", "1.0,0.5", "--samples", args.samples,
+        "sweep", "--robot", "medrue", "--n", "20,30,40,60", "--index", "O1,I", "--noise", "1.0,0.5", "--samples", args.samples,
         "--monte-carlo", str(args.monte_carlo), "--pool-size", str(args.pool_size), "--seed", "0",
     ]
     cells = 4 * 2 * 2

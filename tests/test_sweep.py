@@ -10,13 +10,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from wrenchcal.cli import main
 from wrenchcal.errors import InputError
 from wrenchcal.executor import map_tasks
-from wrenchcal.sweep import SWEEP_COLUMNS, SweepGrid
+from wrenchcal.sweep import SWEEP_COLUMNS, SweepGrid, plan_key
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "sweep.md"
 
@@ -111,8 +112,29 @@ def test_index_is_checked_against_the_design_module_at_run_time(monkeypatch) -> 
 
     with pytest.raises(InputError, match="unknown observability index O9"):
         SweepGrid(n=(20,), indices=("O1", "O9"))
-    monkeypatch.setattr(design, "INDEX_NAMES", (*design.INDEX_NAMES, "O9"))
+    monkeypatch.setattr(design, "DESIGN_INDEX_NAMES", (*design.DESIGN_INDEX_NAMES, "O9"))
     assert SweepGrid(n=(20,), indices=("O1", "O9")).indices == ("O1", "O9")
+
+
+def test_task_index_plans_are_per_samples_and_noise_the_others_shared() -> None:
+    assert plan_key(20, "O1", 10, 1.0) == plan_key(20, "O1", 100, 0.5) == (20, "O1")
+    assert plan_key(20, "I", 10, 1.0) != plan_key(20, "I", 100, 1.0) != plan_key(20, "I", 100, 0.5)
+    assert plan_key(20, "I_orient", 10, 1.0) == (20, "I_orient", 10, 1.0)
+    assert SweepGrid(n=(20,), indices=("O1", "I", "I_orient")).indices == ("O1", "I", "I_orient")
+
+
+@pytest.mark.slow  # two pools' DETMAX on I
+def test_a_sweeps_index_i_plan_is_plan_index_i_with_the_cells_samples() -> None:
+    from wrenchcal.plan import make_plan
+    from wrenchcal.robots import get_robot
+    from wrenchcal.sweep import prepare_sweep
+
+    robot = get_robot("ur5e")
+    grid = SweepGrid(n=(15,), indices=("I",), samples=(5, 200), noise=(1.0,), robots=1, pool_size=1500, seed=3)
+    context = prepare_sweep(robot, grid)
+    for samples in (5, 200):
+        plan = make_plan(robot, 15, "I", seed=3, pool_size=1500, samples=samples)
+        np.testing.assert_array_equal(context.plans[plan_key(15, "I", samples, 1.0)].q, plan.q)
 
 
 def test_grid_cells_in_table_order() -> None:

@@ -1259,7 +1259,7 @@ def _float_list(option: str, text: str) -> tuple[float, ...]:
 
 @main.command()
 @click.option("--n", "n_list", required=True, metavar="N1,N2,…", help="Calibration configurations per plan, comma-separated (e.g. 20,40,60).")
-@click.option("--index", "index_list", default="O1", show_default=True, metavar="I1,I2,…", help="Observability indices, comma-separated (those `wrenchcal.design` supports: O1–O5, …).")
+@click.option("--index", "index_list", default="O1", show_default=True, metavar="I1,I2,…", help="Indices, comma-separated (those `wrenchcal.design` supports: O1–O5, and the task indices I and I_orient, planned per samples and noise).")
 @click.option("--samples", "samples_list", default="50", show_default=True, metavar="S1,S2,…", help="Samples per configuration, comma-separated.")
 @click.option("--noise", "noise_list", default="1.0", show_default=True, metavar="F1,F2,…", help="Factors on simulate-recording's sensor noise σ, comma-separated (1.0 = that noise: the ATI Mini40 accuracy as 3σ).")
 @click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=1), default=20, show_default=True, help="Simulated robots K per cell.")

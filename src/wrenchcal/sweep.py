@@ -7,9 +7,12 @@ users' own path is followed:
 1. **plan** — DETMAX on the index over the parameters a recording identifies
    (kinematics, sensor bias, tool mass and centre of gravity) on the pool Ω,
    ordered for short joint travel: exactly ``wrenchcal plan --n N --index I
-   --seed S [--pool-size M]`` (:func:`wrenchcal.plan.plan_from_blocks`). The plan
-   depends on ``(n, index)`` and the pool only, so it is made once per
-   ``(n, index)`` and shared by every robot, sample count and noise level;
+   --seed S [--pool-size M]`` (:func:`wrenchcal.plan.plan_from_blocks`). An
+   O1–O5 plan depends on ``(n, index)`` and the pool only, so it is made once per
+   ``(n, index)`` and shared by every robot, sample count and noise level; an I or
+   I_orient plan (``plan --index I --samples S``: the predicted tool error over the
+   target workspace Ω_t, the cell's sensor noise and samples weighing the rows
+   against the robot's tolerances) once per ``(n, index, samples, noise)``;
 2. **record** — robot ``k`` (drawn as ``simulate-recording`` draws it: every
    parameter nominal + a normal error with the robot's tolerance as σ — the prior
    ``calibrate`` assumes —, the tool's centre of gravity within ±2 mm and its mass
@@ -44,7 +47,7 @@ import json
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any, Callable, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,10 +84,24 @@ ProgressCallback = Callable[[str, int, int, str], None]
 
 
 def known_indices() -> tuple[str, ...]:
-    """The observability indices :mod:`wrenchcal.design` supports now (looked up at run time)."""
+    """The indices :mod:`wrenchcal.design` supports now (looked up at run time): O1–O5, I and I_orient."""
     from wrenchcal import design
 
-    return tuple(design.INDEX_NAMES)
+    return tuple(design.DESIGN_INDEX_NAMES)
+
+
+def plan_key(n: int, index: str, samples: int, noise: float) -> tuple[int, str] | tuple[int, str, int, float]:
+    """The key of a cell's plan in :attr:`SweepContext.plans`.
+
+    O1–O5 weigh every wrench row alike, so their plan depends on ``(n, index)``
+    only and is shared by every sample count and noise level. I and I_orient
+    minimise the predicted tool error of the recording the cell simulates (its
+    samples per pose and its sensor noise weigh the rows against the prior), so
+    theirs is made per ``(n, index, samples, noise)``.
+    """
+    from wrenchcal.design import TASK_INDEX_NAMES
+
+    return (n, index, samples, float(noise)) if index in TASK_INDEX_NAMES else (n, index)
 
 
 @dataclass(frozen=True)
@@ -183,7 +200,8 @@ class SweepContext:
         The entries of ``(p, bias)`` every calibration fits.
     target_q : ndarray, shape (N_t, n_joints)
         The target workspace Ω_t of the calibrations' predicted accuracy, SI.
-    plans : dict of (int, str) to SweepPlan
+    plans : dict of tuple to SweepPlan
+        Keyed by :func:`plan_key`: ``(n, index)``, or ``(n, index, samples, noise)`` for I and I_orient.
     pool_size : int
         Configurations of Ω the plans were chosen from.
     """
@@ -192,7 +210,7 @@ class SweepContext:
     seed: int
     selection: Any
     target_q: Array
-    plans: dict[tuple[int, str], SweepPlan]
+    plans: dict[tuple[int, str] | tuple[int, str, int, float], SweepPlan]
     pool_size: int
 
 
@@ -245,7 +263,7 @@ def calibrate_task(context: SweepContext, task: SweepTask) -> dict[str, object]:
     from wrenchcal.simulate import simulate_recording
 
     robot = context.robot
-    plan = context.plans[(task.n, task.index)]
+    plan = context.plans[plan_key(task.n, task.index, task.samples, task.noise)]
     row: dict[str, object] = {"n": task.n, "index": task.index, "samples": task.samples, "noise": float(task.noise), "mc_robot": task.mc_robot}
     row |= {name: "" for name in SWEEP_COLUMNS[5:]}
     model = recording_model(task.samples, task.noise)
@@ -339,15 +357,20 @@ class SweepResult:
 
 
 def prepare_sweep(robot: Robot, grid: SweepGrid, log: Callable[[str], None] | None = None, on_progress: ProgressCallback | None = None) -> SweepContext:
-    """The shared part of a sweep: the pool, the parameter selection, one plan per ``(n, index)``, the target pool.
+    """The shared part of a sweep: the pool, the parameter selection, one plan per :func:`plan_key`, the target pool.
+
+    I and I_orient are planned as ``plan --index I --samples S`` plans them
+    (:func:`wrenchcal.task_criterion.task_criterion` over the target workspace Ω_t
+    drawn with the pool), with the cell's sensor noise.
 
     Raises
     ------
     InputError
         Naming ``--n`` when an ``n`` is larger than the pool or too small to identify the parameters.
     """
-    from wrenchcal.cache import recording_blocks
+    from wrenchcal.cache import recording_scaled_blocks
     from wrenchcal.calibrate import CalibrateSettings, select_parameters
+    from wrenchcal.design import TASK_INDEX_NAMES
     from wrenchcal.plan import check_plan_size, consecutive_move_times, plan_from_blocks, plan_pool
     from wrenchcal.robots.base import GravityRobot
     from wrenchcal.workspace import make_pools
@@ -367,11 +390,21 @@ def prepare_sweep(robot: Robot, grid: SweepGrid, log: Callable[[str], None] | No
     for n in grid.n:  # fail fast, before the Jacobian
         check_plan_size(n, len(whole_q), len(free))
     say(f"scaled wrench Jacobian over {len(whole_q)} configurations")
-    blocks = recording_blocks(robot, whole_q, free)  # those of make_plan: one Jacobian for every (n, index)
-    plans = {}
-    for n, index in itertools.product(grid.n, grid.indices):
-        plan = plan_from_blocks(robot, whole_q, free, blocks, n, index, grid.seed, on_progress, log=log)
-        plans[(n, index)] = SweepPlan(plan.q, plan.config_ids, np.concatenate([[0.0], consecutive_move_times(plan.q, robot.joint_speeds)]))
+    scaled = recording_scaled_blocks(robot, whole_q, free)  # those of make_plan: one Jacobian for every plan
+    target_q = plan_pool(robot, grid.pool_size, grid.seed, target=True) if any(index in TASK_INDEX_NAMES for index in grid.indices) else None
+    plans: dict[tuple[int, str] | tuple[int, str, int, float], SweepPlan] = {}
+    for n, index, samples, noise in grid.cells():
+        key = plan_key(n, index, samples, noise)
+        if key in plans:
+            continue
+        criterion = None
+        if index in TASK_INDEX_NAMES:
+            from wrenchcal.task_criterion import task_criterion
+
+            model = recording_model(samples, noise)
+            criterion = task_criterion(robot, index, cast(Array, target_q), scaled, whole_q, augmented=True, sigma=np.asarray(model.sigma), samples=samples)
+        plan = plan_from_blocks(robot, whole_q, free, scaled.blocks, n, index, grid.seed, on_progress, log=log, criterion=criterion)
+        plans[key] = SweepPlan(plan.q, plan.config_ids, np.concatenate([[0.0], consecutive_move_times(plan.q, robot.joint_speeds)]))
     target = make_pools(robot, PREDICTION_POOL, np.random.default_rng(grid.seed))[1]
     return SweepContext(robot, grid.seed, selection, target.q, plans, len(whole_q))
 
