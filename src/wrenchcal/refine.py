@@ -668,7 +668,7 @@ class PoseCoordinates:
         return np.nan_to_num(solution.q), np.asarray(solution.valid, dtype=bool)
 
     def joint_jacobian(self, q: Array) -> Array:
-        """``∂q/∂x`` (k, 6, 6): the inverse of the forward pose's central differences."""
+        """``∂q/∂x`` (k, 6, 6): the (pseudo-)inverse of the forward pose's central differences."""
         k, joints = q.shape
         shifts = np.eye(joints) * self.step
         plus = self.of((q[:, None, :] + shifts).reshape(-1, joints)).reshape(k, joints, -1)
@@ -676,7 +676,7 @@ class PoseCoordinates:
         difference = plus - minus
         difference[:, :, 3:] = _wrap(difference[:, :, 3:])
         d_pose = np.swapaxes(difference / (2 * self.step), 1, 2)  # (k, pose, joint)
-        return cast(Array, np.linalg.inv(d_pose))  # numpy's stubs widen inv's float64 to floating
+        return cast(Array, np.linalg.pinv(d_pose))  # pinv: a singular pose map gives a usable (least-norm) direction, not an error
 
 
 def refine_coordinates(robot: Robot) -> Coordinates:
