@@ -81,10 +81,12 @@ def test_a_small_study_writes_the_task_index_keys_and_they_validate(medrue: MedR
     from wrenchcal.report.study_report import write_study
 
     settings = StudySettings(pool_size=1500, n_calibration=30, noise_levels=(1.0,), monte_carlo=3, quick=True)
-    study = run_study(medrue, settings)
+    _, target = make_pools(medrue, 1500, np.random.default_rng(9))
+    study = run_study(medrue, settings, task_target_q=target.q[:100], task_target_source="t.csv")  # as reproduce --target t.csv
     results = write_study(study, tmp_path)
     jsonschema.Draft202012Validator(json.loads((DOCS / "results_schema.json").read_text())).validate(results)
     task = results["task_index"]
+    assert (task["target_source"], task["target_configurations"], results["settings"]["target_size"]) == ("t.csv", 100, len(study.target))
     sel = results["selection"]
     assert task["predicted_target_rms_crb_mm"] == {"O1": sel["O1"]["predicted_target_rms_crb_mm"], "I": sel["I"]["predicted_target_rms_crb_mm"]}
     assert task["predicted_ratio_crb"] == pytest.approx(sel["O1"]["predicted_target_rms_crb_mm"] / sel["I"]["predicted_target_rms_crb_mm"], rel=1e-12)
@@ -95,6 +97,7 @@ def test_a_small_study_writes_the_task_index_keys_and_they_validate(medrue: MedR
     assert task["robots_better_with_I"] == int(np.sum(differences > 0))
     test = task["paired_t_test"]
     assert (test["group_a"], test["group_b"]) == ("O1", "I")
+    assert task["planned_comparison_significant"] == (test["pvalue"] < task["planned_comparison_alpha"])
     # Table 5 stays the paper's five indices; Table 4 and the chosen files include I
     assert set(results["table5"]["normality_whole_first_2000"]) == {"O1", "O2", "O3", "O4", "O5"}
     assert "I" in results["table4"]["target"]
@@ -102,7 +105,7 @@ def test_a_small_study_writes_the_task_index_keys_and_they_validate(medrue: MedR
     assert "The task index I" in (tmp_path / "report.md").read_text()
 
 
-def test_without_i_the_study_has_no_task_index(medrue: MedRUE) -> None:
+def test_study_settings_refuse_i_orient_and_repeated_indices() -> None:
     with pytest.raises(ValueError, match="unknown observability index: I_orient"):
         StudySettings(indices=("O1", "I_orient"))
     with pytest.raises(ValueError, match="repeat"):

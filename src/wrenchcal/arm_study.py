@@ -29,8 +29,8 @@ of arrays and frozen dataclasses (no files, no terminal):
    errors from the calibration's covariance and from the Cramér–Rao bound;
 6. **sensor calibration matrix** — one robot recorded through ``(I + E)`` with
    ``E`` of relative size ε (:func:`sensor_matrix_error`);
-7. **task indices** — DETMAX on I_orient (TCP orientation) and I (TCP position)
-   over target configurations (default Ω_t) beside O1: each selection's predicted
+7. **task indices** — DETMAX on I_orient (TCP orientation; and I, TCP position,
+   when asked) over target configurations (default Ω_t) beside O1: each selection's predicted
    Ω_t errors at nominal (Cramér–Rao bound at the study's noise), and every Monte
    Carlo robot recorded again at each selection's poses, with the same draws
    (the robot, its bias and the recording's random stream), and calibrated: the
@@ -54,7 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.calibrate import BIAS_NAMES, CalibrationOutcome, PreparedData, calibrate, prepare
-from wrenchcal.design import INDEX_I, INDEX_I_ORIENT, TASK_INDEX_NAMES, select_configurations
+from wrenchcal.design import INDEX_I_ORIENT, TASK_INDEX_NAMES, select_configurations
 from wrenchcal.executor import map_tasks
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import Prediction, identify
@@ -131,7 +131,9 @@ class ArmStudySettings:
         Relative sizes ε of the sensor calibration-matrix error (0, 0.1 %, 0.3 %, 1 %).
     task_indices : tuple of str
         Task indices compared with O1 (:data:`wrenchcal.design.TASK_INDEX_NAMES`;
-        default I_orient and I; empty: O1 only).
+        default I_orient: I, the TCP position, is added on request — gravity
+        cannot see an arm's translations, and its DETMAX is the costliest;
+        empty: O1 only).
     quick : bool
         Marks the reduced ``--quick`` study in its outputs.
     """
@@ -147,7 +149,7 @@ class ArmStudySettings:
     pulled_configurations: int = 0
     tolerances: Tolerances = field(default_factory=Tolerances)
     sensor_matrix_levels: tuple[float, ...] = (0.0, 1e-3, 3e-3, 1e-2)
-    task_indices: tuple[str, ...] = (INDEX_I_ORIENT, INDEX_I)
+    task_indices: tuple[str, ...] = (INDEX_I_ORIENT,)
     quick: bool = False
 
     def __post_init__(self) -> None:

@@ -1021,7 +1021,7 @@ def still(
 @click.option(
     "--index", "task_indices", multiple=True, type=click.Choice(TASK_INDEX_CHOICES),
     help="Task index compared with the study's observability indices on the same robots and noise (paired; repeat for both on an arm): "
-    "I (TCP position) or I_orient (TCP orientation, serial arms). Default: I for the MedRUE, I_orient and I for an arm.",
+    "I (TCP position) or I_orient (TCP orientation, serial arms). Default: I for the MedRUE, I_orient for an arm (--index I_orient --index I: both).",
 )
 @click.option("--target", "target_path", type=click.Path(dir_okay=False), help="The task index's target configurations (joint CSV; default: the study's target workspace Ω_t, where its errors are reported).")
 @robot_option
@@ -1052,7 +1052,7 @@ def reproduce(
 
     With the default --robot medrue: the paper's study (MedRUE), O1–O5 and the
     task index I compared. With a serial arm (--robot ur5e, panda or a robot
-    file): the arm study (docs/arm_study.md), O1 against I_orient and I.
+    file): the arm study (docs/arm_study.md), O1 against I_orient (and I).
     The Monte Carlo runs on --workers processes or a Dask --scheduler; the files
     are the same, byte for byte, whatever runs it.
     """
@@ -1143,7 +1143,7 @@ def _print_task_index(task: dict | None) -> None:
         line += f"; achieved, mean over robots, {achieved[name]:.3f} vs {achieved[head]:.3f} mm"
     test = task.get("paired_t_test")
     if test is not None:
-        line += f", paired t = {test['t_stat']:.2f}, p = {test['pvalue']:.3g}"
+        line += f", paired t = {test['t_stat']:.2f}, p = {test['pvalue']:.3g}" + (" (significant)" if task["planned_comparison_significant"] else " (not significant)")
     click.echo(line, err=True)
 
 

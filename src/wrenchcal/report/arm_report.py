@@ -710,7 +710,7 @@ def _task_index_section(doc: Document, results: dict) -> None:
     by = results["by_index"]
     if len(by["indices"]) < 2:
         return
-    doc.heading("O1 against the task indices I_orient and I")
+    doc.heading("O1 against the task indices: " + ", ".join(name for name in by["indices"] if name != "O1"))
     tests = {t["group_b"]: t for t in by.get("paired_t_tests_orientation", {}).get("tests", [])}
     rows = []
     for name, v in by["indices"].items():
@@ -724,7 +724,7 @@ def _task_index_section(doc: Document, results: dict) -> None:
     doc.table(
         ["index", "predicted orientation RMS (°)", "achieved (°)", "predicted position RMS (mm)", "achieved (mm)", "converged", "paired t vs O1 (orientation)", "p", "significant (Bonferroni)"],
         rows,
-        caption=f"Each index's {results['settings']['poses']} DETMAX poses (I_orient and I over the targets {source}); every robot recorded at each index's poses "
+        caption=f"Each index's {results['settings']['poses']} DETMAX poses (the task indices over the targets {source}); every robot recorded at each index's poses "
         "with the same draws and calibrated. Predicted: the Cramér–Rao bound at nominal and the study's noise, before any robot is drawn, RMS over Ω_t; "
         "achieved: mean over robots of the per-robot RMS over Ω_t after calibration (the noise part only shrinks: the floor stays). "
         "t > 0: O1 has the larger orientation error.",

@@ -50,7 +50,11 @@ def _task_index_paragraph(doc: Document, results: dict) -> None:
         test = task.get("paired_t_test")
         if test is not None:
             verdict = "significant" if test["significant"] else "not significant"
-            text += f"; paired t = {_f(test['t_stat'], 2)}, p = {test['pvalue']:.3g} ({verdict} at the Bonferroni level {results['monte_carlo_by_index']['paired_t_tests_target_vs_I']['bonferroni_alpha']:.3g})"
+            planned = "significant" if task["planned_comparison_significant"] else "not significant"
+            text += (
+                f"; paired t = {_f(test['t_stat'], 2)}, p = {test['pvalue']:.3g}: {planned} as the one planned comparison (α = {task['planned_comparison_alpha']:g}), "
+                f"{verdict} at the Bonferroni level over every index against {name} ({results['monte_carlo_by_index']['paired_t_tests_target_vs_I']['bonferroni_alpha']:.3g})"
+            )
         text += "."
     doc.paragraph(text)
 

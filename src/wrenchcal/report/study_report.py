@@ -41,6 +41,8 @@ from wrenchcal.validate import Errors
 
 RESULTS_FORMAT = "wrenchcal-results/1"
 MM = 1e3
+PLANNED_COMPARISON_ALPHA = 0.05
+"""Significance level of the one planned comparison of ``task_index`` (the selection index against I), uncorrected."""
 
 
 def paper_values() -> dict:
@@ -375,7 +377,11 @@ def _task_index(study: Study, settings: StudySettings, by_index_mc: dict) -> dic
         "robots_better_with_I": int(np.sum(differences > 0)),
     }
     tests = by_index_mc.get("paired_t_tests_target_vs_I", {}).get("tests", [])
-    out["paired_t_test"] = next((t for t in tests if t["group_a"] == head), None)
+    test = next((t for t in tests if t["group_a"] == head), None)
+    out["paired_t_test"] = test
+    # the issue's own question is this one comparison: judged alone at alpha, beside the test's Bonferroni flag over every index vs I
+    out["planned_comparison_alpha"] = PLANNED_COMPARISON_ALPHA
+    out["planned_comparison_significant"] = None if test is None or test["pvalue"] is None else bool(test["pvalue"] < PLANNED_COMPARISON_ALPHA)
     return out
 
 
