@@ -453,22 +453,28 @@ def test_task_changes_equal_the_recomputed_criterion() -> None:
     np.testing.assert_allclose(losses, want, rtol=1e-8, atol=1e-12)
 
 
-def test_task_trace_bounds_hold_for_every_subspace_cut() -> None:
-    """The screening bound of tr(T_i) (leading directions in float32, the tail by mu_{s+1}) is >= the
-    exact trace for every candidate, whatever the cut; with float32 blocks too."""
-    for blocks in (toy_blocks(500, 6, 12, seed=26), toy_blocks(500, 6, 12, seed=26).astype(np.float32)):
-        weight, prior = task_weight(12, 27), np.full(12, 1e-3)
-        engine = design._TaskOptimal(design._Pool(blocks, 128), DetmaxSettings(), weight, prior)
-        engine.load(np.arange(0, 500, 25))
-        _, root, mu = engine._factors()
-        exact = np.einsum("nij,jk->nik", np.asarray(blocks, dtype=float), root)
-        exact = np.sum(exact * exact, axis=(1, 2))
-        for previous in (0.0, 1e-6 * exact.max(), 0.1 * exact.max(), exact.max(), 1e3 * exact.max()):
-            engine._previous_best = previous
-            upper = engine._trace_bounds()
-            assert np.all(upper >= exact * (1.0 - 1e-12))
-            if previous == 0.0:  # every direction kept: the bound is the trace up to float32 rounding
-                np.testing.assert_allclose(upper, exact, rtol=1e-4)
+def test_task_change_bounds_hold_for_every_subspace_cut() -> None:
+    """The screening bound of each addition's change (leading directions in float32, capped at 1 each,
+    the tail in closed form) is >= the exact change for every candidate, whatever the cut, with float32
+    blocks too, and never above tr(T_i) (up to rounding) with every direction kept; heavily weighted rows
+    (large Q_i: a design that barely informs the parameters yet) make it much tighter than tr(T_i)."""
+    for chosen in (np.arange(0, 500, 25), np.array([0, 250])):
+        for dtype in (np.float64, np.float32):
+            blocks = toy_blocks(500, 6, 12, seed=26).astype(dtype)
+            weight, prior = task_weight(12, 27), np.full(12, 1e-3)
+            engine = design._TaskOptimal(design._Pool(blocks, 128), DetmaxSettings(), weight, prior)
+            engine.load(chosen)
+            exact = engine._change(np.arange(500), 1.0)
+            _, root, _, _, _ = engine._factors()
+            tasked = np.einsum("nij,jk->nik", np.asarray(blocks, dtype=float), root)
+            trace = np.sum(tasked * tasked, axis=(1, 2))
+            for previous in (1e-6 * exact.max(), 0.1 * exact.max(), exact.max(), 1e3 * exact.max(), 0.0):
+                engine._previous_best = previous
+                upper = engine._change_bounds()
+                assert np.all(upper >= exact * (1.0 - 1e-12))
+            assert np.all(upper <= trace * (1.0 + 1e-4) + 1e-300)  # every direction kept (previous 0)
+            if chosen.shape[0] == 2:
+                assert np.median(upper / trace) < 0.5
 
 
 def test_task_best_addition_is_the_brute_force_argmax() -> None:

@@ -1082,16 +1082,23 @@ class _TaskOptimal:
     rank-``r`` term ``-s u S^-1 u^T`` (``u = C J_a^T``, ``S = I + s J_a u``):
     ``O(m^2 r)``.  Removals need the ``n`` design points only.
 
-    An addition bounds every candidate's change by ``tr(T_i)`` (``(I + Q_i)^-1 ⪯
-    I``), and ``tr(T_i)`` itself cheaply: with ``C A C = sum_k mu_k v_k v_k^T``
-    (descending ``mu``), ``tr(T_i) = sum_k mu_k ||J_i v_k||^2 <= sum_{k <= s} mu_k
-    ||J_i v_k||^2 + mu_{s+1} ||J_i||_F^2``.  ``s`` is the least count whose tail term
-    ``mu_{s+1} max_i ||J_i||_F^2`` is at most ``TAIL_SHARE`` of the best change of the
-    previous addition (all ``m`` at the first): the spectrum of ``C A C`` falls
-    steeply, so ``s`` is typically a third to a half of ``m``.  The ``s`` projections
-    come from one float32 product of the pool with an ``m x s`` matrix
-    (``O(N r m s)``), rounded up by Higham's bound (:func:`_float32_row_norm_bounds`).  ``Q_i``, ``T_i`` and the solve are computed
-    in float64 only for the candidates whose bound beats the best exact change.
+    An addition bounds every candidate's change cheaply.  With ``C = L L^T``,
+    ``X = J_i L`` and ``B = L^T A L = sum_k beta_k u_k u_k^T`` (descending ``beta``),
+    the change is ``tr((I + X X^T)^-1 X B X^T) = tr(B P)`` with ``P = X^T (I + X
+    X^T)^-1 X = I - (I + X^T X)^-1``, and ``u^T P u`` is at most both ``||X u||^2``
+    (``(I + X X^T)^-1 ⪯ I``) and ``1`` (``P ⪯ I``).  So, with ``w_k = L u_k``,
+
+    .. math::  \mathrm{change}_i \le \sum_{k \le s} \beta_k \min(\|J_i w_k\|^2, 1)
+               + \min\big(\beta_{s+1} \lambda_{\max}(C) \|J_i\|_F^2,\ \textstyle\sum_{k > s} \beta_k\big),
+
+    which is ``tr(T_i)`` where the candidate adds little information and at most
+    ``sum_k beta_k`` where it adds much (noise-weighted rows, many samples per
+    pose).  ``s`` is the least count whose tail term is at most ``TAIL_SHARE`` of the
+    best change of the previous addition (all ``m`` at the first): the spectrum of
+    ``B`` falls steeply, so ``s`` is typically a third to a half of ``m``.  The ``s``
+    projections come from one product of the pool with an ``m x s`` matrix
+    (``O(N r m s)``), each rounded up by Higham's bound.  ``Q_i``, ``T_i`` and the
+    solve are computed only for the candidates whose bound beats the best exact change.
     """
 
     TAIL_SHARE: Final[float] = 0.05
@@ -1103,7 +1110,7 @@ class _TaskOptimal:
         self.target = target
         self.prior = prior
         self.evaluations = 0
-        self._cached: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._cached: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float] | None = None
         self._previous_best = 0.0
         self._frobenius = np.sum(pool.row_norms.astype(np.float64) ** 2, axis=1)  # ||J_i||_F^2, rounded up
         self._largest_norm = float(np.max(self._frobenius))
@@ -1130,23 +1137,25 @@ class _TaskOptimal:
         self.cov = saved.task_state[0]
         self._cached = None
 
-    def _factors(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """``L`` with ``C = L L^T``, ``H`` with ``C A C = H H^T`` (columns by descending ``mu_k``) and the ``mu_k``.
+    def _factors(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
+        """``L`` (``C = L L^T``), ``H = L U B^½`` (``C A C = H H^T``), the directions ``W = L U``, the ``beta_k`` (descending) and ``lambda_max(C)``.
 
-        Symmetric square roots by ``eigh``, computed once per state of ``C``.
+        By ``eigh``, computed once per state of ``C``.
         """
         if self._cached is None:
             lam, vec = np.linalg.eigh(0.5 * (self.cov + self.cov.T))
-            chol = cast(NDArray[np.float64], vec * np.sqrt(np.maximum(lam, 0.0)))
-            weighted = self.cov @ self.target @ self.cov
-            mu, vec = np.linalg.eigh(0.5 * (weighted + weighted.T))
-            mu, vec = np.maximum(mu[::-1], 0.0), vec[:, ::-1]
-            self._cached = (chol, cast(NDArray[np.float64], vec * np.sqrt(mu)), mu)
+            lam = np.maximum(lam, 0.0)
+            chol = cast(NDArray[np.float64], vec * np.sqrt(lam))
+            weighted = chol.T @ self.target @ chol
+            beta, basis = np.linalg.eigh(0.5 * (weighted + weighted.T))
+            beta, basis = np.maximum(beta[::-1], 0.0), basis[:, ::-1]
+            directions = chol @ basis
+            self._cached = (chol, cast(NDArray[np.float64], directions * np.sqrt(beta)), directions, beta, float(lam[-1]))
         return self._cached
 
     def _change(self, candidates: NDArray[np.intp], sign: float) -> NDArray[np.float64]:
         """``tr((I + sign Q_i)^-1 T_i)`` from scratch; ``nan`` where ``I + sign Q_i`` is not positive definite."""
-        chol, root, _ = self._factors()
+        chol, root, _, _, _ = self._factors()
         rows = self.pool.rows
         out = np.full(candidates.shape[0], np.nan)
         self.evaluations += candidates.shape[0]
@@ -1166,37 +1175,38 @@ class _TaskOptimal:
                 out[start : start + part.shape[0]][definite] = np.einsum("cii->c", solved)
         return out
 
-    def _trace_bounds(self) -> NDArray[np.float64]:
-        """Upper bounds of every candidate's ``tr(T_i)``, shape ``(N,)``: the leading ``s`` directions in float32, the rest by ``mu_{s+1}``.
+    def _change_bounds(self) -> NDArray[np.float64]:
+        """Upper bounds of every candidate's addition change, shape ``(N,)`` (class notes): ``s`` directions, the tail in closed form.
 
-        With ``X_i = J_i H_s`` (``r x s``) and its float32 value ``X'_i``,
-        ``||X_i - X'_i||_F <= gamma_{m+2} ||J_i||_F ||H_s||_F`` (Higham, as in
-        :func:`_float32_row_norm_bounds`) and the float32 sum of the ``r s`` squares
-        adds its relative error ``gamma_{r s}``.
+        The projections ``x_k = J_i w_k`` are computed in float64: ``C`` spans the
+        prior's variances and the data's, so ``||J_i|| ||w_k||`` can exceed
+        ``||x_k||`` by far more than float32's precision (its rounding bound would
+        loosen the bound of most candidates).  Their rounding,
+        ``gamma_{m+2} ||J_i||_F ||w_k||`` in float64 (Higham), is added.
         """
-        _, root, mu = self._factors()
-        allowed = self.TAIL_SHARE * self._previous_best / self._largest_norm
-        kept = int(np.count_nonzero(mu > allowed)) if self._previous_best > 0.0 else mu.shape[0]
-        tail = float(mu[kept]) if kept < mu.shape[0] else 0.0
-        upper = tail * self._frobenius
+        _, _, directions, beta, largest = self._factors()
+        tails = np.concatenate([np.cumsum(beta[::-1])[::-1], [0.0]])  # tails[s] = sum_{k >= s} beta_k
+        if self._previous_best > 0.0:
+            tail_terms = np.minimum(np.append(beta, 0.0) * largest * self._largest_norm, tails)
+            kept = int(np.argmax(tail_terms <= self.TAIL_SHARE * self._previous_best))
+        else:
+            kept = beta.shape[0]
+        tail_beta = float(beta[kept]) if kept < beta.shape[0] else 0.0
+        upper = np.minimum(tail_beta * largest * self._frobenius, tails[kept])
         if kept == 0:
             return upper
-        leading = root[:, :kept]  # (m, s): columns sqrt(mu_k) v_k
-        leading32 = leading.astype(np.float32)
-        error = _float32_gemm_error(leading.T, self.pool.params)
-        terms = self.pool.rows * kept * FLOAT32_UNIT
-        rounding = 1.0 + terms / (1.0 - terms)
-        blocks32 = self.pool.blocks32
+        leading = directions[:, :kept]  # (m, s)
+        terms = (self.pool.params + 2) * np.finfo(np.float64).eps / 2
+        rounding = terms / (1.0 - terms) * np.linalg.norm(leading, axis=0)
         for a, b in self.pool.bounds:
-            projected = blocks32[a:b].reshape(-1, self.pool.params) @ leading32
-            squares = np.einsum("ij,ij->i", projected, projected).reshape(b - a, self.pool.rows).sum(axis=1, dtype=np.float64)
-            norm = np.sqrt(squares * rounding) + np.sqrt(self._frobenius[a:b]) * error
-            upper[a:b] += norm * norm
+            projected = (self.pool.rows_of(a, b) @ leading).reshape(b - a, self.pool.rows, kept)
+            norm = np.sqrt(np.einsum("crk,crk->ck", projected, projected)) * (1.0 + 1e-12) + np.sqrt(self._frobenius[a:b])[:, None] * rounding
+            upper[a:b] += np.minimum(norm * norm, 1.0) @ beta[:kept]
         return upper
 
     def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
-        """Candidate maximising ``tr((I + Q_i)^-1 T_i)``, screened by its bound on ``tr(T_i)``."""
-        upper = self._trace_bounds()
+        """Candidate maximising ``tr((I + Q_i)^-1 T_i)``, screened by :meth:`_change_bounds`."""
+        upper = self._change_bounds()
         upper[excluded] = -np.inf
         seen = [0.0]
 
