@@ -97,7 +97,7 @@ def main() -> None:
     parser.add_argument("--robot", default="medrue")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--baseline", metavar="REV", help="also time the code of this git revision (e.g. HEAD~5)")
-    parser.add_argument("--only", help="comma-separated subset of: select, plan, identifiability, calibrate")
+    parser.add_argument("--only", help="comma-separated subset of: select, 'select --index I', plan, 'plan --index I', identifiability, calibrate")
     options = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -113,7 +113,9 @@ def main() -> None:
         subprocess.run(new + ["simulate-recording", *robot, "--plan", str(work / "rec_plan.csv"), "--out", str(work / "rec.csv"), "--seed", "2"], check=True, capture_output=True, env=env)
         commands = {
             "select": ["select", *robot, "--index", "O1", "--n", "100", "--out", str(work / "sel.csv")],
+            "select --index I": ["select", *robot, "--index", "I", "--n", "100", "--out", str(work / "sel_I.csv")],  # issue 11: within 2x of O1
             "plan": ["plan", *robot, "--n", "60", "--out", str(work / "plan.csv")],
+            "plan --index I": ["plan", *robot, "--index", "I", "--n", "60", "--out", str(work / "plan_I.csv")],
             "identifiability": ["identifiability", *robot],
             "calibrate": ["calibrate", *robot, "--data", str(work / "rec.csv"), "--out", str(work / "cal.json")],
         }
@@ -138,10 +140,10 @@ def main() -> None:
         help_ = timed(new + ["--help"], env, options.repeats)
         print(f"seconds, wall (CPU): python start-up {python}; python -c 'import wrenchcal' {imported}, {imported.wall - python.wall:.2f} over the start-up (target 0.30); wrenchcal --help {help_}")
         subprocess.run([sys.executable, "-c", STAGES, options.robot], check=True, env=dict(env, WRENCHCAL_CACHE=str(work / "stages-cache")))
-        header = f"{'command':<16}" + (f"{'baseline':>14}" if old_env else "") + f"{'no-cache':>14}{'cold':>14}{'warm':>14}{'no-cache/warm':>15}{'target warm/cold':>20}{'entries':>10}"
+        header = f"{'command':<18}" + (f"{'baseline':>14}" if old_env else "") + f"{'no-cache':>14}{'cold':>14}{'warm':>14}{'no-cache/warm':>15}{'target warm/cold':>20}{'entries':>10}"
         print(header)
         for name, args in commands.items():
-            row = f"{name:<16}"
+            row = f"{name:<18}"
             if old_env is not None:
                 row += f"{str(timed(new + args, old_env, options.repeats)):>14}"
             uncached = timed(new + args + ["--no-cache"], env, options.repeats)
