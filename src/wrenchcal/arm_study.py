@@ -30,7 +30,9 @@ of arrays and frozen dataclasses (no files, no terminal):
 6. **sensor calibration matrix** — one robot recorded through ``(I + E)`` with
    ``E`` of relative size ε (:func:`sensor_matrix_error`);
 7. **task indices** — DETMAX on I_orient (TCP orientation; and I, TCP position,
-   when asked) over target configurations (default Ω_t) beside O1: each selection's predicted
+   when asked) over target configurations (default Ω_t) beside O1, chosen on the
+   noise-weighted rows (each wrench row divided by its axis' σ of one averaged
+   pose, as the Cramér–Rao bound weighs it; O1 on the paper's rows): each selection's predicted
    Ω_t errors at nominal (Cramér–Rao bound at the study's noise), and every Monte
    Carlo robot recorded again at each selection's poses, with the same draws
    (the robot, its bias and the recording's random stream), and calibrated: the
@@ -58,7 +60,8 @@ from wrenchcal.design import INDEX_I_ORIENT, TASK_INDEX_NAMES, select_configurat
 from wrenchcal.executor import map_tasks
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import Prediction, identify
-from wrenchcal.jacobian import ScaledBlocks, robot_identifiability, scaled_blocks
+from wrenchcal.jacobian import ScaledBlocks, noise_weighted_blocks, robot_identifiability, scaled_blocks
+from wrenchcal.observability import indices_of_jacobian
 from wrenchcal.robots.base import ForwardResult, GravityRobot
 from wrenchcal.robots.core import CENTRE_OF_GRAVITY, MASS, MOUNTING_ROTATION, SENSOR_ROTATION
 from wrenchcal.rotations import quaternion_from_rotation, rotation_angle  # noqa: F401  (rotation_angle re-exported)
@@ -661,15 +664,20 @@ def run_arm_study(
     q_cal = whole.q[chosen]
     selections = {"O1": ArmSelection("O1", chosen, np.asarray(selection.history, dtype=float), selection.observability.as_dict(), predicted_from_poses(robot, q_cal, target.q, free, settings))}
     targets = target.q if task_target_q is None else np.asarray(task_target_q, dtype=float)
+    sigma_mean = settings.sigma / np.sqrt(settings.samples)
+    # the task indices on the rows the Cramér–Rao bound weighs (without noise: the paper's rows)
+    task_blocks = noise_weighted_blocks(analysis.blocks, sigma_mean) if settings.task_indices and np.all(sigma_mean > 0) else analysis.blocks
     for name in settings.task_indices:
         from wrenchcal.plan import task_weight
 
         stage(f"selection {name}")
-        weight = task_weight(robot, name, targets, analysis.blocks)
+        weight = task_weight(robot, name, targets, task_blocks)
         task_progress = None if on_progress is None else (lambda it, value, n=name: on_progress(f"DETMAX {n}", it, 0, f"{n} = {value:.6g}"))
-        task = select_configurations(analysis.blocks.blocks, settings.n_poses, index=name, rng=np.random.default_rng(seeds["selection"]), progress=task_progress, target=weight)
+        task = select_configurations(task_blocks.blocks, settings.n_poses, index=name, rng=np.random.default_rng(seeds["selection"]), progress=task_progress, target=weight)
         rows = np.asarray(task.indices, dtype=np.intp)
-        selections[name] = ArmSelection(name, rows, np.asarray(task.history, dtype=float), task.observability.as_dict(), predicted_from_poses(robot, whole.q[rows], target.q, free, settings))
+        # O1–O5 of every design on the paper's rows
+        observability = indices_of_jacobian(analysis.blocks.blocks[rows].reshape(-1, analysis.blocks.blocks.shape[2]), len(rows))
+        selections[name] = ArmSelection(name, rows, np.asarray(task.history, dtype=float), observability.as_dict(), predicted_from_poses(robot, whole.q[rows], target.q, free, settings))
 
     stage("monte carlo")
     model = settings.recording_model()

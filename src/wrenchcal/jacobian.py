@@ -86,6 +86,43 @@ def scaled_blocks(jacobian: Array, free: NDArray[np.intp]) -> ScaledBlocks:
     return ScaledBlocks(sub / scale, np.asarray(free, dtype=np.intp), scale)
 
 
+def noise_weighted_blocks(blocks: ScaledBlocks, sigma: Array) -> ScaledBlocks:
+    """The blocks on noise-weighted rows: each wrench row divided by its axis' noise, then the columns rescaled.
+
+    The rows of every block ``J_i[:, free]`` are divided by ``sigma`` and the
+    columns scaled again over the pool as :func:`scaled_blocks` does, so that
+    ``Σ B_iᵀ B_i`` is the Fisher information ``Σ J_iᵀ W J_i``, ``W = diag(σ⁻²)``,
+    in the new column scale (a common factor on ``sigma`` changes nothing).
+    A task weight built on the result (:func:`position_task_weight`) uses the
+    same columns, so ``tr(A M⁻¹)`` is the Cramér–Rao mean square error of the
+    task over its targets.
+
+    Parameters
+    ----------
+    blocks : ScaledBlocks
+        The pool's blocks on unweighted rows (N, 6, m).
+    sigma : ndarray, shape (6,)
+        Noise of one reading per axis ``[Fx … Tz]``, N and N·m; all > 0.
+
+    Returns
+    -------
+    ScaledBlocks
+        Same ``free``; ``scale`` (m,) in the units of the weighted rows.
+
+    Raises
+    ------
+    ValueError
+        If an entry of ``sigma`` is not finite and > 0.
+    """
+    sigma = np.asarray(sigma, dtype=float)
+    if sigma.shape != (blocks.blocks.shape[1],) or not np.all(np.isfinite(sigma) & (sigma > 0)):
+        raise ValueError(f"sigma must hold {blocks.blocks.shape[1]} finite noise levels > 0, got {sigma}")
+    weighted = blocks.blocks * (blocks.scale[None, :] / sigma[:, None])  # J_i[:, free] / σ, one copy of the pool
+    scale = pool_block_scale(weighted)
+    weighted /= scale
+    return ScaledBlocks(weighted, blocks.free, scale)
+
+
 class _TriangularFactor:
     """The ``P x P`` factor ``R`` (``R^T R = J^T J``) of a Jacobian ``J`` whose rows come chunk by chunk.
 

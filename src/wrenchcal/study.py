@@ -25,7 +25,9 @@ Stages, each timed:
 The task index I (:data:`wrenchcal.design.INDEX_I`: DETMAX minimising the mean
 predicted TCP position variance over target configurations, by default Ω_t) is
 compared with O1–O5 the same way when it is in ``settings.indices`` (it is by
-default): its selection, the predicted Ω_t error of every selection before any
+default; chosen on the noise-weighted rows, each wrench row divided by its axis'
+noise σ of one averaged reading as the Cramér–Rao bound weighs it, O1–O5 on the
+paper's unweighted rows): its selection, the predicted Ω_t error of every selection before any
 robot is drawn (:attr:`Selection.predicted_target_rms`), Table 4 and the paired
 Monte Carlo. Table 5 keeps the paper's five indices.
 
@@ -47,8 +49,8 @@ from wrenchcal.design import INDEX_I, select_configurations
 from wrenchcal.executor import map_tasks
 from wrenchcal.identifiability import IdentifiabilityResult
 from wrenchcal.identify import IdentificationResult, IdentifySettings, identify
-from wrenchcal.jacobian import ScaledBlocks, analyse_pool, wrench_predictor  # analyse_pool: re-exported, its home is jacobian
-from wrenchcal.observability import INDEX_NAMES
+from wrenchcal.jacobian import ScaledBlocks, analyse_pool, noise_weighted_blocks, wrench_predictor  # analyse_pool: re-exported, its home is jacobian
+from wrenchcal.observability import INDEX_NAMES, indices_of_jacobian
 from wrenchcal.robots.base import Robot
 from wrenchcal.simulate import Measurements, NoiseModel, ParameterErrorModel, actual_parameters, measure
 from wrenchcal.validate import Errors, errors_between, predicted_position_rms
@@ -437,19 +439,26 @@ def run_study(
     nominal = robot.params.nominal
 
     targets = None
+    task_blocks = blocks
     if INDEX_I in settings.indices:
         from wrenchcal.plan import task_weight
 
         targets = target.q if task_target_q is None else np.asarray(task_target_q, dtype=float)
+        sigma_mean = settings.noise.sigma / np.sqrt(settings.noise.samples)
+        if np.all(sigma_mean > 0):  # the rows the Cramér–Rao bound weighs (without noise: the paper's rows)
+            task_blocks = noise_weighted_blocks(blocks, sigma_mean)
     selections: dict[str, Selection] = {}
     for name in settings.indices:
         stage(f"selection {name}")
         start = time.perf_counter()
         detmax_progress = None if on_progress is None else (lambda it, value, n=name: on_progress(f"DETMAX {n}", it, 0, f"{n} = {value:.6g}"))
-        weight = None if name != INDEX_I or targets is None else task_weight(robot, name, targets, blocks)
-        chosen = select_configurations(blocks.blocks, settings.n_calibration, index=name, rng=streams["selection"], progress=detmax_progress, target=weight)
-        final = chosen.observability.as_dict()
+        weight = None if name != INDEX_I or targets is None else task_weight(robot, name, targets, task_blocks)
+        design_blocks = blocks if weight is None else task_blocks
+        chosen = select_configurations(design_blocks.blocks, settings.n_calibration, index=name, rng=streams["selection"], progress=detmax_progress, target=weight)
         rows = np.asarray(chosen.indices, dtype=np.intp)
+        # Table 4 measures every design on the paper's rows
+        observability = chosen.observability if weight is None else indices_of_jacobian(blocks.blocks[rows].reshape(-1, blocks.blocks.shape[2]), len(rows))
+        final = observability.as_dict()
         predicted = predicted_target_error(robot, whole.q[rows], target.q, free, settings.noise, settings.weighted)
         selections[name] = Selection(name, rows, np.asarray(chosen.history, dtype=float), final, time.perf_counter() - start, predicted)
 
