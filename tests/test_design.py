@@ -523,3 +523,40 @@ def test_index_i_needs_a_valid_target() -> None:
         select_configurations(blocks, 5, "I", target=np.eye(4))
     with pytest.raises(ValueError, match="prior must be"):
         select_configurations(blocks, 5, "I", target=np.eye(5), prior=-np.ones(5))
+
+
+@pytest.mark.parametrize("index", ["O1", "O3", "I"])
+def test_a_restored_engine_makes_the_same_first_moves(index: str) -> None:
+    """DETMAX reuses an excursion's first addition and removal for the longer excursions tried from the
+    same design: after a rejected excursion the engine's state is restored, so both moves are the same."""
+    blocks = toy_blocks(400, 6, 9, seed=41)
+    settings = DetmaxSettings()
+    pool = design._Pool(blocks, 64)
+    chosen = np.arange(0, 400, 20)
+    if index == "O1":
+        engine = design._DOptimal(pool, settings)
+    elif index == "I":
+        engine = design._TaskOptimal(pool, settings, task_weight(9, 42), np.full(9, 1e-3))
+    else:
+        engine = design._Spectral(pool, settings, index)
+    engine.load(chosen)
+    excluded = np.zeros(400, dtype=bool)
+    excluded[chosen] = True
+    first_addition, first_removal = engine.best_addition(excluded), engine.best_removal(chosen)
+    for _ in range(3):  # excursions of growing length, each rejected
+        saved = engine.snapshot()
+        current = list(chosen)
+        for _ in range(2):
+            added = engine.best_addition(excluded)
+            excluded[added] = True
+            current.append(added)
+            engine.update(added, 1.0)
+        for _ in range(2):
+            removed = engine.best_removal(np.array(current))
+            current.remove(removed)
+            engine.update(removed, -1.0)
+        engine.restore(saved)
+        excluded[:] = False
+        excluded[chosen] = True
+        assert engine.best_addition(excluded) == first_addition
+        assert engine.best_removal(chosen) == first_removal

@@ -1412,20 +1412,30 @@ def select_configurations(
     if progress is not None:
         progress(0, history[0])
 
+    # The first move of an excursion depends on the current design only (a rejected
+    # excursion restores the engine's state): computed once per design and direction,
+    # reused by the longer excursions tried from the same design.
+    first_moves: dict[bool, int | None] = {}
+
     def excursion(length: int, add_first: bool) -> NDArray[np.intp] | None:
         """Run one excursion on ``engine``/``in_design``; the new design or None if blocked."""
         current: list[int] = np.flatnonzero(in_design).tolist()
         for adding in (add_first, not add_first):
-            for _ in range(length):
-                if adding:
+            for step in range(length):
+                first = adding == add_first and step == 0
+                if first and adding in first_moves:
+                    chosen = first_moves[adding]
+                elif adding:
                     chosen = engine.best_addition(in_design)
-                    if chosen is None:
-                        return None
-                    current.append(chosen)
                 else:
                     chosen = engine.best_removal(np.array(current, dtype=np.intp))
-                    if chosen is None:
-                        return None
+                if first:
+                    first_moves[adding] = chosen
+                if chosen is None:
+                    return None
+                if adding:
+                    current.append(chosen)
+                else:
                     current.remove(chosen)
                 in_design[chosen] = adding
                 engine.update(chosen, 1.0 if adding else -1.0)
@@ -1447,6 +1457,7 @@ def select_configurations(
             improved = score > best_score + tolerance
             if improved and trial is not None:  # a blocked excursion scores -inf: never an improvement
                 design, best_score = trial, score
+                first_moves.clear()
             else:
                 engine.restore(saved)
                 in_design[:] = False
