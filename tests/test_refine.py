@@ -67,7 +67,7 @@ def test_gradient_equals_central_differences_of_the_criterion(name: str, index: 
     np.testing.assert_allclose(gradient[:3], numeric[:3], rtol=0, atol=1e-6 * scale)
 
 
-@pytest.mark.parametrize("name", ["medrue", "ur5e"])
+@pytest.mark.parametrize("name", [pytest.param("medrue", marks=pytest.mark.slow), "ur5e"])  # the MedRUE's: 1-2 s each (its gradient test stays)
 @pytest.mark.parametrize("index", ["O1", "I"])
 def test_refinement_improves_never_worsens_and_keeps_every_pose_valid_and_distinct(name: str, index: str) -> None:
     robot, whole, blocks, _, n = problem(name)

@@ -145,6 +145,7 @@ def test_arm_settings_refuse_an_unknown_task_index() -> None:
         ArmStudySettings(task_indices=("I", "I"))
 
 
+@pytest.mark.slow  # two arm Monte Carlo robots calibrated: about 3 s (the MedRUE's pairing is in the default run)
 def test_arm_task_index_recordings_are_paired_with_o1() -> None:
     """An arm task index given O1's poses is O1's calibration exactly; given its own poses, another result of the same robot."""
     robot = get_robot("ur5e")

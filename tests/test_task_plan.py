@@ -60,6 +60,7 @@ def test_plan_index_i_lowers_the_predicted_target_variance_below_o1() -> None:
     assert o1.criterion is None and "prediction" not in o1.as_dict()
 
 
+@pytest.mark.slow  # a plan on I with a target file and a holdout: about 4 s (plan --index I's round trip stays in test_plan_task_index*)
 def test_plan_index_i_with_a_target_file_and_holdout(tmp_path: Path) -> None:
     from wrenchcal.plan import plan_pool
     from wrenchcal.robots import get_robot
