@@ -361,7 +361,11 @@ def test_constant_weights_change_only_the_known_covariance(arm):
         predict, noisy, P_NOMINAL, FREE, weights=weights,
         settings=IdentifySettings(covariance="known"),
     )
-    np.testing.assert_allclose(scaled.p, plain.p, rtol=1e-10)
+    # both stop at a cost change of 1e-12 relative: the estimates agree to a
+    # small fraction of their standard errors, not to the last bit
+    assert np.all(np.abs(scaled.p - plain.p)[FREE] <= 1e-4 * plain.standard_errors[FREE])
+    fixed = np.setdiff1d(np.arange(P_NOMINAL.size), FREE)
+    np.testing.assert_array_equal(scaled.p[fixed], plain.p[fixed])
     cov_atol = 1e-10 * np.max(np.abs(plain.covariance))
     np.testing.assert_allclose(scaled.covariance, plain.covariance, rtol=1e-8, atol=cov_atol)
     np.testing.assert_allclose(scaled.weighted_residual_rms, c * plain.residual_rms, rtol=1e-10)

@@ -67,16 +67,20 @@ def test_wrench_jacobians_are_those_of_jacobians(name: str) -> None:
 
 
 def test_medrue_pool_equals_the_straightforward_sampler(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Ω of 3,000 through the fast inverse kinematics equals, byte for byte, Ω through the code it replaced:
-    numpy's einsum for the wrist rotation, Euler matrices with their derivatives."""
+    """Ω of 3,000 through the fast inverse kinematics equals Ω through the code it replaced:
+    numpy's einsum for the wrist rotation, Euler matrices with their derivatives.
+
+    Same configurations and layers; the values agree to round-off (einsum's
+    summation order differs between numpy releases, so not to the last bit)."""
     robot = get_robot("medrue")
     fast, fast_target = make_pools(robot, 3000, pool_generator(0))
     monkeypatch.setattr(medrue, "_frame_product", lambda left, rotation, right: np.einsum("ji,njk,lk->nil", left, rotation, right))
     monkeypatch.setattr(workspace, "euler_xyz", lambda a, b, g: euler_xyz_with_derivatives(a, b, g)[0])
     reference, reference_target = make_pools(robot, 3000, pool_generator(0))
     for pool, other in ((fast, reference), (fast_target, reference_target)):
-        for field in ("q", "position", "orientation", "layer"):
-            np.testing.assert_array_equal(getattr(pool, field), getattr(other, field))
+        np.testing.assert_array_equal(pool.layer, other.layer)
+        for field in ("q", "position", "orientation"):
+            np.testing.assert_allclose(getattr(pool, field), getattr(other, field), rtol=1e-12, atol=1e-13)
         assert pool.dropped_positions == other.dropped_positions
 
 
