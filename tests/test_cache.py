@@ -230,3 +230,25 @@ def test_the_least_recently_used_entries_go_when_the_folder_is_full(folder, ur5e
     monkeypatch.setattr(cache, "MAX_CACHE_BYTES", 3 * max(p.stat().st_size for p in (first, second, third)) + 1000)  # room for three
     cache.make_pools(ur5e, 100, np.random.default_rng(3))  # a fourth entry: the least recently used goes
     assert not second.exists() and first.exists() and third.exists() and len(entry_files(folder)) == 3
+
+
+def test_a_kept_greedy_order_is_the_computed_one_and_follows_the_blocks(folder) -> None:
+    from wrenchcal.design import greedy_order
+
+    rng = np.random.default_rng(70)
+    blocks = rng.standard_normal((300, 6, 8))
+    computed = greedy_order(blocks, 12)
+    miss = cache.greedy_order(blocks, 12)
+    assert len(entry_files(folder)) == 1
+    hit = cache.greedy_order(blocks, 12)
+    assert len(entry_files(folder)) == 1
+    np.testing.assert_array_equal(miss, computed)
+    np.testing.assert_array_equal(hit, computed)
+    assert hit.dtype == np.intp
+    other = blocks.copy()
+    other[5, 0, 0] += 1e-9  # any change of the blocks is another entry
+    cache.greedy_order(other, 12)
+    cache.greedy_order(blocks, 13)
+    assert len(entry_files(folder)) == 3
+    with pytest.raises(ValueError, match="n must be an integer"):
+        cache.greedy_order(blocks, 2.0)  # type: ignore[arg-type]

@@ -560,3 +560,33 @@ def test_a_restored_engine_makes_the_same_first_moves(index: str) -> None:
         excluded[chosen] = True
         assert engine.best_addition(excluded) == first_addition
         assert engine.best_removal(chosen) == first_removal
+
+
+@pytest.mark.parametrize("index", ["O1", "O3", "I"])
+def test_a_kept_greedy_order_as_start_gives_the_same_selection(index: str) -> None:
+    """greedy_order is the greedy start; passed back as start_indices, DETMAX ends where it ends from scratch
+    (O1 without the greedy's gain bounds: a fresh pass gives others, and the same exact choices)."""
+    blocks = toy_blocks(600, 6, 9, seed=61)
+    task = {"target": task_weight(9, 62)} if index == "I" else {}
+    fresh = select_configurations(blocks, 20, index, **task)
+    order = design.greedy_order(blocks, 20)
+    assert order.shape == (20,) and np.unique(order).size == 20
+    np.testing.assert_array_equal(np.sort(order), fresh.start_indices)
+    kept = select_configurations(blocks, 20, index, start_indices=order, **task)
+    np.testing.assert_array_equal(kept.indices, fresh.indices)
+    np.testing.assert_array_equal(kept.history, fresh.history)
+
+
+@pytest.mark.parametrize(
+    ("start", "match"),
+    [
+        (np.arange(4), "must be 5 integers"),
+        (np.arange(5.0), "must be 5 integers"),
+        (np.array([0, 1, 2, 3, 3]), "distinct rows"),
+        (np.array([0, 1, 2, 3, 40]), r"distinct rows in \[0, 40\)"),
+        (np.array([-1, 1, 2, 3, 4]), "distinct rows"),
+    ],
+)
+def test_bad_start_indices_raise_clear_value_errors(start: np.ndarray, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        select_configurations(toy_blocks(40, 6, 9, seed=63), 5, "O1", start_indices=start)

@@ -187,15 +187,16 @@ def source_fingerprint() -> str:
     return h.hexdigest()
 
 
-def entry_key(kind: str, robot: Robot, settings: Mapping[str, object]) -> str:
+def entry_key(kind: str, robot: Robot | None, settings: Mapping[str, object]) -> str:
     """The key of an entry: sha256 (hex) over everything it depends on (module docstring, "Key").
 
     Parameters
     ----------
     kind : str
         What the entry holds (``"pools"``, ``"analysis"``, ``"recording-blocks"``).
-    robot : Robot
-        The robot; its name, parameters and loaded state enter the key.
+    robot : Robot or None
+        The robot; its name, parameters and loaded state enter the key (None: an
+        entry that depends on its settings alone, such as arrays given whole).
     settings : mapping of str to plain data
         Everything else the entry depends on (sizes, generator state, arrays).
 
@@ -208,7 +209,8 @@ def entry_key(kind: str, robot: Robot, settings: Mapping[str, object]) -> str:
 
     h = hashlib.sha256()
     _feed(h, ("wrenchcal-cache", CACHE_FORMAT, __version__, source_fingerprint(), kind))
-    _feed(h, (robot.name, tuple(robot.params.names), np.asarray(robot.params.nominal, dtype=np.float64)))
+    if robot is not None:
+        _feed(h, (robot.name, tuple(robot.params.names), np.asarray(robot.params.nominal, dtype=np.float64)))
     _feed(h, robot)
     _feed(h, dict(settings))
     return h.hexdigest()
@@ -334,7 +336,7 @@ def _prune(folder: Path, keep: Path) -> None:
             total -= size
 
 
-def cached(kind: str, robot: Robot, settings: Mapping[str, object], compute: Callable[[], Arrays], description: Mapping[str, object] | None = None) -> Arrays:
+def cached(kind: str, robot: Robot | None, settings: Mapping[str, object], compute: Callable[[], Arrays], description: Mapping[str, object] | None = None) -> Arrays:
     """The arrays of ``compute()``, read from the cache when an entry for the same key exists.
 
     With the cache off (:func:`enabled`) or arguments without a canonical
@@ -564,3 +566,29 @@ __all__ = [
     "store_entry",
 ]
 
+
+def greedy_order(blocks: np.ndarray, n: int) -> NDArray[np.intp]:
+    """:func:`wrenchcal.design.greedy_order` (default settings), kept in the cache under the blocks' bytes and ``n``.
+
+    DETMAX's greedy start costs about as much as the exchanges after it (MedRUE,
+    40,000 candidates, n = 100: about 0.9 of 1.5 s), and depends on the blocks
+    alone: a command run again on the same blocks starts from the kept order
+    (:func:`wrenchcal.design.select_configurations`' ``start_indices``) and
+    chooses the same design. The key hashes the blocks themselves (sha256, about
+    40 ms for 50 MB), so blocks weighted for another noise or sample count, or of
+    another pool, never share an entry.
+
+    Raises
+    ------
+    ValueError
+        As :func:`wrenchcal.design.greedy_order` (bad blocks or ``n``).
+    """
+    from wrenchcal.design import DetmaxSettings
+    from wrenchcal.design import greedy_order as compute_order
+
+    settings = DetmaxSettings()
+    arrays = cached(
+        "greedy", None, {"blocks": np.asarray(blocks), "n": n, "ridge": settings.ridge},
+        lambda: {"order": compute_order(blocks, n, settings).astype(np.int64)}, {"n": int(n)},
+    )
+    return arrays["order"].astype(np.intp)

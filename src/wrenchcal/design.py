@@ -161,6 +161,7 @@ __all__ = [
     "STOP_MAX_ITERATIONS",
     "DetmaxSettings",
     "SelectionResult",
+    "greedy_order",
     "select_configurations",
 ]
 
@@ -380,6 +381,8 @@ class _Pool:
         self.bounds = [
             (start, min(start + chunk_size, self.size)) for start in range(0, self.size, chunk_size)
         ]
+        step = min(chunk_size, PASS_CHUNK)
+        self.pass_bounds = [(start, min(start + step, self.size)) for start in range(0, self.size, step)]
         self._chunks: list[NDArray[np.float64]] | None = None
         self._blocks32: NDArray[np.float32] | None = None
         self._row_norms: NDArray[np.float32] | None = None
@@ -440,6 +443,10 @@ class _Pool:
         return total
 
 
+PASS_CHUNK: Final[int] = 4096
+"""Candidates per chunk of O1's float32 passes over the pool (at most ``chunk_size``):
+the chunk's products, about ``4096 r m`` floats, stay in the processor's cache."""
+
 FLOAT32_UNIT: Final[float] = 2.0**-24
 """Unit roundoff of float32, for the error bounds of the float32 screening."""
 
@@ -460,7 +467,11 @@ def _float32_gemm_error(matrix: NDArray[np.float64], params: int) -> float:
 
 
 def _float32_row_norm_bounds(
-    rows32: NDArray[np.float32], norms: NDArray[np.float32], matrix: NDArray[np.float64], rows: int
+    rows32: NDArray[np.float32],
+    norms: NDArray[np.float32],
+    matrix: NDArray[np.float64],
+    rows: int,
+    out: NDArray[np.float32] | None = None,
 ) -> NDArray[np.float64]:
     """Upper bounds of ``||matrix J_ia^T||`` of every row, from one float32 product; shape ``(c, r)``.
 
@@ -468,9 +479,13 @@ def _float32_row_norm_bounds(
     ``(c, r)`` (rounded up), ``matrix`` is ``(p, m)``.  With ``x = matrix J_ia^T``
     and its float32 value ``x'``, ``||x - x'|| <= e = gamma ||matrix||_F ||J_ia||``
     (:func:`_float32_gemm_error`), so ``||x|| <= ||x'|| + e``; the float32 sum of
-    squares adds its own relative error ``gamma_p``.
+    squares adds its own relative error ``gamma_p``.  ``out``, a C-contiguous
+    float32 array of at least ``c r p`` entries, receives the product (no new
+    array for it).
     """
-    proj = rows32 @ matrix.T.astype(np.float32)
+    count = rows32.shape[0]
+    target = None if out is None else out.reshape(-1)[: count * matrix.shape[0]].reshape(count, matrix.shape[0])
+    proj = np.matmul(rows32, matrix.T.astype(np.float32), out=target)
     squares = np.einsum("ij,ij->i", proj, proj).reshape(-1, rows).astype(np.float64)
     terms = max(matrix.shape[0], 1) * FLOAT32_UNIT
     return np.sqrt(squares * (1.0 + terms / (1.0 - terms))) + norms * _float32_gemm_error(matrix, matrix.shape[1])
@@ -506,6 +521,8 @@ class _GainBounds:
         self.evaluations = 0
         self.passes = 0
         self.hadamard_is_tight = True
+        step = pool.pass_bounds[0][1] - pool.pass_bounds[0][0]
+        self._product32 = np.empty(step * pool.rows * pool.params, dtype=np.float32)  # reused by every pass
 
     def _set(self, where: NDArray[np.intp] | slice, keys: NDArray[np.float64]) -> None:
         if self.saved is not None:
@@ -534,23 +551,24 @@ class _GainBounds:
         ``(Q_i)_aa = ||x||^2 <= (||x'|| + e)^2``; the float32 sum of squares adds its own
         relative error ``gamma_m``.
         """
-        root = _float32_row_norm_bounds(rows32, norms, whitener, self.pool.rows)
+        root = _float32_row_norm_bounds(rows32, norms, whitener, self.pool.rows, out=self._product32)
         return np.log1p(root * root).sum(axis=1)
 
     def full_pass(self, whitener: NDArray[np.float64]) -> None:
         """Hadamard's bound of every candidate at ``M^-1 = whitener^T whitener`` (one float32 pass, ``O(N r m^2)``)."""
         hadamard = np.empty(self.pool.size)
         blocks32, norms = self.pool.blocks32, self.pool.row_norms
-        for a, b in self.pool.bounds:
+        for a, b in self.pool.pass_bounds:
             hadamard[a:b] = self._hadamard(blocks32[a:b].reshape(-1, self.pool.params), norms[a:b], whitener)
         self._set(slice(None), np.minimum(self.key, self._keys(hadamard)))
         self.passes += 1
 
     def tighten(self, candidates: NDArray[np.intp], whitener: NDArray[np.float64]) -> None:
-        """Hadamard's bound of ``candidates`` (a fraction of the cost of their exact gains), ``chunk_size`` at a time."""
+        """Hadamard's bound of ``candidates`` (a fraction of the cost of their exact gains), a pass chunk at a time."""
         hadamard = np.empty(candidates.shape[0])
-        for start in range(0, candidates.shape[0], self.settings.chunk_size):
-            part = candidates[start : start + self.settings.chunk_size]
+        step = self.pool.pass_bounds[0][1] - self.pool.pass_bounds[0][0]
+        for start in range(0, candidates.shape[0], step):
+            part = candidates[start : start + step]
             rows32 = self.pool.blocks32[part].reshape(-1, self.pool.params)
             hadamard[start : start + part.shape[0]] = self._hadamard(rows32, self.pool.row_norms[part], whitener)
         self._set(candidates, np.minimum(self.key[candidates], self._keys(hadamard)))
@@ -568,12 +586,15 @@ class _GainBounds:
         upper = np.empty(self.pool.size)
         hadamard = np.empty(self.pool.size)
         blocks32, norms = self.pool.blocks32, self.pool.row_norms
-        whitener32 = whitener.T.astype(np.float32)
+        whitener32 = whitener.astype(np.float32)
         rows, params = self.pool.rows, self.pool.params
         gemm_error = self._gemm_error(whitener)
-        for a, b in self.pool.bounds:
-            white = (blocks32[a:b].reshape(-1, params) @ whitener32).astype(np.float64).reshape(b - a, rows, params)
-            forms = (white @ white.transpose(0, 2, 1))[:, self.packed.rows, self.packed.cols].T
+        for a, b in self.pool.pass_bounds:
+            count = b - a
+            # X'^T of every candidate, [k, i r + a] = (whitener J_i^T)[k, a], then in float64 as [a, k, i]
+            white32 = np.matmul(whitener32, blocks32[a:b].reshape(-1, params).T, out=self._product32[: params * rows * count].reshape(params, rows * count))
+            white = np.ascontiguousarray(white32.reshape(params, count, rows).transpose(2, 0, 1), dtype=np.float64)
+            forms = self.packed.gram_rows(white)
             error = np.sqrt(np.einsum("ij,ij->i", norms[a:b], norms[a:b], dtype=np.float64)) * gemm_error
             logdet = self.packed.logdet(self.packed.identity_plus(forms, 1.0))
             upper[a:b] = logdet + 2.0 * math.sqrt(rows) * error + error * error
@@ -628,11 +649,18 @@ class _GainBounds:
         if contenders.shape[0] > self.settings.screen_batch and self.hadamard_is_tight:
             self.tighten(contenders, whitener)
             contenders = contenders[self.key[contenders] > threshold]
-        if contenders.shape[0]:
-            values = self.exact(contenders, whitener)
+        # the rest in decreasing order of their bounds, in growing batches, until no bound beats the best gain
+        contenders = contenders[np.argsort(-self.key[contenders], kind="stable")]
+        start, batch = 0, self.settings.screen_batch
+        while start < contenders.shape[0] and self.key[contenders[start]] > threshold:
+            part = contenders[start : start + batch]
+            part = part[self.key[part] > threshold]
+            values = self.exact(part, whitener)
             pos = int(np.argmax(values))
             if values[pos] > best_gain:
-                best = int(contenders[pos])
+                best, best_gain = int(part[pos]), float(values[pos])
+                threshold = math.log(best_gain) + self.level
+            start, batch = start + batch, batch * self.settings.screen_growth
         return best
 
     def removed(self, largest_eigenvalue: float) -> None:
@@ -666,6 +694,13 @@ class _Packed:
         out = np.empty((self.rows.shape[0], x.shape[2]))
         for p, (a, b) in enumerate(zip(self.rows, self.cols)):
             np.einsum("kc,kc->c", x[:, a], x[:, b], out=out[p])
+        return out
+
+    def gram_rows(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Packed ``X_j X_j^T`` of ``x`` of shape ``(r, K, c)`` (``x[a, :, j]`` row ``a`` of ``X_j``): ``(p, c)``."""
+        out = np.empty((self.rows.shape[0], x.shape[2]))
+        for p, (a, b) in enumerate(zip(self.rows, self.cols)):
+            np.einsum("kc,kc->c", x[a], x[b], out=out[p])
         return out
 
     def identity_plus(self, packed: NDArray[np.float64], sign: float) -> NDArray[np.float64]:
@@ -761,15 +796,23 @@ def _argmax_by_bounds(
         batch = growth * batch
 
 
+GRAM_ROWS_FROM: Final[int] = 64
+"""From this many candidates on, their packed ``Q_i`` are sums over rows of the
+transposed products (:meth:`_Packed.gram_rows`), faster than a batched matrix product."""
+
+
 def _whitened_forms(
     packed: _Packed, blocks: NDArray[np.floating], candidates: NDArray[np.intp], whitener: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """Packed ``Q_i = J_i M^-1 J_i^T`` of ``candidates`` for ``M^-1 = whitener^T whitener``, ``(p, b)``."""
     count, (rows, params) = candidates.shape[0], blocks.shape[1:]
     gathered = np.asarray(blocks[candidates], dtype=np.float64).reshape(-1, params)
-    white = (gathered @ whitener.T).reshape(count, rows, params)
-    forms = white @ white.transpose(0, 2, 1)
-    return forms[:, packed.rows, packed.cols].T
+    if count < GRAM_ROWS_FROM:
+        white = (gathered @ whitener.T).reshape(count, rows, params)
+        forms = white @ white.transpose(0, 2, 1)
+        return forms[:, packed.rows, packed.cols].T
+    white_t = (whitener @ gathered.T).reshape(params, count, rows)
+    return packed.gram_rows(np.ascontiguousarray(white_t.transpose(2, 0, 1)))
 
 
 def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArray[np.intp], int, _GainBounds]:
@@ -1113,6 +1156,7 @@ class _TaskOptimal:
         self._cached: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float] | None = None
         self._previous_best = 0.0
         self._frobenius = np.sum(pool.row_norms.astype(np.float64) ** 2, axis=1)  # ||J_i||_F^2, rounded up
+        self._root_frobenius = np.sqrt(self._frobenius)
         self._largest_norm = float(np.max(self._frobenius))
 
     def load(self, design: NDArray[np.intp]) -> None:
@@ -1182,7 +1226,9 @@ class _TaskOptimal:
         prior's variances and the data's, so ``||J_i|| ||w_k||`` can exceed
         ``||x_k||`` by far more than float32's precision (its rounding bound would
         loosen the bound of most candidates).  Their rounding,
-        ``gamma_{m+2} ||J_i||_F ||w_k||`` in float64 (Higham), is added.
+        ``e_ik = gamma_{m+2} ||J_i||_F ||w_k||`` in float64 (Higham), enters as
+        ``min((||x'_k|| + e_ik)^2, 1) <= min(||x'_k||^2, 1) + 2 e_ik + e_ik^2``: one
+        term per candidate, no square root per projection.
         """
         _, _, directions, beta, largest = self._factors()
         tails = np.concatenate([np.cumsum(beta[::-1])[::-1], [0.0]])  # tails[s] = sum_{k >= s} beta_k
@@ -1195,13 +1241,21 @@ class _TaskOptimal:
         upper = np.minimum(tail_beta * largest * self._frobenius, tails[kept])
         if kept == 0:
             return upper
-        leading = directions[:, :kept]  # (m, s)
+        leading = np.ascontiguousarray(directions[:, :kept])  # (m, s)
         terms = (self.pool.params + 2) * np.finfo(np.float64).eps / 2
-        rounding = terms / (1.0 - terms) * np.linalg.norm(leading, axis=0)
-        for a, b in self.pool.bounds:
-            projected = (self.pool.rows_of(a, b) @ leading).reshape(b - a, self.pool.rows, kept)
-            norm = np.sqrt(np.einsum("crk,crk->ck", projected, projected)) * (1.0 + 1e-12) + np.sqrt(self._frobenius[a:b])[:, None] * rounding
-            upper[a:b] += np.minimum(norm * norm, 1.0) @ beta[:kept]
+        rounding = terms / (1.0 - terms) * np.linalg.norm(leading, axis=0)  # e_ik = rounding_k ||J_i||_F
+        # min((sqrt(q) + e)^2, 1) <= min(q, 1) + 2 e + e^2: the rounding as one term per candidate
+        upper += 2.0 * self._root_frobenius * float(beta[:kept] @ rounding) + self._frobenius * float(beta[:kept] @ rounding**2)
+        rows = self.pool.rows
+        step = self.pool.pass_bounds[0][1] - self.pool.pass_bounds[0][0]
+        product = np.empty(step * rows * kept)  # one buffer for every chunk's projections
+        for a, b in self.pool.pass_bounds:
+            count = b - a
+            projected = np.matmul(self.pool.rows_of(a, b), leading, out=product[: count * rows * kept].reshape(count * rows, kept))
+            projected = projected.reshape(count, rows, kept)
+            squares = np.einsum("crk,crk->ck", projected, projected)  # ||J_i w_k||^2 in float64, relative error < 1e-12
+            np.minimum(squares, 1.0, out=squares)
+            upper[a:b] += (1.0 + 1e-12) * (squares @ beta[:kept])
         return upper
 
     def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
@@ -1294,6 +1348,62 @@ def _check_blocks(blocks: ArrayLike, chunk_size: int) -> NDArray[np.floating]:
     return arr
 
 
+def _check_n(n: object, shape: tuple[int, ...]) -> int:
+    """``n`` as an int in ``[ceil(m / r), N]`` for blocks of ``shape`` ``(N, r, m)``."""
+    size, rows, params = shape
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise ValueError(f"n must be an integer; got {type(n).__name__}")
+    n = int(n)
+    if n < 1 or n > size:
+        raise ValueError(f"n must be in [1, N={size}] (candidates in the pool); got n={n}")
+    if n * rows < params:
+        raise ValueError(
+            f"n={n} configurations give n*r={n * rows} wrench rows for m={params} parameters; "
+            f"at least {-(-params // rows)} configurations are needed"
+        )
+    return n
+
+
+def _check_start(start_indices: ArrayLike, n: int, size: int) -> NDArray[np.intp]:
+    """``start_indices`` as ``n`` distinct pool rows (ValueError otherwise)."""
+    start = np.asarray(start_indices)
+    if start.ndim != 1 or start.shape[0] != n or not np.issubdtype(start.dtype, np.integer):
+        raise ValueError(f"start_indices must be {n} integers (rows of the pool); got shape {start.shape}, dtype {start.dtype}")
+    if start.min() < 0 or start.max() >= size or np.unique(start).shape[0] != n:
+        raise ValueError(f"start_indices must be {n} distinct rows in [0, {size})")
+    return start.astype(np.intp)
+
+
+def greedy_order(blocks: ArrayLike, n: int, settings: DetmaxSettings = DetmaxSettings()) -> NDArray[np.intp]:
+    """The greedy start of :func:`select_configurations`: its ``n`` choices, in the order of choice.
+
+    It depends on the blocks and ``settings.ridge`` only, so a caller can keep it
+    and pass it back as ``start_indices`` (``wrenchcal.cache.greedy_order`` does).
+
+    Parameters
+    ----------
+    blocks : array_like, shape (N, r, m)
+        As for :func:`select_configurations`.
+    n : int
+        Number of configurations, ``ceil(m / r) <= n <= N``.
+    settings : DetmaxSettings, optional
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (n,)
+        Rows of ``blocks``, in the order the greedy start chose them.
+
+    Raises
+    ------
+    ValueError
+        As :func:`select_configurations` for bad ``blocks`` or ``n``, or when the
+        pool has an all-zero parameter column.
+    """
+    arr = _check_blocks(blocks, settings.chunk_size)
+    order, _, _ = _greedy_start(_Pool(arr, settings.chunk_size), _check_n(n, arr.shape), settings)
+    return order
+
+
 def select_configurations(
     blocks: ArrayLike,
     n: int,
@@ -1304,6 +1414,7 @@ def select_configurations(
     progress: ProgressCallback | None = None,
     target: ArrayLike | None = None,
     prior: ArrayLike | None = None,
+    start_indices: ArrayLike | None = None,
 ) -> SelectionResult:
     """Choose ``n`` of ``N`` candidate configurations maximising an observability index.
 
@@ -1340,6 +1451,11 @@ def select_configurations(
         Index I: diagonal prior precision ``Pi`` in the same units (default:
         ``ridge * diag(M_pool) / N``, the greedy start's ridge; a tolerance prior
         can be passed instead).
+    start_indices : array_like of int, shape (n,), optional
+        The start design, ``n`` distinct rows of ``blocks``, instead of
+        ``settings.start``: normally :func:`greedy_order`'s, kept from an earlier
+        run (the pool cache keeps it), which gives the same result as the greedy
+        start computed afresh, without its cost.
 
     Returns
     -------
@@ -1350,24 +1466,15 @@ def select_configurations(
     ValueError
         If ``blocks`` is not a finite 3-D array; ``n`` is not an integer in
         ``[ceil(m / r), N]``; ``index`` is unknown; ``rng`` is missing or not a
-        Generator for a random start; or the start design is singular (the pool
-        has rank < m, or ``n`` is too small for it).
+        Generator for a random start; ``start_indices`` are not ``n`` distinct
+        rows; or the start design is singular (the pool has rank < m, or ``n``
+        is too small for it).
     """
     arr = _check_blocks(blocks, settings.chunk_size)
     size, rows, params = arr.shape
     if rng is not None and not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy.random.Generator or None; got {type(rng).__name__}")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-        raise ValueError(f"n must be an integer; got {type(n).__name__}")
-    n = int(n)
-    if n < 1 or n > size:
-        raise ValueError(f"n must be in [1, N={size}] (candidates in the pool); got n={n}")
-    needed = -(-params // rows)
-    if n * rows < params:
-        raise ValueError(
-            f"n={n} configurations give n*r={n * rows} wrench rows for m={params} parameters; "
-            f"at least {needed} configurations are needed"
-        )
+    n = _check_n(n, arr.shape)
     if index not in DESIGN_INDEX_NAMES:
         raise ValueError(f"index must be one of {DESIGN_INDEX_NAMES}; got {index!r}")
     task: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
@@ -1376,7 +1483,9 @@ def select_configurations(
 
     pool = _Pool(arr, settings.chunk_size)
     bounds: _GainBounds | None = None
-    if settings.start == START_RANDOM:
+    if start_indices is not None:
+        start, start_evaluations = _check_start(start_indices, n, size), 0
+    elif settings.start == START_RANDOM:
         if not isinstance(rng, np.random.Generator):
             raise ValueError(
                 "rng must be a numpy.random.Generator when settings.start is 'random'; "

@@ -238,17 +238,21 @@ def run_detmax(
     ``target`` and ``prior`` are index I's or I_orient's weight and prior precision
     (:class:`wrenchcal.task_criterion.TaskCriterion`'s ``target`` and ``prior``, on
     its ``blocks``; without ``prior``, ``select_configurations``' default ridge).
+    The greedy start comes from the pool cache when it holds one for the same
+    blocks and ``n`` (:func:`wrenchcal.cache.greedy_order`; the same design either way).
 
     Raises
     ------
     InputError
         Naming ``--n`` when no ``n`` configurations of the pool identify the parameters.
     """
+    from wrenchcal.cache import greedy_order
     from wrenchcal.design import select_configurations
 
     report = None if progress is None else (lambda it, v: progress(f"DETMAX {index}", it, 0, f"{index} = {v:.6g}"))
     try:
-        return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report, target=target, prior=prior)
+        start = greedy_order(blocks, n)  # kept in the pool cache: the same start, computed once per blocks and n
+        return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report, target=target, prior=prior, start_indices=start)
     except ValueError as exc:
         if "singular" not in str(exc):
             raise
