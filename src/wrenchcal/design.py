@@ -231,11 +231,11 @@ class DetmaxSettings:
         O2-O5: number ``s`` of the smallest eigenvectors of ``M`` onto which the
         blocks are projected for bound (B3) (>= 1; at most ``m`` is used).
     flush_fraction : float
-        O1 (and the greedy start): the pending Woodbury corrections are applied
-        to the whole pool in one pass once more than ``flush_fraction * k * N``
-        candidates would otherwise need an exact check (``k`` pending updates);
-        in (0, 1].  A pass costs per candidate and update about what
-        ``flush_fraction`` exact checks cost; it changes no choice, only speed.
+        O1 (and the greedy start): when more than ``flush_fraction * N``
+        candidates' bounds beat the best exact gain of an addition, one pass over
+        the pool re-bounds them all instead of tightening each (a pass reads the
+        pool in order, a tightening gathers its rows); in (0, 1].  It changes no
+        choice, only speed.
     singular_rtol : float
         An information matrix whose eigenvalue ratio ``lambda_min / lambda_max``
         is at most this value is singular: a start design that is, is rejected,
@@ -252,7 +252,7 @@ class DetmaxSettings:
     screen_batch: int = 16
     screen_growth: int = 2
     screen_subspace: int = 8
-    flush_fraction: float = 0.5
+    flush_fraction: float = 0.25
     singular_rtol: float = 1e-12
 
     def __post_init__(self) -> None:
