@@ -199,7 +199,8 @@ def test_entries_hold_no_pickles(folder, tmp_path) -> None:
     run(["select", "--robot", "ur5e", "--pool-size", "300", "--n", "20", "--out", str(tmp_path / "s.csv")])
     run(["plan", "--robot", "ur5e", "--pool-size", "300", "--n", "20", "--out", str(tmp_path / "p.csv")])
     files = entry_files(folder)
-    assert {p.stem.rsplit("-", 1)[0] for p in files} == {"pools", "analysis", "recording-blocks"}
+    assert {p.stem.rsplit("-", 1)[0] for p in files} == {"pools", "analysis", "recording-blocks", "greedy"}
+    assert len([p for p in files if p.name.startswith("greedy-")]) == 2  # select's and plan's blocks differ
     for path in files:
         with np.load(path, allow_pickle=False) as stored:
             assert all(not stored[name].dtype.hasobject for name in stored.files)
@@ -252,3 +253,5 @@ def test_a_kept_greedy_order_is_the_computed_one_and_follows_the_blocks(folder) 
     assert len(entry_files(folder)) == 3
     with pytest.raises(ValueError, match="n must be an integer"):
         cache.greedy_order(blocks, 2.0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="n must be an integer"):
+        cache.greedy_order(blocks, None)  # type: ignore[arg-type]

@@ -590,3 +590,13 @@ def test_a_kept_greedy_order_as_start_gives_the_same_selection(index: str) -> No
 def test_bad_start_indices_raise_clear_value_errors(start: np.ndarray, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         select_configurations(toy_blocks(40, 6, 9, seed=63), 5, "O1", start_indices=start)
+
+
+def test_an_addition_is_found_when_the_screened_gains_are_not_positive() -> None:
+    """Contenders evaluated after a first batch whose best gain is -inf (an indefinite form) or 0: no log of 0."""
+    blocks = np.zeros((4, 2, 2))
+    blocks[0] = blocks[1] = [[1e10, 0.0], [1e10, 0.0]]
+    blocks[2] = blocks[3] = [[1e-9, 0.0], [0.0, 0.0]]
+    bounds = design._GainBounds(design._Pool(blocks, 64), design._Packed(2), DetmaxSettings(screen_batch=2, flush_fraction=1.0))
+    bounds.key[:] = [10.0, 10.0, 5.0, 5.0]
+    assert bounds.best_addition(np.eye(2), np.zeros(4, dtype=bool)) in (2, 3)

@@ -589,6 +589,6 @@ def greedy_order(blocks: np.ndarray, n: int) -> NDArray[np.intp]:
     settings = DetmaxSettings()
     arrays = cached(
         "greedy", None, {"blocks": np.asarray(blocks), "n": n, "ridge": settings.ridge},
-        lambda: {"order": compute_order(blocks, n, settings).astype(np.int64)}, {"n": int(n)},
+        lambda: {"order": compute_order(blocks, n, settings).astype(np.int64)},
     )
     return arrays["order"].astype(np.intp)

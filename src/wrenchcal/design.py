@@ -309,9 +309,10 @@ class SelectionResult:
         The start design, in increasing order.
     exact_evaluations : int
         Candidate designs whose criterion was computed exactly while choosing
-        additions and removals: the greedy start's log-determinant gains, plus
-        the determinant-lemma evaluations of O1 or the ``m x m`` eigenvalue
-        problems of O2-O5.  Measures the effect of the screening.
+        additions and removals: the greedy start's log-determinant gains (none
+        for a given ``start_indices``), plus the determinant-lemma evaluations of
+        O1 or the ``m x m`` eigenvalue problems of O2-O5.  Measures the effect of
+        the screening.
     """
 
     indices: NDArray[np.intp]
@@ -659,7 +660,7 @@ class _GainBounds:
             pos = int(np.argmax(values))
             if values[pos] > best_gain:
                 best, best_gain = int(part[pos]), float(values[pos])
-                threshold = math.log(best_gain) + self.level
+                threshold = math.log(best_gain) + self.level if best_gain > 0.0 else -np.inf
             start, batch = start + batch, batch * self.settings.screen_growth
         return best
 
@@ -1497,11 +1498,12 @@ def select_configurations(
     design = np.sort(start)
     best_score = _score(pool, index, design, settings.singular_rtol, task)
     if not np.isfinite(best_score):
+        origin = "given" if start_indices is not None else settings.start
         raise ValueError(
-            f"the {settings.start} start design of n={n} configurations has a singular information "
+            f"the {origin} start design of n={n} configurations has a singular information "
             "matrix: the pool's stacked blocks have rank < m (remove the non-identifiable "
             "parameters first), or n is too small"
-            + (" (try start='greedy')" if settings.start == START_RANDOM else "")
+            + (" (try start='greedy')" if start_indices is None and settings.start == START_RANDOM else "")
         )
     engine: _DOptimal | _Spectral | _TaskOptimal
     if index == "O1":
