@@ -29,7 +29,9 @@ starts DETMAX on O2-O4 often stalls in poor local optima.
 Because :math:`\log\det(I + J_i (R + M)^{-1} J_i^T)` can only decrease as the
 design grows, the gains of earlier steps are upper bounds of the current ones
 ("lazy greedy"); each step is the exact argmax of the gains, screened by the
-bounds of the next section.
+bounds of the next section.  The greedy order depends on the blocks and the
+ridge alone (:func:`greedy_order`), so a caller may keep it and pass it back
+as ``start_indices``: the same start, and the same result, without its cost.
 
 *Excursions*: from the current design of size ``n``, an excursion of length
 ``k`` adds the ``k`` best candidates one at a time (each maximising the index
