@@ -246,11 +246,18 @@ def test_a_kept_greedy_order_is_the_computed_one_and_follows_the_blocks(folder) 
     np.testing.assert_array_equal(miss, computed)
     np.testing.assert_array_equal(hit, computed)
     assert hit.dtype == np.intp
+    np.testing.assert_array_equal(cache.greedy_order(blocks, 5), computed[:5])  # a prefix of the kept order
+    assert len(entry_files(folder)) == 1
+    longer = cache.greedy_order(blocks, 20)  # longer than kept: computed, and kept instead
+    np.testing.assert_array_equal(longer, greedy_order(blocks, 20))
+    np.testing.assert_array_equal(longer[:12], computed)
+    assert len(entry_files(folder)) == 1
+    with np.load(entry_files(folder)[0]) as stored:
+        assert stored["order"].shape == (20,)
     other = blocks.copy()
     other[5, 0, 0] += 1e-9  # any change of the blocks is another entry
     cache.greedy_order(other, 12)
-    cache.greedy_order(blocks, 13)
-    assert len(entry_files(folder)) == 3
+    assert len(entry_files(folder)) == 2
     with pytest.raises(ValueError, match="n must be an integer"):
         cache.greedy_order(blocks, 2.0)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="n must be an integer"):

@@ -600,3 +600,11 @@ def test_an_addition_is_found_when_the_screened_gains_are_not_positive() -> None
     bounds = design._GainBounds(design._Pool(blocks, 64), design._Packed(2), DetmaxSettings(screen_batch=2, flush_fraction=1.0))
     bounds.key[:] = [10.0, 10.0, 5.0, 5.0]
     assert bounds.best_addition(np.eye(2), np.zeros(4, dtype=bool)) in (2, 3)
+
+
+def test_a_shorter_greedy_order_is_the_start_of_a_longer_one() -> None:
+    """Each greedy step is the argmax given the earlier ones, whatever n: what lets one kept order serve every n."""
+    blocks = toy_blocks(500, 6, 9, seed=71)
+    longest = design.greedy_order(blocks, 40)
+    for n in (2, 7, 25, 40):
+        np.testing.assert_array_equal(design.greedy_order(blocks, n), longest[:n])

@@ -568,14 +568,18 @@ __all__ = [
 
 
 def greedy_order(blocks: np.ndarray, n: int) -> NDArray[np.intp]:
-    """:func:`wrenchcal.design.greedy_order` (default settings), kept in the cache under the blocks' bytes and ``n``.
+    """:func:`wrenchcal.design.greedy_order` (default settings), kept in the cache under the blocks' bytes.
 
     DETMAX's greedy start costs about as much as the exchanges after it (MedRUE,
-    40,000 candidates, n = 100: about 0.9 of 1.5 s), and depends on the blocks
+    40,000 candidates, n = 100: about 0.7 of 1.2 s), and depends on the blocks
     alone: a command run again on the same blocks starts from the kept order
     (:func:`wrenchcal.design.select_configurations`' ``start_indices``) and
-    chooses the same design. The key hashes the blocks themselves (sha256, about
-    40 ms for 50 MB), so blocks weighted for another noise or sample count, or of
+    chooses the same design. The greedy choices do not depend on ``n`` (each step
+    is the argmax given the earlier ones), so the order for ``n`` is the first
+    ``n`` of any longer one: one entry per blocks keeps the longest order
+    computed, and serves every shorter ``n`` (``plan --target-accuracy`` runs
+    DETMAX for many). The key hashes the blocks themselves (sha256, about 40 ms
+    for 50 MB), so blocks weighted for another noise or sample count, or of
     another pool, never share an entry.
 
     Raises
@@ -587,8 +591,20 @@ def greedy_order(blocks: np.ndarray, n: int) -> NDArray[np.intp]:
     from wrenchcal.design import greedy_order as compute_order
 
     settings = DetmaxSettings()
-    arrays = cached(
-        "greedy", None, {"blocks": np.asarray(blocks), "n": n, "ridge": settings.ridge},
-        lambda: {"order": compute_order(blocks, n, settings).astype(np.int64)},
-    )
-    return arrays["order"].astype(np.intp)
+    if not enabled():
+        return compute_order(blocks, n, settings)
+    try:
+        key = entry_key("greedy", None, {"blocks": np.asarray(blocks), "ridge": settings.ridge})
+    except Uncacheable:
+        return compute_order(blocks, n, settings)
+    hit = load_entry("greedy", key)
+    if hit is not None and isinstance(n, (int, np.integer)) and not isinstance(n, bool) and 1 <= n <= hit["order"].shape[0]:
+        try:
+            os.utime(entry_path("greedy", key))  # the least recently used entries are pruned first
+        except OSError:
+            pass
+        return hit["order"][:n].astype(np.intp)
+    order = compute_order(blocks, n, settings)
+    if hit is None or order.shape[0] > hit["order"].shape[0]:
+        store_entry("greedy", key, {"order": order.astype(np.int64)})
+    return order

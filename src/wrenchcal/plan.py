@@ -231,15 +231,17 @@ class PlanResult:
 
 
 def run_detmax(
-    blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None, prior: Array | None = None
+    blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None, prior: Array | None = None,
+    greedy: NDArray[np.intp] | None = None,
 ) -> SelectionResult:
     """DETMAX (:func:`wrenchcal.design.select_configurations`) with a usable message when ``n`` is too small.
 
     ``target`` and ``prior`` are index I's or I_orient's weight and prior precision
     (:class:`wrenchcal.task_criterion.TaskCriterion`'s ``target`` and ``prior``, on
     its ``blocks``; without ``prior``, ``select_configurations``' default ridge).
-    The greedy start comes from the pool cache when it holds one for the same
-    blocks and ``n`` (:func:`wrenchcal.cache.greedy_order`; the same design either way).
+    The greedy start is the first ``n`` of ``greedy`` (a greedy order of these
+    blocks, :func:`wrenchcal.cache.greedy_order`, at least ``n`` long), else comes
+    from the pool cache (the same design either way).
 
     Raises
     ------
@@ -251,7 +253,7 @@ def run_detmax(
 
     report = None if progress is None else (lambda it, v: progress(f"DETMAX {index}", it, 0, f"{index} = {v:.6g}"))
     try:
-        start = greedy_order(blocks, n)  # kept in the pool cache: the same start, computed once per blocks and n
+        start = greedy[:n] if greedy is not None and len(greedy) >= n else greedy_order(blocks, n)  # computed once per blocks
         return select_configurations(blocks, n, index=index, rng=np.random.default_rng(seed), progress=report, target=target, prior=prior, start_indices=start)
     except ValueError as exc:
         if "singular" not in str(exc):

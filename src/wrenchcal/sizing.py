@@ -186,6 +186,7 @@ def size_recording(
     InputError
         For orientation on a robot without a tool orientation Jacobian (the MedRUE).
     """
+    from wrenchcal.cache import greedy_order
     from wrenchcal.calibrate import _prior_sigma, augmented_predictor
     from wrenchcal.errors import InputError
     from wrenchcal.plan import path_length, move_times, order_configurations, run_detmax
@@ -212,13 +213,15 @@ def size_recording(
         """Every (poses, samples) row of DETMAX on ``name``, and the information of one sample per pose of its largest design."""
         rows: list[SizingRow] = []
         largest = None
+        crit = tasks.get(name)
+        design_blocks = blocks if crit is None else crit.blocks
+        greedy = greedy_order(design_blocks, counts[-1]) if counts else None  # every smaller n's greedy start is its prefix
         for n in counts:
             try:
-                if name in tasks:
-                    crit = tasks[name]
-                    selection = run_detmax(crit.blocks, n, name, seed, None, crit.target, crit.prior)
+                if crit is not None:
+                    selection = run_detmax(crit.blocks, n, name, seed, None, crit.target, crit.prior, greedy=greedy)
                 else:
-                    selection = run_detmax(blocks, n, name, seed, None)
+                    selection = run_detmax(blocks, n, name, seed, None, greedy=greedy)
             except InputError:  # too few poses of this pool identify the parameters
                 continue
             q = pool_q[np.asarray(selection.indices)]
