@@ -384,8 +384,8 @@ class _Pool:
         self.bounds = [
             (start, min(start + chunk_size, self.size)) for start in range(0, self.size, chunk_size)
         ]
-        step = min(chunk_size, PASS_CHUNK)
-        self.pass_bounds = [(start, min(start + step, self.size)) for start in range(0, self.size, step)]
+        self.pass_step = min(chunk_size, PASS_CHUNK)  # candidates per chunk of a pass over the pool
+        self.pass_bounds = [(start, min(start + self.pass_step, self.size)) for start in range(0, self.size, self.pass_step)]
         self._chunks: list[NDArray[np.float64]] | None = None
         self._blocks32: NDArray[np.float32] | None = None
         self._row_norms: NDArray[np.float32] | None = None
@@ -524,8 +524,7 @@ class _GainBounds:
         self.evaluations = 0
         self.passes = 0
         self.hadamard_is_tight = True
-        step = pool.pass_bounds[0][1] - pool.pass_bounds[0][0]
-        self._product32 = np.empty(step * pool.rows * pool.params, dtype=np.float32)  # reused by every pass
+        self._product32 = np.empty(pool.pass_step * pool.rows * pool.params, dtype=np.float32)  # reused by every pass
 
     def _set(self, where: NDArray[np.intp] | slice, keys: NDArray[np.float64]) -> None:
         if self.saved is not None:
@@ -569,7 +568,7 @@ class _GainBounds:
     def tighten(self, candidates: NDArray[np.intp], whitener: NDArray[np.float64]) -> None:
         """Hadamard's bound of ``candidates`` (a fraction of the cost of their exact gains), a pass chunk at a time."""
         hadamard = np.empty(candidates.shape[0])
-        step = self.pool.pass_bounds[0][1] - self.pool.pass_bounds[0][0]
+        step = self.pool.pass_step
         for start in range(0, candidates.shape[0], step):
             part = candidates[start : start + step]
             rows32 = self.pool.blocks32[part].reshape(-1, self.pool.params)
@@ -1250,8 +1249,7 @@ class _TaskOptimal:
         # min((sqrt(q) + e)^2, 1) <= min(q, 1) + 2 e + e^2: the rounding as one term per candidate
         upper += 2.0 * self._root_frobenius * float(beta[:kept] @ rounding) + self._frobenius * float(beta[:kept] @ rounding**2)
         rows = self.pool.rows
-        step = self.pool.pass_bounds[0][1] - self.pool.pass_bounds[0][0]
-        product = np.empty(step * rows * kept)  # one buffer for every chunk's projections
+        product = np.empty(self.pool.pass_step * rows * kept)  # one buffer for every chunk's projections
         for a, b in self.pool.pass_bounds:
             count = b - a
             projected = np.matmul(self.pool.rows_of(a, b), leading, out=product[: count * rows * kept].reshape(count * rows, kept))
