@@ -472,7 +472,7 @@ def test_task_change_bounds_hold_for_every_subspace_cut() -> None:
                 engine._previous_best = previous
                 upper = engine._change_bounds()
                 assert np.all(upper >= exact * (1.0 - 1e-12))
-            assert np.all(upper <= trace * (1.0 + 1e-4) + 1e-300)  # every direction kept (previous 0)
+            assert np.all(upper <= trace * (1.0 + 1e-3) + 1e-300)  # every direction kept (previous 0): up to float32 rounding
             if chosen.shape[0] == 2:
                 assert np.median(upper / trace) < 0.5
 
@@ -608,3 +608,19 @@ def test_a_shorter_greedy_order_is_the_start_of_a_longer_one() -> None:
     longest = design.greedy_order(blocks, 40)
     for n in (2, 7, 25, 40):
         np.testing.assert_array_equal(design.greedy_order(blocks, n), longest[:n])
+
+
+def test_task_change_bounds_hold_on_badly_scaled_columns() -> None:
+    """Index I's float32 bound pass divides the columns by their RMS: parameters in units eight decades
+    apart (and a prior that keeps some barely informed) still give bounds >= every exact change."""
+    rng = np.random.default_rng(81)
+    blocks = toy_blocks(400, 6, 10, seed=80) * np.logspace(-4, 4, 10)
+    weight = task_weight(10, 82) * np.outer(np.logspace(-4, 4, 10), np.logspace(-4, 4, 10)) ** -1
+    prior = np.logspace(-4, 4, 10) ** -2 * 1e-2
+    engine = design._TaskOptimal(design._Pool(blocks, 64), DetmaxSettings(), weight, prior)
+    for chosen in (np.arange(0, 400, 20), rng.choice(400, 40, replace=False), np.array([3, 150])):
+        engine.load(chosen)
+        exact = engine._change(np.arange(400), 1.0)
+        for previous in (0.0, 0.05 * exact.max(), exact.max()):
+            engine._previous_best = previous
+            assert np.all(engine._change_bounds() >= exact * (1.0 - 1e-12))

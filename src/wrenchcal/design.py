@@ -1159,6 +1159,7 @@ class _TaskOptimal:
         self._previous_best = 0.0
         self._frobenius = np.sum(pool.row_norms.astype(np.float64) ** 2, axis=1)  # ||J_i||_F^2, rounded up
         self._root_frobenius = np.sqrt(self._frobenius)
+        self._scaled: tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]] | None = None
         self._largest_norm = float(np.max(self._frobenius))
 
     def load(self, design: NDArray[np.intp]) -> None:
@@ -1224,13 +1225,18 @@ class _TaskOptimal:
     def _change_bounds(self) -> NDArray[np.float64]:
         """Upper bounds of every candidate's addition change, shape ``(N,)`` (class notes): ``s`` directions, the tail in closed form.
 
-        The projections ``x_k = J_i w_k`` are computed in float64: ``C`` spans the
-        prior's variances and the data's, so ``||J_i|| ||w_k||`` can exceed
-        ``||x_k||`` by far more than float32's precision (its rounding bound would
-        loosen the bound of most candidates).  Their rounding,
-        ``e_ik = gamma_{m+2} ||J_i||_F ||w_k||`` in float64 (Higham), enters as
-        ``min((||x'_k|| + e_ik)^2, 1) <= min(||x'_k||^2, 1) + 2 e_ik + e_ik^2``: one
-        term per candidate, no square root per projection.
+        The projections ``x_k = J_i w_k`` come from one float32 product of the
+        pool's blocks with their columns divided by the pool's column RMS ``d``
+        (:meth:`_scaled_pool`), and ``d * w_k``: the same products, but ``C`` spans
+        the prior's variances and the data's, and without that scaling
+        ``||J_i|| ||w_k||`` would exceed ``||x_k||`` by far more than float32's
+        precision (its rounding bound would loosen most candidates' bounds; with
+        it, the MedRUE's index-I bound lets through 0.9% of the pool instead of
+        0.8% in float64).  A float32 pool (a large one) is projected in float64 as
+        it is.  The rounding, ``e_ik = gamma_{m+2} ||J_i / d||_F ||d w_k||``
+        (Higham, inputs rounded), enters as ``min((||x'_k|| + e_ik)^2, 1) <=
+        min(||x'_k||^2, 1) + 2 e_ik + e_ik^2``: one term per candidate, no square
+        root per projection.
         """
         _, _, directions, beta, largest = self._factors()
         tails = np.concatenate([np.cumsum(beta[::-1])[::-1], [0.0]])  # tails[s] = sum_{k >= s} beta_k
@@ -1243,21 +1249,51 @@ class _TaskOptimal:
         upper = np.minimum(tail_beta * largest * self._frobenius, tails[kept])
         if kept == 0:
             return upper
-        leading = np.ascontiguousarray(directions[:, :kept])  # (m, s)
-        terms = (self.pool.params + 2) * np.finfo(np.float64).eps / 2
-        rounding = terms / (1.0 - terms) * np.linalg.norm(leading, axis=0)  # e_ik = rounding_k ||J_i||_F
-        # min((sqrt(q) + e)^2, 1) <= min(q, 1) + 2 e + e^2: the rounding as one term per candidate
-        upper += 2.0 * self._root_frobenius * float(beta[:kept] @ rounding) + self._frobenius * float(beta[:kept] @ rounding**2)
-        rows = self.pool.rows
-        product = np.empty(self.pool.pass_step * rows * kept)  # one buffer for every chunk's projections
+        rows, params = self.pool.rows, self.pool.params
+        scaled = self._scaled_pool()
+        if scaled is None:  # float32 blocks: project their float64 values
+            blocks: NDArray[np.floating] = self.pool.blocks
+            leading = np.ascontiguousarray(directions[:, :kept])  # (m, s)
+            terms = (params + 2) * np.finfo(np.float64).eps / 2
+            root_frobenius, frobenius, relative = self._root_frobenius, self._frobenius, 1e-12
+            dtype: type[np.floating] = np.float64
+        else:
+            blocks, root_frobenius, column_scale = scaled
+            leading = directions[:, :kept] * column_scale[:, None]  # (J_i / d)(d w_k) = J_i w_k
+            terms = (params + 2) * FLOAT32_UNIT
+            frobenius, relative = root_frobenius**2, 1e-6  # float32 sums of r squares: relative error < gamma_r
+            dtype = np.float32
+        rounding = terms / (1.0 - terms) * np.linalg.norm(leading, axis=0) * (1.0 + 1e-6)  # e_ik = rounding_k ||row block||_F
+        upper += 2.0 * root_frobenius * float(beta[:kept] @ rounding) + frobenius * float(beta[:kept] @ rounding**2)
+        leading = np.ascontiguousarray(leading, dtype=dtype)
+        product = np.empty(self.pool.pass_step * rows * kept, dtype=dtype)  # one buffer for every chunk's projections
         for a, b in self.pool.pass_bounds:
             count = b - a
-            projected = np.matmul(self.pool.rows_of(a, b), leading, out=product[: count * rows * kept].reshape(count * rows, kept))
-            projected = projected.reshape(count, rows, kept)
-            squares = np.einsum("crk,crk->ck", projected, projected)  # ||J_i w_k||^2 in float64, relative error < 1e-12
+            chunk = np.asarray(blocks[a:b], dtype=dtype).reshape(-1, params)
+            projected = np.matmul(chunk, leading, out=product[: count * rows * kept].reshape(count * rows, kept)).reshape(count, rows, kept)
+            squares = np.einsum("crk,crk->ck", projected, projected).astype(np.float64)  # ||J_i w_k||^2
             np.minimum(squares, 1.0, out=squares)
-            upper[a:b] += (1.0 + 1e-12) * (squares @ beta[:kept])
+            upper[a:b] += (1.0 + relative) * (squares @ beta[:kept])
         return upper
+
+    def _scaled_pool(self) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]] | None:
+        """The float64 pool's blocks with columns divided by their RMS ``d``, in float32, ``||J_i / d||_F`` rounded up, and ``d``; None for a float32 pool.
+
+        Made on first use (half the pool's memory), for :meth:`_change_bounds`.
+        """
+        if self.pool.blocks.dtype != np.float64:
+            return None
+        if self._scaled is None:
+            scale = np.sqrt(self.pool.column_squares() / self.pool.size)
+            scale = np.where(scale > 0.0, scale, 1.0)
+            scaled = np.empty(self.pool.blocks.shape, dtype=np.float32)
+            norms = np.empty(self.pool.size)
+            for a, b in self.pool.pass_bounds:
+                scaled[a:b] = self.pool.blocks[a:b] / scale
+                values = scaled[a:b].reshape(b - a, -1)
+                norms[a:b] = np.sqrt(np.einsum("ij,ij->i", values, values, dtype=np.float64)) * (1.0 + 1e-6)
+            self._scaled = (scaled, norms, scale)
+        return self._scaled
 
     def best_addition(self, excluded: NDArray[np.bool_]) -> int | None:
         """Candidate maximising ``tr((I + Q_i)^-1 T_i)``, screened by :meth:`_change_bounds`."""
