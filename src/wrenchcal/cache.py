@@ -336,6 +336,14 @@ def _prune(folder: Path, keep: Path) -> None:
             total -= size
 
 
+def _mark_used(kind: str, key: str) -> None:
+    """A hit counts as a use: the entry's modification time becomes now (the least recently used are pruned first)."""
+    try:
+        os.utime(entry_path(kind, key))
+    except OSError:
+        pass
+
+
 def cached(kind: str, robot: Robot | None, settings: Mapping[str, object], compute: Callable[[], Arrays], description: Mapping[str, object] | None = None) -> Arrays:
     """The arrays of ``compute()``, read from the cache when an entry for the same key exists.
 
@@ -350,10 +358,7 @@ def cached(kind: str, robot: Robot | None, settings: Mapping[str, object], compu
         return compute()
     hit = load_entry(kind, key)
     if hit is not None:
-        try:
-            os.utime(entry_path(kind, key))  # the least recently used entries are pruned first
-        except OSError:
-            pass
+        _mark_used(kind, key)
         return hit
     arrays = compute()
     store_entry(kind, key, arrays, description)
@@ -599,10 +604,7 @@ def greedy_order(blocks: np.ndarray, n: int) -> NDArray[np.intp]:
         return compute_order(blocks, n, settings)
     hit = load_entry("greedy", key)
     if hit is not None and isinstance(n, (int, np.integer)) and not isinstance(n, bool) and 1 <= n <= hit["order"].shape[0]:
-        try:
-            os.utime(entry_path("greedy", key))  # the least recently used entries are pruned first
-        except OSError:
-            pass
+        _mark_used("greedy", key)
         return hit["order"][:n].astype(np.intp)
     order = compute_order(blocks, n, settings)
     if hit is None or order.shape[0] > hit["order"].shape[0]:

@@ -214,14 +214,11 @@ def size_recording(
         rows: list[SizingRow] = []
         largest = None
         crit = tasks.get(name)
-        design_blocks = blocks if crit is None else crit.blocks
+        design_blocks, target, prior = (blocks, None, None) if crit is None else (crit.blocks, crit.target, crit.prior)
         greedy = greedy_order(design_blocks, counts[-1]) if counts else None  # every smaller n's greedy start is its prefix
         for n in counts:
             try:
-                if crit is not None:
-                    selection = run_detmax(crit.blocks, n, name, seed, None, crit.target, crit.prior, greedy=greedy)
-                else:
-                    selection = run_detmax(blocks, n, name, seed, None, greedy=greedy)
+                selection = run_detmax(design_blocks, n, name, seed, None, target, prior, greedy=greedy)
             except InputError:  # too few poses of this pool identify the parameters
                 continue
             q = pool_q[np.asarray(selection.indices)]
