@@ -39,6 +39,8 @@ def _nominal_mapping() -> dict:
         (lambda d: d.update(m_kg="heavy"), "non-finite or non-numeric.*m_kg"),
         (lambda d: d.update(m_kg=float("nan")), "non-finite or non-numeric.*m_kg"),
         (lambda d: d.update(A1y=1.0), "unknown key.*A1y"),  # a key without its unit
+        (lambda d: d.update(m_kg=-1.5), r"a mass must be positive: m_kg = -1.5"),
+        (lambda d: d.update(m_kg=0), r"a mass must be positive: m_kg = 0"),
     ],
 )
 def test_bad_parameter_files_name_the_key(tmp_path, edit, message) -> None:

@@ -260,6 +260,7 @@ def _freeze(ix, row, seen) -> None:
         ("frozen", _freeze, 4, "inconsistent", "do not vary"),
         ("nmm", _scale(("Tx_Nm", "Ty_Nm", "Tz_Nm"), 1000.0), 4, "inconsistent", "Tx_Nm"),
         ("kn", _scale(("Fx_N", "Fy_N", "Fz_N"), 1e-3), 4, "inconsistent", "Fx_N"),
+        ("negated", _scale(("Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm"), -1.0), 4, "inconsistent", "opposite sign"),
     ],
 )
 def test_implausible_recordings_get_the_inconsistent_verdict(recording_dir: Path, tmp_path: Path, case, change, exit_code, verdict, needle) -> None:

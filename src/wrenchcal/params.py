@@ -99,12 +99,12 @@ class ParameterSpec:
     def from_file_units(self, values: Mapping[str, object], source: str = "parameters") -> NDArray[np.float64]:
         """Read ``{file_key: value}`` (mm/deg/kg) into an SI vector of shape ``(P,)``.
 
-        Every key must be present, known and finite.
+        Every key must be present, known and finite, and every mass positive.
 
         Raises
         ------
         ValueError
-            Naming the unknown, missing or non-finite keys.
+            Naming the unknown, missing or non-finite keys, or the masses that are not positive.
         """
         unknown = sorted(set(values) - set(self.file_keys))
         if unknown:
@@ -122,4 +122,7 @@ class ParameterSpec:
             out[i] = float(value) * self._to_si[i]
         if bad:
             raise ValueError(f"{source}: non-finite or non-numeric value for key(s): {', '.join(bad)}")
+        massless = [f"{key} = {values[key]}" for i, key in enumerate(self.file_keys) if self.kinds[i] == "mass" and out[i] <= 0.0]
+        if massless:
+            raise ValueError(f"{source}: a mass must be positive: {', '.join(massless)}")
         return out

@@ -21,7 +21,9 @@ Checks (thresholds are module constants, documented in ``docs/calibration.md``):
   squares, before the model; ``|r|`` beyond the robot's ``cog_radius`` (N·mm
   logged as N·m puts it 1000× too far): inconsistent.
 * **After the fit**: the tool's centre of gravity further than ``cog_radius``,
-  the fitted mass off by more than :data:`MASS_RATIO_LIMIT`, a median force or
+  a fitted mass that is not positive (a sensor that reports the wrench with the
+  opposite sign fits the weight as a negative mass), or one off by more than
+  :data:`MASS_RATIO_LIMIT`, a median force or
   torque residual above :data:`RESIDUAL_SHARE_LIMIT` of the weight or of the gravity
   torque (no single mass and lever explain the readings: a wrong sensor frame,
   the wrong robot, a cable), or more than :data:`FLAGGED_SHARE_LIMIT` of the
@@ -255,7 +257,14 @@ def check_fit(
             f"{TORQUES}: the torques put the tool's centre of gravity {distance * 1e3:.4g} mm from the sensor (limit {cog_radius * 1e3:.4g} mm, [tool] cog_radius_mm){hint}",
             "inconsistent", distance / start_distance if start_distance > 1e-3 else None,
         ))
-    if mass > 0 and start_mass > 0:
+    if mass <= 0.0:
+        findings.append(Finding(
+            "mass", FORCES,
+            f"{FORCES}: the fitted tool mass is {mass:.4g} kg: a sensor reporting the wrench with the opposite sign "
+            "(negate the six wrench columns), or a sensor frame upside down",
+            "inconsistent", None,
+        ))
+    elif start_mass > 0:
         factor, text = _ratio_text(mass / start_mass)
         if factor > MASS_RATIO_LIMIT:
             findings.append(Finding("mass", FORCES, f"{FORCES}: the fitted tool mass {mass * 1e3:.4g} g is {text} start mass {start_mass * 1e3:.4g} g{_unit_hint(factor)}", "inconsistent", mass / start_mass))
