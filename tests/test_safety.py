@@ -10,8 +10,10 @@ from __future__ import annotations
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -429,6 +431,31 @@ def test_a_symlink_out_is_written_through(work) -> None:
     assert run(["forward", "--joints", "joints.csv", "--out", "o.csv"]).code == 0
     assert (work / "o.csv").is_symlink()
     assert (work / "real" / "o.csv").read_text().startswith("q1_mm,")
+
+
+def test_a_named_pipe_out_is_written_through_and_stays_a_pipe(work) -> None:
+    os.mkfifo(work / "pipe")
+    received: list[bytes] = []
+    reader = threading.Thread(target=lambda: received.append((work / "pipe").read_bytes()))
+    reader.start()
+    result = run(["forward", "--joints", "joints.csv", "--out", "pipe"])
+    reader.join(timeout=30)
+    assert result.code == 0, result.output
+    assert stat.S_ISFIFO(os.stat(work / "pipe").st_mode)
+    assert received and received[0].startswith(b"q1_mm,")
+    assert not [p for p in os.listdir(work) if p.startswith(".pipe.")]  # no temporary left beside it
+
+
+def test_dev_null_out_is_written_through_and_stays_a_device(work) -> None:
+    result = run(["forward", "--joints", os.devnull, "--out", "o.csv"])
+    assert result.code == 2 and "not a regular file" in result.stderr  # an input device is still refused
+    assert run(["forward", "--joints", "joints.csv", "--out", os.devnull]).code == 0
+    assert stat.S_ISCHR(os.stat(os.devnull).st_mode)
+
+
+def test_a_device_out_with_side_files_is_refused(work) -> None:
+    message = assert_refused(work, ["calibrate", "--data", "rec.csv", "--out", os.devnull], "is a device or pipe; name a regular file")
+    assert "null_residuals.csv" in message
 
 
 @pytest.mark.parametrize("cell", ["1_2", "１２", "٣", "0x10", "1e", "--1", "1,5"])

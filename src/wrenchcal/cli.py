@@ -32,6 +32,7 @@ from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, InputError, VerdictEr
 from wrenchcal.io import (
     atomic_write,
     check_paths,
+    is_special_file,
     output_transaction,
     read_joint_table,
     read_joints,
@@ -109,7 +110,11 @@ def command_paths(command: click.Command, params: Mapping[str, object]) -> tuple
                 outputs.append((label, value))
                 side_files = getattr(kind, "side_files", None)
                 if side_files is not None:
-                    outputs.extend((f"{label}'s side file", os.fspath(side)) for side in side_files(value).values())
+                    sides = [os.fspath(side) for side in side_files(value).values()]
+                    if is_special_file(value):
+                        names = ", ".join(os.path.basename(side) for side in sides)
+                        raise InputError(f"{label} {value}: is a device or pipe; name a regular file, which can have the files written beside it ({names})")
+                    outputs.extend((f"{label}'s side file", side) for side in sides)
         elif os.path.isfile(value):
             inputs.append((label, value))
     return inputs, outputs, folders

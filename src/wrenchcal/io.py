@@ -90,7 +90,7 @@ class OutputTransaction:
 
     def commit(self) -> None:
         for tmp, target in self.files:
-            os.replace(tmp, target)
+            _put_in_place(tmp, target)
         self.files.clear()
         for tmp, target in self.folders:
             _replace_folder(tmp, target)
@@ -158,6 +158,35 @@ def _os_reason(exc: OSError) -> str:
     return f"{where}{exc.strerror or type(exc).__name__}"
 
 
+def is_special_file(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` exists and is neither a regular file nor a folder: a device (``/dev/null``, a terminal), a pipe or a socket."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
+def _put_in_place(tmp: str, target: str) -> None:
+    """Rename the finished temporary ``tmp`` to ``target``; into a device or pipe, copy its bytes through instead.
+
+    Renaming over ``/dev/null`` or a named pipe would replace it with a regular
+    file; writing through is what ``--json /dev/stdout`` or ``--out /dev/null``
+    mean.
+    """
+    if not is_special_file(target):
+        os.replace(tmp, target)
+        return
+    try:
+        with open(tmp, "rb") as source, open(target, "wb") as sink:
+            shutil.copyfileobj(source, sink)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, target) from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
 def file_mode(target: str | os.PathLike[str]) -> int:
     """Permissions for a new output at ``target``: those of the file it replaces, else 0666 & ~umask."""
     with contextlib.suppress(OSError):
@@ -192,19 +221,24 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[A
     """Open a temporary file beside ``path``; rename it to ``path`` only on success.
 
     A symlink at ``path`` is written through: its target is replaced and the link
-    kept. Inside :func:`output_transaction` the rename waits for the end of the
-    transaction. OS errors (a read-only folder, ``/proc``, a folder at ``path``)
-    become one-line :class:`InputError`.
+    kept. A device or pipe at ``path`` (``/dev/null``, ``/dev/stdout``, a named
+    pipe) is written through too, at the same moment, instead of being replaced
+    by a regular file (:func:`is_special_file`); its temporary lives in the
+    system's temporary folder. Inside :func:`output_transaction` the rename
+    waits for the end of the transaction. OS errors (a read-only folder,
+    ``/proc``, a folder at ``path``) become one-line :class:`InputError`.
     """
     name = os.fspath(path)
-    target = Path(os.path.realpath(name))
+    special = is_special_file(name)  # by name: /dev/stdout's link resolves to a pipe only the kernel can open
+    target = Path(name if special else os.path.realpath(name))
     if target.is_dir():
         raise InputError(f"{name}: is a folder, expected a file to write")
     transaction = _TRANSACTION.get()
-    _make_parents(target.parent, transaction)
-    permissions = file_mode(target)
+    if not special:
+        _make_parents(target.parent, transaction)
+    permissions = 0o600 if special else file_mode(target)
     try:
-        handle, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        handle, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=None if special else target.parent)
     except OSError as exc:
         raise InputError(f"{name}: cannot write: {exc.strerror}") from None
     try:
@@ -212,7 +246,10 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[A
         with os.fdopen(handle, mode, encoding=None if "b" in mode else "utf-8", newline=None if "b" in mode else "") as stream:
             yield stream
         if transaction is None:
-            os.replace(tmp, target)
+            try:
+                _put_in_place(tmp, os.fspath(target))
+            except OSError as exc:
+                raise InputError(f"{name}: cannot write: {_os_reason(exc)}") from None
         else:
             transaction.files.append((tmp, os.fspath(target)))
     except BaseException:
@@ -343,6 +380,8 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
             if _same_file(name, other) or (is_folder and _inside(other, name)):
                 raise InputError(f"{label} {name} and {other_label} {other} are the same file; give each output its own path")
         seen.append((label, name))
+        if not is_folder and is_special_file(name):
+            continue  # a device or pipe is written through (atomic_write): nothing is created beside it
         _check_writable(label, name, real if is_folder else os.path.dirname(real))
 
 
