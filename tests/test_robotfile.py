@@ -135,6 +135,7 @@ BAD: dict[str, tuple[str, str | None, tuple[str, ...]]] = {
     "robot name with space": (dh('convention = "dh"', 'convention = "dh"\nname = "my arm"'), None, ("[robot] name",)),
     "joint ranges outside limits": (dh("min_height_mm = 50.0", "joint_ranges_deg = [[-90, 90], [-200, 90], [-90, 90]]"), None, ("[workspace] joint_ranges_deg", "q2_deg")),
     "not toml": ("[robot\nname = ", None, ("not a TOML",)),
+    "urdf locked joint": (URDF_TOML, mini_urdf().replace('lower="-2" upper="2"', 'lower="0.5" upper="0.5"'), ("[robot] urdf", "j2", "locked")),
 }
 
 
@@ -241,3 +242,34 @@ def test_cli_forward_round_trip_with_a_urdf_robot_file(tmp_path: Path):
     np.testing.assert_allclose(np.linalg.norm(wrench[:, :3], axis=1), 0.9 * 9.81, rtol=1e-13)
     assert table["valid"] == ["true"] * len(q_deg)
     assert not math.isnan(float(table["x_mm"][0]))
+
+
+@pytest.mark.parametrize(
+    ("kind", "limits_deg", "expected_deg"),
+    [
+        ("angle", (-360.0, 360.0), (-180.0, 180.0)),  # a full turn or more: one turn, [-180, 180] where it fits
+        ("angle", (0.0, 400.0), (0.0, 360.0)),  # ... else the turn inside the limits closest to -180
+        ("angle", (-400.0, -20.0), (-380.0, -20.0)),
+        ("angle", (47.0, 313.0), (47.0, 313.0)),  # less than a turn: the limits, beyond ±180 too
+        ("angle", (190.0, 300.0), (190.0, 300.0)),
+        ("angle", (-170.0, 170.0), (-170.0, 170.0)),
+        ("length", (-1000.0, 1000.0), (-1000.0, 1000.0)),  # a prismatic joint: its limits
+    ],
+)
+def test_default_joint_ranges_keep_every_orientation_the_limits_allow(kind: str, limits_deg, expected_deg) -> None:
+    from wrenchcal.robots.robotfile import default_joint_range
+
+    unit = math.pi / 180.0 if kind == "angle" else 1e-3
+    low, high = default_joint_range(kind, limits_deg[0] * unit, limits_deg[1] * unit)
+    np.testing.assert_allclose((low / unit, high / unit), expected_deg, atol=1e-9)
+    assert limits_deg[0] * unit - 1e-12 <= low < high <= limits_deg[1] * unit + 1e-12
+
+
+def test_a_joint_range_beyond_180_degrees_is_sampled_as_the_limits_give_it(tmp_path: Path) -> None:
+    text = dh("[[-180, 180], [-180, 180], [-180, 180]]", "[[-180, 180], [47, 313], [190, 300]]")
+    (tmp_path / "wide.toml").write_text(text)
+    robot = get_robot(str(tmp_path / "wide.toml"))
+    np.testing.assert_allclose(np.degrees(robot.workspace.lower), [-180.0, 47.0, 190.0])
+    np.testing.assert_allclose(np.degrees(robot.workspace.upper), [180.0, 313.0, 300.0])
+    q = np.degrees(robot.workspace.sample(robot, 4000, np.random.default_rng(0), "whole").q)
+    assert q[:, 1].max() > 250.0 and q[:, 2].min() >= 190.0

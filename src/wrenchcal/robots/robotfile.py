@@ -23,7 +23,7 @@ The format (``docs/robots.md``)::
     cog_mm = [0, 0, 50]          # in the sensor frame
     tcp_mm = [0, 0, 0]           # the point `forward` reports, in the sensor frame
     [workspace]                  # optional: the joint box the pools are drawn from
-    joint_ranges_deg = [[lo, hi], ...]   # default: the joint limits, clipped to ±180°
+    joint_ranges_deg = [[lo, hi], ...]   # default: the joint limits (a joint that turns 360° or more: one turn, [-180, 180] where it fits)
     pool_size = 40000
     target_size = 1000
     min_height_mm = 50           # links and tool centre above the mounting plane
@@ -217,9 +217,27 @@ def _chain(f: _File) -> tuple[Chain, JointSpec]:
     return chain, JointSpec(tuple(j.name for j in chain.joints), ("angle",) * n, message_names)
 
 
+def default_joint_range(kind: str, lower: float, upper: float) -> tuple[float, float]:
+    """The sampling range of a joint with limits ``[lower, upper]`` (rad or m) when the robot file gives none.
+
+    A revolute joint that can turn a full revolution or more samples one turn
+    only (the same orientations, shorter moves): the turn ``[a, a + 2π]`` inside
+    the limits that starts closest to ``-π``, i.e. ``[-π, π]`` whenever the limits
+    allow it.  Any other range is the limits themselves: ``[47°, 313°]`` stays
+    ``[47°, 313°]``.
+    """
+    if kind != "angle" or upper - lower < 2.0 * math.pi:
+        return lower, upper
+    start = min(max(-math.pi, lower), upper - 2.0 * math.pi)
+    return start, start + 2.0 * math.pi
+
+
 def _workspace(f: _File, chain: Chain, joints: JointSpec) -> JointBoxWorkspace:
-    lower = np.array([max(j.lower, -math.pi) if j.kind == "angle" else j.lower for j in chain.joints])
-    upper = np.array([min(j.upper, math.pi) if j.kind == "angle" else j.upper for j in chain.joints])
+    ranges = [default_joint_range(j.kind, j.lower, j.upper) for j in chain.joints]
+    lower, upper = np.array([r[0] for r in ranges]), np.array([r[1] for r in ranges])
+    locked = [j.name for j in chain.joints if j.lower == j.upper]
+    if locked:
+        raise f.fail("[robot] urdf", f"joint(s) {', '.join(locked)}: lower = upper limit (a locked joint): make it a fixed joint")
     if "joint_ranges_deg" in f.data.get("workspace", {}):
         box = f.table("workspace", "joint_ranges_deg", 2, rows=len(joints))
         factor = joints.to_si
