@@ -277,6 +277,18 @@ def test_implausible_recordings_get_the_inconsistent_verdict(recording_dir: Path
 
 
 @pytest.mark.slow
+def test_a_silent_sensor_fails_naming_the_dead_channels(recording_dir: Path, tmp_path: Path) -> None:
+    rec = tmp_path / "silent.csv"
+    _rewrite(recording_dir / "rec.csv", rec, _scale(("Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm"), 0.0))
+    out = tmp_path / "cal.json"
+    result = CliRunner().invoke(main, ["calibrate", "--robot", "ur5e", "--data", str(rec), "--out", str(out)])
+    assert result.exit_code == 3, result.output
+    final = result.output.strip().splitlines()[-1]
+    assert final.startswith("wrenchcal: calibration failed: the recording is inconsistent: Fx_N, Fy_N, Fz_N, Tx_Nm, Ty_Nm, Tz_Nm read(s) one value")
+    assert not out.exists()
+
+
+@pytest.mark.slow
 def test_ten_times_the_mass_calibrates_from_the_measured_mass(recording_dir: Path, tmp_path: Path) -> None:
     rec = tmp_path / "heavy.csv"
     _rewrite(recording_dir / "rec.csv", rec, _scale(("Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm"), 10.0))
@@ -376,7 +388,8 @@ def test_target_accuracy_sizes_the_plan_or_says_what_stops_it(tmp_path: Path) ->
     assert unreachable.exit_code == 4, unreachable.output
     (line,) = [line for line in unreachable.output.splitlines() if line.startswith("wrenchcal: verdict:")]
     assert "gravity alone cannot reach 0.01 mm" in line and "_mm" in line
-    assert not out.exists()
+    assert not out.exists()  # no plan, but the sizing table and figure that show why
+    assert (tmp_path / "p_sizing.csv").read_text().count("\n") > 3 and (tmp_path / "p_sizing.png").stat().st_size > 0
     reachable = runner.invoke(main, ["plan", "--robot", "ur5e", "--pool-size", "400", "--seed", "1", "--target-accuracy", "0.5deg", "--out", str(out)])
     assert reachable.exit_code == 0, reachable.output
     (chosen,) = [line for line in reachable.output.splitlines() if line.startswith("target 0.5 deg")]

@@ -932,6 +932,9 @@ def calibrate_recording(
     findings += check_lever_before_fit(data.wrench, cog_in_sensor_frame(robot, p0), robot.tolerances.cog_radius)
     for finding in findings:
         say(f"check: {finding.message}")
+    silent = next((f for f in findings if f.check == "dead_channel" and len(f.columns.split(", ")) == 6), None)
+    if silent is not None:  # no channel moves: there is no weight to fit
+        raise CalibrationFailed(f"the recording is inconsistent: {silent.message}")
     if selection is None:
         selection = select_parameters(robot, settings, fit)
     start = p0.copy()
@@ -941,8 +944,14 @@ def calibrate_recording(
     prior_sigma = _prior_sigma(robot, p0)
     fitted = np.arange(n_params + 6, dtype=np.intp) if fit == "all" else np.array(sorted(_payload_candidates(robot)), dtype=np.intp)
     with_prior = {"prior_sigma": prior_sigma, "fitted": fitted, "prior_centre": centre}
-    outcome = calibrate(robot, data, start, settings, free=selection.free, **(with_prior if prior else {}))
-    belief = outcome if prior else calibrate(robot, data, start, settings, free=selection.free, **with_prior)
+    try:
+        outcome = calibrate(robot, data, start, settings, free=selection.free, **(with_prior if prior else {}))
+        belief = outcome if prior else calibrate(robot, data, start, settings, free=selection.free, **with_prior)
+    except CalibrationFailed as exc:
+        cause = next((f for f in findings if f.severity == "inconsistent"), None)
+        if cause is None:
+            raise
+        raise CalibrationFailed(f"the recording is inconsistent: {cause.message}; the fit then failed: {exc}") from None
     pools = accuracy_pools(robot, seed)
     predicted = predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed, pools)
     verdict = assess(robot, outcome, belief, fit, pools[1].q, findings)

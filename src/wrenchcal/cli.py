@@ -571,7 +571,7 @@ plan_index_option = click.option(
     "--target-accuracy", "target_accuracy", type=str, default=None,
     help="Pick --n and the samples per pose for this predicted RMS tool error over the target workspace: '1.0' or '1.0mm' (position), '0.05deg' (orientation, serial arms). "
     "Prints the table of predicted error against poses and samples and the recording time, writes it to OUT's stem + _sizing.csv and _sizing.png "
-    "(with --index I|I_orient: sized by DETMAX on that index, O1's curve beside it); exits 4 when gravity alone cannot reach it.",
+    "(with --index I|I_orient: sized by DETMAX on that index, O1's curve beside it); exits 4 when gravity alone cannot reach it (the sizing files are written, the plan is not).",
 )
 @click.option(
     "--refine", "refine", is_flag=True,
