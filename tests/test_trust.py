@@ -197,6 +197,7 @@ def test_bad_tolerances_are_one_line_errors(tmp_path: Path, extra: str, needle: 
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.splitlines() if line.startswith("wrenchcal: error")]
     assert len(lines) == 1 and needle in lines[0]
+    assert lines[0].count("arm.toml") == 1, lines[0]  # the file is named once
 
 
 def test_tolerance_draws_have_the_tolerance_as_sigma(ur5e) -> None:

@@ -344,7 +344,7 @@ def load_robot_file(path: str | os.PathLike[str], name: str | None = None) -> Se
     workspace = _workspace(f, chain, joints)
     try:
         robot = SerialArm(robot_name, chain, joints, core_nominal, tcp, workspace, speeds, description=str(path))
-        robot.tolerances = dataclasses.replace(tolerances, overrides=_tolerance_overrides(f, robot.params))
-        return robot
     except ValueError as exc:  # e.g. a URDF joint whose error-parameter names collide
         raise InputError(f"{f.path.name}: {exc}") from None
+    robot.tolerances = dataclasses.replace(tolerances, overrides=_tolerance_overrides(f, robot.params))  # its errors name the file already
+    return robot
