@@ -273,3 +273,22 @@ def test_a_joint_range_beyond_180_degrees_is_sampled_as_the_limits_give_it(tmp_p
     np.testing.assert_allclose(np.degrees(robot.workspace.upper), [180.0, 313.0, 300.0])
     q = np.degrees(robot.workspace.sample(robot, 4000, np.random.default_rng(0), "whole").q)
     assert q[:, 1].max() > 250.0 and q[:, 2].min() >= 190.0
+
+
+ONE_VERTICAL_JOINT_URDF = """<?xml version="1.0"?>
+<robot name="turntable">
+  <link name="base"/><link name="l1"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3"/></joint>
+</robot>
+"""
+
+
+def test_a_robot_that_never_tilts_the_sensor_cannot_be_calibrated(tmp_path: Path) -> None:
+    (tmp_path / "arm.urdf").write_text(ONE_VERTICAL_JOINT_URDF)
+    (tmp_path / "arm.toml").write_text(URDF_TOML.replace('sensor_link = "tool"', 'sensor_link = "l1"'))
+    result = CliRunner().invoke(main, ["plan", "--robot", str(tmp_path / "arm.toml"), "--n", "10", "--pool-size", "200", "--out", str(tmp_path / "plan.csv")])
+    assert result.exit_code == 3, result.output
+    line = result.output.strip().splitlines()[-1]
+    assert line.startswith("wrenchcal: calibration failed: ") and "do not turn the sensor against gravity" in line and "Fz_N" in line
+    assert not (tmp_path / "plan.csv").exists()

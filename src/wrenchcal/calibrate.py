@@ -362,6 +362,11 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
     ------
     ValueError
         For an unknown ``fit``.
+    CalibrationFailed
+        If a sensor bias is not identifiable over the pool: the robot's poses
+        hardly turn gravity in the sensor frame (a single vertical joint), so a
+        constant wrench is as well explained by the tool, the mounting or the
+        mass as by the bias, and nothing the fit returned could be trusted.
     """
     from wrenchcal.explain import explain_eliminated
     from wrenchcal.cache import make_pools
@@ -375,6 +380,13 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
     kept_names = tuple(names[c] for c in columns)
     ident = robot_identifiability(robot, jac[:, columns], kept_names)
     free = np.array(sorted(columns[k] for k in ident.identifiable), dtype=np.intp)
+    n_params = len(robot.params)
+    hidden_bias = [BIAS_NAMES[b] for b in range(6) if n_params + b in columns and n_params + b not in free]
+    if hidden_bias:  # a constant wrench the model explains as well: every pose sees gravity from about one direction
+        raise CalibrationFailed(
+            f"{robot.name}: its poses do not turn the sensor against gravity enough to tell the bias of "
+            f"{', '.join(name.removeprefix('bias_') for name in hidden_bias)} from the tool and its mounting"
+        )
     fixed: dict[str, str] = {}
     if explain:
         full = dataclasses.replace(
