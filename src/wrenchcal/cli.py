@@ -792,7 +792,11 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
 
 @main.command()
 @click.option("--data", "data_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV (config_id, joints, Fx_N … Tz_Nm, optional t_s).")
-@click.option("--out", "out_path", required=True, type=OutputFile(side_files=lambda out: calibration_side_files(out)), help="Calibrated parameter file (JSON).")
+@click.option(
+    "--out", "out_path", required=True, type=OutputFile(side_files=lambda out: calibration_side_files(out)),
+    help="Calibrated parameter file (JSON); beside it, OUT's stem + _residuals.csv, _accuracy.csv, _report.md, _report.html and the report's five PNGs "
+    "(_accuracy, _before_after, _correlation, _parameters, _residuals).",
+)
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), help="Start parameters (default: nominal).")
 @click.option("--keep-outliers", is_flag=True, help="Keep flagged configurations in the final fit.")
 @click.option(
@@ -818,9 +822,12 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     mounting tilt, link twists and wrist offsets are identified.
 
     Writes OUT (parameter file with sensor_bias, standard errors, 95% intervals and
-    the fit's summary), OUT's stem + `_residuals.csv` (per configuration) and
-    `_report.md` / `_report.html`. A fit that is rank-deficient or does not
-    converge writes nothing and exits with status 3.
+    the fit's summary) and, with OUT's stem: `_residuals.csv` (per configuration),
+    `_accuracy.csv` (predicted position error per workspace configuration),
+    `_report.md` / `_report.html` and the report's figures `_accuracy.png`,
+    `_before_after.png`, `_correlation.png`, `_parameters.png`, `_residuals.png`.
+    A fit that is rank-deficient or does not converge writes nothing and exits
+    with status 3.
 
     The fit is maximum a posteriori: the robot's tolerances (robot file
     [tolerances]) are its prior (--no-prior: plain least squares). The verdict
