@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -415,3 +416,48 @@ def test_sizing_predictions_fall_with_samples_and_stay_above_the_floor(ur5e, ur5
     for values in by_n.values():
         assert all(a >= b for a, b in zip(values, values[1:]))
     assert sizing.choice is not None and sizing.choice.predicted <= 1.0
+
+
+PUMA_TOML = """[robot]
+name = "puma"
+convention = "dh"
+dh = [[90, 0, 0, 672], [0, 431.8, OFFSET, 0], [-90, 20.3, 0, 150.05], [90, 0, 0, 431.8], [-90, 0, 0, 0], [0, 0, 0, 56.5]]
+joint_limits_deg = [[-160, 160], [-225, 45], [-45, 225], [-110, 170], [-100, 100], [-266, 266]]
+[tool]
+mass_kg = 1.5
+cog_mm = [0, 0, 80]
+tcp_mm = [0, 0, 150]
+"""
+
+
+@pytest.mark.slow
+def test_a_drawing_off_beyond_its_tolerances_widens_the_prediction_to_the_real_error(tmp_path: Path) -> None:
+    """Joints 2 and 3 are parallel: gravity sees the sum of their offsets only, and a 5° error in one is split by the prior."""
+    runner = CliRunner()
+    (tmp_path / "puma.toml").write_text(PUMA_TOML.replace("OFFSET", "0"))
+    (tmp_path / "off.toml").write_text(PUMA_TOML.replace("OFFSET", "5"))
+    run = lambda *args: runner.invoke(main, [str(a) for a in args])  # noqa: E731
+    assert run("plan", "--robot", tmp_path / "puma.toml", "--n", "30", "--pool-size", "2000", "--seed", "1", "--out", tmp_path / "plan.csv").exit_code == 0
+    result = run("simulate-recording", "--robot", tmp_path / "puma.toml", "--plan", tmp_path / "plan.csv", "--out", tmp_path / "rec.csv", "--truth-out", tmp_path / "truth.json", "--samples", "10", "--seed", "2")
+    assert result.exit_code == 0, result.output
+    result = run("calibrate", "--robot", tmp_path / "off.toml", "--data", tmp_path / "rec.csv", "--out", tmp_path / "cal.json")
+    assert result.exit_code in (0, 4), result.output
+    cal = json.loads((tmp_path / "cal.json").read_text())["calibration"]
+    (conflict,) = [f for f in cal["plausibility"] if f["check"] == "prior_conflict"]
+    assert "dtheta2_deg" in conflict["columns"] and conflict["severity"] == "note" and conflict["factor"] > 10
+    predicted = cal["verdict_details"]["quantities"]["position"]["calibrated_rms_mm"]
+    # the real error: the calibrated model of the wrong drawing against the true robot, at the plan's poses
+    assert run("forward", "--robot", tmp_path / "off.toml", "--joints", tmp_path / "plan.csv", "--params", tmp_path / "cal.json", "--out", tmp_path / "cal_fk.csv").exit_code == 0
+    assert run("forward", "--robot", tmp_path / "puma.toml", "--joints", tmp_path / "plan.csv", "--params", tmp_path / "truth.json", "--out", tmp_path / "true_fk.csv").exit_code == 0
+    def tool(path: Path) -> np.ndarray:
+        columns = _columns(path)
+        return np.array([columns["x_mm"], columns["y_mm"], columns["z_mm"]], dtype=float).T
+    real = float(np.sqrt(np.mean(np.sum((tool(tmp_path / "cal_fk.csv") - tool(tmp_path / "true_fk.csv")) ** 2, axis=1))))
+    assert real > 5.0  # the split of the 5° sum is the prior's guess: centimetres of position error remain
+    assert real / 3.0 < predicted < 3.0 * real, (predicted, real)  # before the widening: 2 mm predicted against 18 mm real
+
+
+def _columns(path: Path) -> dict[str, list[str]]:
+    """A written CSV (comment lines skipped) as column → values."""
+    rows = list(csv.DictReader(line for line in path.read_text().splitlines() if not line.startswith("#")))
+    return {key: [row[key] for row in rows] for key in rows[0]}

@@ -959,6 +959,15 @@ def calibrate_recording(
     try:
         outcome = calibrate(robot, data, start, settings, free=selection.free, **(with_prior if prior else {}))
         belief = outcome if prior else calibrate(robot, data, start, settings, free=selection.free, **with_prior)
+        conflicts = prior_conflicts(belief)
+        if conflicts:  # the drawing is off by more than its tolerances: fit and predict with them widened to match
+            widened = prior_sigma.copy()
+            widened[list(conflicts)] *= np.abs(list(conflicts.values()))
+            with_prior["prior_sigma"] = widened
+            belief = calibrate(robot, data, start, settings, free=selection.free, **with_prior)
+            outcome = belief if prior else outcome
+            findings.append(_conflict_finding(robot.params.file_keys + BIAS_NAMES, conflicts))
+            say(f"check: {findings[-1].message}")
     except CalibrationFailed as exc:
         cause = next((f for f in findings if f.severity == "inconsistent"), None)
         if cause is None:
@@ -974,6 +983,48 @@ def calibrate_recording(
     se = np.where(np.isin(np.arange(n_params), outcome.kinematic_free), outcome.standard_errors[:n_params], np.nan)
     document = parameter_document(robot.params, robot.name, outcome.p, standard_errors=se, description=f"calibrated by wrenchcal from {name}", extra=extra)
     return RecordingCalibration(outcome=outcome, data=data, selection=selection, predicted=predicted, document=document, verdict=verdict, belief=belief)
+
+
+#: An entry the data do not pin down (posterior σ above :data:`INFORMED_RATIO` of its prior σ) that the
+#: fit moved further than this many prior σ from the drawing: the data contradict the tolerances.
+PRIOR_CONFLICT_SIGMA = 3.0
+
+
+def prior_conflicts(belief: CalibrationOutcome) -> dict[int, float]:
+    """Entries of ``(p, bias)`` where the data contradict the prior, index → ``(μ_j − drawing_j) / σ_j``.
+
+    An entry counts when the fit moved it more than :data:`PRIOR_CONFLICT_SIGMA`
+    prior σ from the drawing although the data do not determine it on their own
+    (posterior σ above :data:`INFORMED_RATIO` of the prior σ): the data moved a
+    combination gravity sees (the sum of two parallel joints' offsets) by far
+    more than the tolerances allow, and the prior split it among entries whose
+    individual values gravity cannot see.  Under the prior such a move has a
+    probability below 1e-4 per entry; when it happens, the tolerances understate
+    the drawing's errors, in what gravity cannot see as well.
+    """
+    if belief.prior_sigma is None:
+        return {}
+    estimate = np.concatenate([belief.p, belief.bias])
+    posterior = np.sqrt(np.clip(np.diag(belief.covariance), 0.0, None))
+    out = {}
+    for k, j in enumerate(belief.free):
+        sigma = belief.prior_sigma[j]
+        z = (estimate[j] - belief.start[j]) / sigma
+        if abs(z) > PRIOR_CONFLICT_SIGMA and posterior[k] > INFORMED_RATIO * sigma:
+            out[int(j)] = float(z)
+    return out
+
+
+def _conflict_finding(keys: tuple[str, ...], conflicts: dict[int, float]) -> Finding:
+    """The note of a prior-data conflict (:func:`prior_conflicts`)."""
+    names = ", ".join(keys[j] for j in conflicts)
+    largest = max(abs(z) for z in conflicts.values())
+    return Finding(
+        "prior_conflict", names,
+        f"{names}: the data moved a combination gravity sees {largest:.3g}× its tolerance from the drawing: "
+        "the drawing is off by more than its tolerances allow; the fit and its predictions widen them to match",
+        "note", largest,
+    )
 
 
 def _prior_sigma(robot: Robot, p_start: Array) -> Array:

@@ -67,7 +67,8 @@ class Finding:
     ----------
     check : str
         ``frozen_channel``, ``frozen_sensor``, ``dead_channel``, ``mass``,
-        ``cog_distance``, ``force_residual``, ``torque_residual``, ``flagged``.
+        ``cog_distance``, ``force_residual``, ``torque_residual``, ``flagged``,
+        ``prior_conflict`` (:func:`wrenchcal.calibrate.prior_conflicts`).
     columns : str
         The suspect column(s), e.g. ``"Tx_Nm, Ty_Nm, Tz_Nm"``.
     message : str
