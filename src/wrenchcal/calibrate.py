@@ -959,20 +959,25 @@ def calibrate_recording(
     try:
         outcome = calibrate(robot, data, start, settings, free=selection.free, **(with_prior if prior else {}))
         belief = outcome if prior else calibrate(robot, data, start, settings, free=selection.free, **with_prior)
-        conflicts = prior_conflicts(belief)
-        if conflicts:  # the drawing is off by more than its tolerances: fit and predict with them widened to match
-            widened = prior_sigma.copy()
-            widened[list(conflicts)] *= np.abs(list(conflicts.values()))
-            with_prior["prior_sigma"] = widened
-            belief = calibrate(robot, data, start, settings, free=selection.free, **with_prior)
-            outcome = belief if prior else outcome
-            findings.append(_conflict_finding(robot.params.file_keys + BIAS_NAMES, conflicts))
-            say(f"check: {findings[-1].message}")
     except CalibrationFailed as exc:
         cause = next((f for f in findings if f.severity == "inconsistent"), None)
         if cause is None:
             raise
         raise CalibrationFailed(f"the recording is inconsistent: {cause.message}; the fit then failed: {exc}") from None
+    conflicts = prior_conflicts(belief)
+    if conflicts:  # the drawing is off by more than its tolerances: fit and predict with them widened to match
+        widened = prior_sigma.copy()
+        widened[list(conflicts)] *= np.abs(list(conflicts.values()))
+        refit: CalibrationOutcome | None
+        try:
+            refit = calibrate(robot, data, start, settings, free=selection.free, **(with_prior | {"prior_sigma": widened}))
+        except CalibrationFailed:
+            refit = None
+        if refit is not None:
+            belief = refit
+            outcome = refit if prior else outcome
+        findings.append(_conflict_finding(robot.params.file_keys + BIAS_NAMES, conflicts, widened=refit is not None))
+        say(f"check: {findings[-1].message}")
     pools = accuracy_pools(robot, seed)
     predicted = predicted_accuracy(robot, outcome.p, outcome.free, outcome.covariance, seed, pools)
     verdict = assess(robot, outcome, belief, fit, pools[1].q, findings)
@@ -1015,14 +1020,15 @@ def prior_conflicts(belief: CalibrationOutcome) -> dict[int, float]:
     return out
 
 
-def _conflict_finding(keys: tuple[str, ...], conflicts: dict[int, float]) -> Finding:
-    """The note of a prior-data conflict (:func:`prior_conflicts`)."""
+def _conflict_finding(keys: tuple[str, ...], conflicts: dict[int, float], widened: bool) -> Finding:
+    """The note of a prior-data conflict (:func:`prior_conflicts`); ``widened``: the fit with the widened prior converged."""
     names = ", ".join(keys[j] for j in conflicts)
     largest = max(abs(z) for z in conflicts.values())
+    then = "the fit and its predictions widen them to match" if widened else "the fit with them widened did not converge: the predictions are optimistic"
     return Finding(
         "prior_conflict", names,
         f"{names}: the data moved a combination gravity sees {largest:.3g}× its tolerance from the drawing: "
-        "the drawing is off by more than its tolerances allow; the fit and its predictions widen them to match",
+        f"the drawing is off by more than its tolerances allow; {then}",
         "note", largest,
     )
 
