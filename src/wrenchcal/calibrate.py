@@ -992,7 +992,7 @@ def calibrate_recording(
 
 #: An entry the data do not pin down (posterior σ above :data:`INFORMED_RATIO` of its prior σ) that the
 #: fit moved further than this many prior σ from the drawing: the data contradict the tolerances.
-PRIOR_CONFLICT_SIGMA = 3.0
+PRIOR_CONFLICT_SIGMA = 4.0
 
 
 def prior_conflicts(belief: CalibrationOutcome) -> dict[int, float]:
@@ -1003,8 +1003,10 @@ def prior_conflicts(belief: CalibrationOutcome) -> dict[int, float]:
     (posterior σ above :data:`INFORMED_RATIO` of the prior σ): the data moved a
     combination gravity sees (the sum of two parallel joints' offsets) by far
     more than the tolerances allow, and the prior split it among entries whose
-    individual values gravity cannot see.  Under the prior such a move has a
-    probability below 1e-4 per entry; when it happens, the tolerances understate
+    individual values gravity cannot see.  Under the prior, ``μ_j − drawing_j`` is
+    normal with a variance below ``σ_j²`` (the prior's less the posterior's), so
+    such a move has a probability below ``P(|N(0, 1)| > 4) = 6·10⁻⁵`` per entry;
+    when it happens, the tolerances understate
     the drawing's errors, in what gravity cannot see as well.
     """
     if belief.prior_sigma is None:
