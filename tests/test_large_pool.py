@@ -66,6 +66,19 @@ def test_wrench_jacobians_are_those_of_jacobians(name: str) -> None:
     np.testing.assert_array_equal(d_wrench, full.d_wrench)
 
 
+@pytest.mark.parametrize("name", ["medrue", "ur5e", "panda"])
+def test_nominal_augmented_jacobian_is_the_predictors(name: str) -> None:
+    from wrenchcal.calibrate import augmented_predictor, nominal_augmented_jacobian
+
+    robot = get_robot(name)
+    whole, _ = make_pools(robot, 300, np.random.default_rng(3))
+    x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
+    expected = augmented_predictor(robot, whole.q)(x0).jacobian.reshape(300, 6, -1)
+    fast = nominal_augmented_jacobian(robot, whole.q)
+    np.testing.assert_array_equal(fast, expected)
+    assert fast.flags["C_CONTIGUOUS"]  # the same layout: sums over it (the blocks' scale) run in the same order
+
+
 def test_medrue_pool_equals_the_straightforward_sampler(monkeypatch: pytest.MonkeyPatch) -> None:
     """Ω of 3,000 through the fast inverse kinematics equals Ω through the code it replaced:
     numpy's einsum for the wrist rotation, Euler matrices with their derivatives.

@@ -527,7 +527,8 @@ def recording_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> Array:
     -------
     ndarray, shape (N, 6, k)
         :func:`wrenchcal.jacobian.scaled_blocks` of
-        :func:`wrenchcal.calibrate.augmented_predictor`'s Jacobian.
+        :func:`wrenchcal.calibrate.augmented_predictor`'s Jacobian
+        (:func:`wrenchcal.calibrate.nominal_augmented_jacobian`).
     """
     return recording_scaled_blocks(robot, q, free).blocks
 
@@ -537,12 +538,10 @@ def recording_scaled_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> S
     from wrenchcal.jacobian import ScaledBlocks
 
     def compute() -> Arrays:
-        from wrenchcal.calibrate import augmented_predictor
+        from wrenchcal.calibrate import nominal_augmented_jacobian
         from wrenchcal.jacobian import scaled_blocks
 
-        x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
-        jac = augmented_predictor(robot, q)(x0).jacobian.reshape(len(q), 6, -1)
-        scaled = scaled_blocks(jac, free)
+        scaled = scaled_blocks(nominal_augmented_jacobian(robot, q), free)
         return {"blocks": scaled.blocks, "scale": scaled.scale}
 
     free_ints = np.asarray(free, dtype=np.int64)

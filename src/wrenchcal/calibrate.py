@@ -316,6 +316,22 @@ def augmented_predictor(robot: Robot, q: Array):
     return predict
 
 
+def nominal_augmented_jacobian(robot: Robot, q: Array) -> Array:
+    """:func:`augmented_predictor`'s Jacobian at the nominal parameters and zero bias, shape ``(N, 6, P + 6)``.
+
+    Bit for bit the same, without the positions and wrench values the predictor
+    also computes (:meth:`~wrenchcal.robots.base.GravityRobot.wrench_jacobians`:
+    2–3× faster on a 40,000-configuration pool): the pools' design blocks need the
+    derivatives only.
+    """
+    _, d_wrench = robot.wrench_jacobians(q, robot.params.nominal)
+    n_params = d_wrench.shape[2]
+    out = np.empty((q.shape[0], 6, n_params + 6))  # C order, as the predictor's (sums over it run in the same order)
+    out[:, :, :n_params] = d_wrench
+    out[:, :, n_params:] = np.eye(6)
+    return out
+
+
 #: What ``calibrate --fit`` identifies: everything the data can identify, or the payload only.
 FIT_CHOICES: tuple[str, ...] = ("all", "payload")
 
@@ -374,7 +390,7 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
     if fit not in FIT_CHOICES:
         raise ValueError(f"fit must be one of {', '.join(FIT_CHOICES)}, got {fit!r}")
     whole, _ = make_pools(robot, settings.reference_pool, np.random.default_rng(settings.seed))
-    jac = augmented_predictor(robot, whole.q)(np.concatenate([robot.params.nominal, np.zeros(6)])).jacobian
+    jac = nominal_augmented_jacobian(robot, whole.q).reshape(-1, len(robot.params) + 6)
     names = robot.params.names + BIAS_NAMES
     columns = list(range(len(names))) if fit == "all" else _payload_candidates(robot)
     kept_names = tuple(names[c] for c in columns)
