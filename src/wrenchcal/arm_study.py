@@ -219,7 +219,7 @@ def augmented_jacobian(robot: GravityRobot, q: Array, p: Array, chunk: int = 100
     n_params = len(robot.params)
     out = np.empty((q.shape[0], 6, n_params + 6))
     for start in range(0, q.shape[0], chunk):
-        out[start : start + chunk, :, :n_params] = robot.jacobians(q[start : start + chunk], p).d_wrench
+        out[start : start + chunk, :, :n_params] = robot.wrench_jacobians(q[start : start + chunk], p)[1]
     out[:, :, n_params:] = np.eye(6)
     return out
 

@@ -108,7 +108,7 @@ def explain_eliminated(
     if len(names) not in (n_params, n_params + 6):
         raise ValueError(f"names must be the robot's {n_params} parameters, optionally followed by 6 biases, got {len(names)}")
     q = q[np.linspace(0, len(q) - 1, min(configurations, len(q))).astype(int)]
-    d_wrench = robot.jacobians(q).d_wrench  # (N, 6, P) at nominal
+    d_wrench = robot.wrench_jacobians(q)[1]  # (N, 6, P) at nominal
     if len(names) > n_params:
         d_wrench = np.concatenate([d_wrench, np.broadcast_to(np.eye(6), (len(q), 6, 6))], axis=2)
     jacobian = d_wrench.reshape(-1, len(names))

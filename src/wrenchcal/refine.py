@@ -602,14 +602,13 @@ def wrench_block_function(robot: Robot, free: NDArray[np.intp], scale: Array) ->
 def recording_block_function(robot: Robot, free: NDArray[np.intp], scale: Array) -> BlockFunction:
     """The scaled blocks of ``plan``: the ``(p, bias)`` Jacobian at nominal, zero bias, on ``free``, divided by ``scale``.
 
-    As :func:`wrenchcal.cache.recording_scaled_blocks` (``calibrate.augmented_predictor``), for any configurations.
+    As :func:`wrenchcal.cache.recording_scaled_blocks` (``calibrate.nominal_augmented_jacobian``), for any configurations.
     """
-    from wrenchcal.calibrate import augmented_predictor
+    from wrenchcal.calibrate import nominal_augmented_jacobian
 
-    x0 = np.concatenate([robot.params.nominal, np.zeros(6)])
 
     def blocks(q: Array) -> Array:
-        jacobian = augmented_predictor(robot, q)(x0).jacobian.reshape(len(q), 6, -1)
+        jacobian = nominal_augmented_jacobian(robot, q)
         return np.asarray(jacobian[:, :, free], dtype=float) / scale
 
     return blocks

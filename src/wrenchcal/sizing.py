@@ -187,7 +187,7 @@ def size_recording(
         For orientation on a robot without a tool orientation Jacobian (the MedRUE).
     """
     from wrenchcal.cache import greedy_order
-    from wrenchcal.calibrate import _prior_sigma, augmented_predictor
+    from wrenchcal.calibrate import _prior_sigma, nominal_augmented_jacobian
     from wrenchcal.errors import InputError
     from wrenchcal.plan import path_length, move_times, order_configurations, run_detmax
     from wrenchcal.robots.base import GravityRobot
@@ -203,7 +203,6 @@ def size_recording(
     precision = _prior_sigma(robot, nominal) ** -2.0
     model = RecordingModel()
     weights = 1.0 / np.asarray(model.sigma) ** 2
-    x0 = np.concatenate([nominal, np.zeros(6)])
     minimum = len(free) // 2 + 1  # gravity gives about two independent equations per pose for the kinematics
     counts = sorted({max(c, minimum) for c in POSE_COUNTS if c <= len(pool_q)} | ({minimum} if minimum <= len(pool_q) else set()))
     speeds = robot.joint_speeds if isinstance(robot, GravityRobot) else None
@@ -222,7 +221,7 @@ def size_recording(
             except InputError:  # too few poses of this pool identify the parameters
                 continue
             q = pool_q[np.asarray(selection.indices)]
-            j = augmented_predictor(robot, q)(x0).jacobian.reshape(n, 6, -1)
+            j = nominal_augmented_jacobian(robot, q)
             information = np.einsum("nip,i,niq->pq", j, weights, j)
             largest = information
             moves = 0.0

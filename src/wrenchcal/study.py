@@ -276,7 +276,7 @@ def _covariances(robot: Robot, q: Array, p: Array, free: NDArray[np.intp], sigma
 
     ``sigma_mean`` (6,) is the noise of one averaged reading per axis.
     """
-    jac = robot.jacobians(q, p).d_wrench[:, :, free].reshape(-1, len(free))
+    jac = robot.wrench_jacobians(q, p)[1][:, :, free].reshape(-1, len(free))
     variance = np.tile(sigma_mean**2, q.shape[0])
     fisher = jac.T @ (jac / variance[:, None])
     crb = cast(Array, np.linalg.inv(fisher))  # numpy's stubs widen inv's float64 to floating

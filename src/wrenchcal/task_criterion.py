@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -227,7 +227,7 @@ def task_criterion(
     InputError
         I_orient on a robot that is not a serial arm; ``samples < 1``.
     """
-    from wrenchcal.calibrate import _prior_sigma, augmented_predictor
+    from wrenchcal.calibrate import _prior_sigma, nominal_augmented_jacobian
     from wrenchcal.simulate import RecordingModel
 
     model = RecordingModel()
@@ -249,16 +249,16 @@ def task_criterion(
 
     sample = pool_q[np.unique(np.linspace(0, len(pool_q) - 1, min(len(pool_q), COMBINATION_SAMPLE)).astype(np.intp))]
     if augmented:
-        jac = augmented_predictor(robot, sample)(np.concatenate([nominal, np.zeros(6)])).jacobian
+        jac = nominal_augmented_jacobian(robot, sample).reshape(-1, n_params + 6)
     else:
-        jac = robot.jacobians(sample, nominal).d_wrench.reshape(-1, n_params)
+        jac = robot.wrench_jacobians(sample, nominal)[1].reshape(-1, n_params)
     free, scale = scaled.free, scaled.scale
     combination = np.linalg.lstsq(jac[:, free] / scale, jac, rcond=None)[0]  # T (m, K): J = (J_free / D) T
     combination[:, free] = np.diag(scale)  # exact on the free columns: J_j = (J_j / D_j) D_j
     prior_cov = combination / precision  # T Λ⁻¹
     gamma = prior_cov @ combination.T
     gamma = 0.5 * (gamma + gamma.T)
-    chol = np.linalg.cholesky(gamma)
+    chol = cast(Array, np.linalg.cholesky(gamma))  # numpy's stubs widen float64 to floating
     gain = np.linalg.solve(gamma, prior_cov).T  # G = Λ⁻¹ Tᵀ Γ⁻¹ (K, m)
     weight = chol.T @ (gain.T @ full @ gain) @ chol
     residual = np.diag(1.0 / precision) - prior_cov.T @ np.linalg.solve(gamma, prior_cov)  # R
@@ -284,7 +284,7 @@ def posterior_rms(robot: Robot, index: str, target_q: Array, design_q: Array, *,
     computation :mod:`wrenchcal.sizing` makes, with no reduction to the
     identifiable columns. :meth:`TaskCriterion.predicted_rms` of a design equals it.
     """
-    from wrenchcal.calibrate import _prior_sigma, augmented_predictor
+    from wrenchcal.calibrate import _prior_sigma, nominal_augmented_jacobian
     from wrenchcal.simulate import RecordingModel
 
     model = RecordingModel()
@@ -294,9 +294,9 @@ def posterior_rms(robot: Robot, index: str, target_q: Array, design_q: Array, *,
     n_params = len(robot.params)
     nominal = robot.params.nominal
     if augmented:
-        jac = augmented_predictor(robot, design_q)(np.concatenate([nominal, np.zeros(6)])).jacobian.reshape(len(design_q), 6, -1)
+        jac = nominal_augmented_jacobian(robot, design_q)
     else:
-        jac = robot.jacobians(design_q, nominal).d_wrench
+        jac = robot.wrench_jacobians(design_q, nominal)[1]
     k = jac.shape[2]
     information = count * np.einsum("nip,i,niq->pq", jac, noise**-2.0, jac)
     precision = _prior_sigma(robot, nominal)[:k] ** -2.0
