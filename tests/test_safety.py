@@ -143,6 +143,36 @@ def test_check_paths_refuses_an_input_inside_an_output_folder(tmp_path) -> None:
         check_paths({"--robot": tmp_path / "rep" / "robot.toml"}, {}, {"--out": tmp_path / "rep"})
 
 
+@pytest.mark.parametrize("command", [["reproduce", "--quick"], ["sweep", "--n", "12", "--index", "O1", "--monte-carlo", "1"]])
+def test_a_folder_of_the_users_files_is_never_replaced(work, command) -> None:
+    """``--out DIR`` replaces DIR as a whole: refused for the current folder and for a folder of files wrenchcal did not write."""
+    (work / "arm").mkdir()
+    (work / "arm" / "notes.txt").write_text("precious\n")
+    assert_refused(work, [*command, "--out", "."], "is the current folder or holds it")
+    assert_refused(work, [*command, "--out", str(work)], "is the current folder or holds it")
+    assert_refused(work, [*command, "--out", "arm"], "holds files wrenchcal did not write (notes.txt)")
+
+
+def test_an_output_folder_holding_the_robot_files_urdf_is_refused(work) -> None:
+    """The URDF a robot file names is an input too, even when the robot file lies elsewhere."""
+    (work / "arm").mkdir()
+    (work / "arm" / "results.json").write_text("{}")  # looks like an earlier report: the URDF still protects it
+    (work / "arm" / "arm.urdf").write_text("<robot name='a'/>\n")
+    (work / "robot.toml").write_text('[robot]\nname = "a"\nurdf = "arm/arm.urdf"\n')
+    assert_refused(work, ["reproduce", "--quick", "--robot", "robot.toml", "--out", "arm"], "holds the input --robot's URDF")
+
+
+def test_an_empty_folder_or_an_earlier_report_is_replaced(work, monkeypatch) -> None:
+    (work / "empty").mkdir()
+    (work / "old").mkdir()
+    (work / "old" / "results.json").write_text('{"seed": 5}')
+    _fake_study(monkeypatch, lambda study, out: (out / "results.json").write_text("{}") and {"seed": 6, "task_index": None})
+    for folder in ("empty", "old"):
+        result = run(["reproduce", "--out", folder])
+        assert result.code == 0, result.output
+        assert sorted(p.name for p in (work / folder).iterdir()) == ["results.json"]
+
+
 # -- 2. reproduce: one complete run or nothing -------------------------------------------
 def _fake_study(monkeypatch, write) -> None:
     import wrenchcal.report.study_report as study_report

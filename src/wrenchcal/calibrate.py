@@ -971,10 +971,17 @@ def calibrate_recording(
     centre = np.concatenate([p0, np.zeros(6)])
     prior_sigma = _prior_sigma(robot, p0)
     fitted = np.arange(n_params + 6, dtype=np.intp) if fit == "all" else np.array(sorted(_payload_candidates(robot)), dtype=np.intp)
-    with_prior = {"prior_sigma": prior_sigma, "fitted": fitted, "prior_centre": centre}
+    free = selection.free
+
+    def solve(sigma: Array | None) -> CalibrationOutcome:
+        """The fit without a prior (``sigma`` None) or with the prior of standard deviations ``sigma`` about the drawing."""
+        if sigma is None:
+            return calibrate(robot, data, start, settings, free=free)
+        return calibrate(robot, data, start, settings, free=free, prior_sigma=sigma, fitted=fitted, prior_centre=centre)
+
     try:
-        outcome = calibrate(robot, data, start, settings, free=selection.free, **(with_prior if prior else {}))
-        belief = outcome if prior else calibrate(robot, data, start, settings, free=selection.free, **with_prior)
+        outcome = solve(prior_sigma if prior else None)
+        belief = outcome if prior else solve(prior_sigma)
     except CalibrationFailed as exc:
         cause = next((f for f in findings if f.severity == "inconsistent"), None)
         if cause is None:
@@ -986,7 +993,7 @@ def calibrate_recording(
         widened[list(conflicts)] *= np.abs(list(conflicts.values()))
         refit: CalibrationOutcome | None
         try:
-            refit = calibrate(robot, data, start, settings, free=selection.free, **(with_prior | {"prior_sigma": widened}))
+            refit = solve(widened)
         except CalibrationFailed:
             refit = None
         if refit is not None:

@@ -116,7 +116,10 @@ def command_paths(command: click.Command, params: Mapping[str, object]) -> tuple
                         raise InputError(f"{label} {value}: is a device or pipe; name a regular file, which can have the files written beside it ({names})")
                     outputs.extend((f"{label}'s side file", side) for side in sides)
         elif os.path.isfile(value):
+            from wrenchcal.robots.robotfile import referenced_files  # lazy: keeps the CLI's import light
+
             inputs.append((label, value))
+            inputs.extend((f"{label}'s URDF", os.fspath(urdf)) for urdf in referenced_files(value) if urdf.is_file())
     return inputs, outputs, folders
 
 

@@ -855,7 +855,7 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
     chosen = np.zeros(size, dtype=bool)
     order: list[int] = []
     for _ in range(n):
-        whitener = cast(NDArray[np.float64], np.linalg.inv(np.linalg.cholesky(info)))  # numpy's stubs widen float64 to floating
+        whitener = np.linalg.inv(np.linalg.cholesky(info))
         best = bounds.best_addition(whitener, chosen)
         if best is None:  # n <= N leaves a candidate at every step
             raise RuntimeError("greedy start: every candidate is excluded")

@@ -321,6 +321,27 @@ def _inside(path: str, folder: str) -> bool:
     return real == top or real.startswith(top.rstrip(os.sep) + os.sep)
 
 
+#: Files that mark a folder as an earlier output of wrenchcal (``reproduce``'s, ``sweep``'s), which a new run may replace.
+OUTPUT_FOLDER_MARKERS: tuple[str, ...] = ("results.json", "sweep.csv")
+
+
+def _check_replaceable(label: str, name: str, folder: str) -> None:
+    """Refuse to replace ``folder`` as a whole unless it is empty or an earlier report (:data:`OUTPUT_FOLDER_MARKERS`).
+
+    The current folder, or one above it, is never replaced.
+    """
+    here = os.path.realpath(os.getcwd())
+    if _inside(here, folder):
+        raise InputError(f"{label} {name}: is the current folder or holds it, and would be replaced as a whole: name a folder of its own")
+    entries = sorted(os.listdir(folder))
+    if entries and not any(marker in entries for marker in OUTPUT_FOLDER_MARKERS):
+        shown = ", ".join(entries[:3]) + (", …" if len(entries) > 3 else "")
+        raise InputError(
+            f"{label} {name}: holds files wrenchcal did not write ({shown}) and would be replaced as a whole: "
+            "name a new or empty folder, or an earlier report's"
+        )
+
+
 def _check_writable(label: str, name: str, folder: str) -> None:
     """Refuse when files cannot be created in ``folder`` or in the nearest existing folder above it."""
     here = os.path.abspath(folder)
@@ -379,6 +400,8 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
         for other_label, other in seen:
             if _same_file(name, other) or (is_folder and _inside(other, name)):
                 raise InputError(f"{label} {name} and {other_label} {other} are the same file; give each output its own path")
+        if is_folder and os.path.isdir(real):
+            _check_replaceable(label, name, real)
         seen.append((label, name))
         if not is_folder and is_special_file(name):
             continue  # a device or pipe is written through (atomic_write): nothing is created beside it

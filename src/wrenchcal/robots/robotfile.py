@@ -298,6 +298,24 @@ def _tolerance_overrides(f: _File, spec: ParameterSpec) -> dict[str, float]:
     return out
 
 
+def referenced_files(path: str | os.PathLike[str]) -> list[Path]:
+    """The files a robot file names (its URDF), as paths; empty when ``path`` is not a readable robot file.
+
+    For the commands' input checks: an output folder that holds a robot's URDF
+    would delete it. Errors are left to :func:`load_robot_file`.
+    """
+    import tomllib
+
+    try:
+        with open(path, "rb") as stream:
+            urdf = tomllib.load(stream).get("robot", {}).get("urdf")
+    except (OSError, ValueError, AttributeError):
+        return []
+    if not isinstance(urdf, str) or not urdf:
+        return []
+    return [Path(urdf) if os.path.isabs(urdf) else Path(path).parent / urdf]
+
+
 def load_robot_file(path: str | os.PathLike[str], name: str | None = None) -> SerialArm:
     """A :class:`SerialArm` from a robot file.
 
