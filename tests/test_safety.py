@@ -527,6 +527,61 @@ def test_sigint_in_a_real_process_exits_130(tmp_path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+def test_sigterm_unwinds_like_ctrl_c_and_restores_the_handler(work, monkeypatch) -> None:
+    import wrenchcal.recording as recording
+
+    def terminated(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # the handler raises at once, in this (the main) thread
+        raise AssertionError("SIGTERM did not stop the command")
+
+    monkeypatch.setattr(recording, "write_recording", terminated)
+    before = signal.getsignal(signal.SIGTERM)
+    line = assert_refused(work, ["simulate-recording", "--plan", "plan.csv", "--out", "r.csv", "--truth-out", "t.json"], "terminated", code=143)
+    assert line == "wrenchcal: terminated"
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (Linux /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc to find the worker processes")
+def test_sigterm_stops_a_sweep_and_its_workers_and_leaves_no_temporary(tmp_path) -> None:
+    args = ["sweep", "--n", "20,40", "--index", "O1", "--monte-carlo", "20", "--workers", "2", "--out", str(tmp_path / "sw")]
+    process = subprocess.Popen([sys.executable, "-c", "from wrenchcal.cli import main; main()", *args], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    workers: list[int] = []
+    deadline = time.monotonic() + 60
+    while len(workers) < 2 and time.monotonic() < deadline:  # the pool's workers (and the spawn tracker) are up
+        time.sleep(0.5)
+        workers = _children(process.pid)
+    time.sleep(2.0)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert stderr.strip().splitlines()[-1] == "wrenchcal: terminated"
+    assert "Traceback" not in stderr
+    assert workers and not [pid for pid in workers if _running(pid)]
+    assert list(tmp_path.iterdir()) == []
+
+
 # -- 7. the error hierarchy -----------------------------------------------------------------------
 def test_one_error_hierarchy_with_old_import_paths() -> None:
     assert OldInputError is InputError and OldCalibrationFailed is CalibrationFailed

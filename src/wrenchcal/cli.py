@@ -6,7 +6,7 @@ status 3 when the data cannot calibrate the robot (rank-deficient, no convergenc
 
 The mapping of errors to exit statuses lives in one place, :class:`WrenchcalGroup`
 (see :mod:`wrenchcal.errors`): :class:`~wrenchcal.errors.WrenchcalError` gives its
-``exit_code``, click's usage errors and OS errors give 2, Ctrl-C gives 130; every
+``exit_code``, click's usage errors and OS errors give 2, Ctrl-C gives 130, SIGTERM 143; every
 message is one line. Any other exception is a bug and is not caught. Every
 command runs in an :func:`~wrenchcal.io.output_transaction` (no new file unless it
 succeeds) and, before it starts, :func:`check_command_paths` refuses outputs that
@@ -15,20 +15,23 @@ collide with an input or with each other.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import math
 import os
 import re
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, NoReturn, Sequence, TypedDict, TypeVar, Unpack
+from typing import Any, Callable, Iterator, Literal, Mapping, NoReturn, Sequence, TypedDict, TypeVar, Unpack
 
 import click
 import numpy as np
 
 from wrenchcal import __version__
-from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, InputError, VerdictError, WrenchcalError, one_line
+from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED, InputError, Terminated, VerdictError, WrenchcalError, one_line
 from wrenchcal.io import (
     atomic_write,
     check_paths,
@@ -141,6 +144,27 @@ def _echo_error(label: str, message: str) -> None:
     click.echo(f"wrenchcal: {label}: {one_line(message) or 'failed'}", err=True)
 
 
+def _raise_terminated(signum: int, frame: object) -> NoReturn:
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _terminate_on_sigterm() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`~wrenchcal.errors.Terminated` in the main thread; the old handler comes back after.
+
+    Outside the main thread (an application calling :func:`main` from a thread),
+    signal handlers cannot be set and SIGTERM keeps its handler.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 class WrenchcalGroup(click.Group):
     """The ``wrenchcal`` group: the one place where errors become exit statuses and one-line messages.
 
@@ -152,7 +176,11 @@ class WrenchcalGroup(click.Group):
     unknown option)
     OSError (disk full, permission)           2       ``wrenchcal: error: <file>: <reason>``
     Ctrl-C                                    130     ``wrenchcal: interrupted``
+    SIGTERM (``kill``, a scheduler's limit)   143     ``wrenchcal: terminated``
     ========================================  ======  ==========================================
+
+    Ctrl-C and SIGTERM both unwind the command: temporaries are removed, an older
+    output is left as it was, and worker processes are stopped.
     """
 
     command_class = WrenchcalCommand
@@ -167,11 +195,15 @@ class WrenchcalGroup(click.Group):
     def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None, standalone_mode: bool = True, **extra: Any) -> Any:
         code = 0
         try:
-            result = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            with _terminate_on_sigterm():
+                result = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
             code = result if isinstance(result, int) else 0  # click.exceptions.Exit's code (--help, --version)
         except click.Abort:
             click.echo("wrenchcal: interrupted", err=True)
             code = EXIT_INTERRUPTED
+        except Terminated:
+            click.echo("wrenchcal: terminated", err=True)
+            code = EXIT_TERMINATED
         except click.ClickException as exc:  # usage errors: bad choice, bad int, range, missing or unknown option
             _echo_error("error", exc.format_message())
             code = EXIT_INPUT

@@ -32,6 +32,8 @@ EXIT_CALIBRATION_FAILED = 3
 EXIT_VERDICT = 4
 #: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
 EXIT_INTERRUPTED = 130
+#: Exit status after SIGTERM (128 + 15: ``kill``, a job scheduler's time limit, ``systemctl stop``).
+EXIT_TERMINATED = 143
 
 #: Longest message the command line prints (characters); longer ones are cut with "…".
 MAX_MESSAGE = 200
@@ -43,6 +45,14 @@ class WrenchcalError(Exception):
     exit_code = 1
     #: What the command line prints before the message.
     label = "error"
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: raised in the main thread so that every cleanup (temporaries, workers) runs, as for Ctrl-C.
+
+    A :class:`BaseException`, like :class:`KeyboardInterrupt`, so that no
+    ``except Exception`` swallows it.
+    """
 
 
 class InputError(WrenchcalError, ValueError):

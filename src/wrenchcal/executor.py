@@ -9,7 +9,8 @@ included), so the results do not depend on where or in which order the tasks ran
 * ``workers=N > 1``: a :class:`concurrent.futures.ProcessPoolExecutor` of ``N``
   processes started with ``spawn`` (no state inherited by ``fork``; the same on
   every platform). Workers ignore SIGINT: Ctrl-C reaches this process, which
-  cancels the tasks not yet started and waits for the running ones;
+  cancels the tasks not yet started and waits for the running ones; after SIGTERM
+  (:class:`~wrenchcal.errors.Terminated`) the workers are stopped at once;
 * ``scheduler="local"``: a ``dask.distributed.LocalCluster`` of ``workers``
   processes with one thread each;
 * ``scheduler=ADDRESS`` (``tcp://host:8786``): the Dask cluster at that address;
@@ -29,7 +30,7 @@ import signal
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Callable, Sequence
 
-from wrenchcal.errors import InputError
+from wrenchcal.errors import InputError, Terminated
 
 #: The ``scheduler`` value that starts a Dask LocalCluster on this machine.
 LOCAL_CLUSTER = "local"
@@ -151,6 +152,11 @@ def _map_pool(fn: Callable[..., Any], tasks: list[Any], workers: int, has_shared
                 results[position] = future.result()  # a task's exception propagates here
                 if on_done is not None:
                     on_done(position)
+    except Terminated:
+        for worker in multiprocessing.active_children():  # SIGTERM: stop now, the running tasks included
+            worker.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
     except BaseException:
         pool.shutdown(wait=True, cancel_futures=True)  # Ctrl-C or a failed task: drop what has not started
         raise
