@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -395,11 +396,31 @@ def test_bad_arguments_raise_clear_value_errors(kwargs: dict, match: str) -> Non
         ("screen_growth", 1),
         ("screen_subspace", 0),
         ("singular_rtol", 1.0),
+        ("threads", 0),
+        ("threads", True),
     ],
 )
 def test_bad_settings_are_rejected(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         DetmaxSettings(**{field: value})
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_o1_passes_on_threads_choose_the_same_design_bit_for_bit(dtype) -> None:
+    """Threads share a pass by chunks; every chunk is computed as on one thread."""
+    blocks = toy_blocks(6000, 6, 12, seed=4).astype(dtype)
+    settings = DetmaxSettings(chunk_size=512)  # 12 pass chunks: each thread gets several
+    one = select_configurations(blocks, 30, "O1", settings=replace(settings, threads=1))
+    three = select_configurations(blocks, 30, "O1", settings=replace(settings, threads=3))
+    np.testing.assert_array_equal(three.indices, one.indices)
+    np.testing.assert_array_equal(three.history, one.history)
+    assert three.value == one.value and three.exact_evaluations == one.exact_evaluations
+
+
+def test_pass_threads_default_to_one_below_the_large_pool_size() -> None:
+    assert design.pass_threads(None, design.THREADED_PASS_FROM) == 1
+    assert 1 <= design.pass_threads(None, design.THREADED_PASS_FROM + 1) <= design.MAX_PASS_THREADS
+    assert design.pass_threads(3, 10) == 3
 
 
 # ------------------------------------------------------------------ index I (task-oriented)

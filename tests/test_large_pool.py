@@ -36,6 +36,26 @@ def test_chunked_float32_analysis_equals_the_whole_pool_analysis(name: str) -> N
     assert single.value == pytest.approx(double.value, rel=1e-5)
 
 
+def test_a_probe_that_misses_the_identifiable_set_costs_a_second_pass_not_a_wrong_analysis(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One configuration identifies at most six parameters: the pass's guess is wrong, the result is not."""
+    import wrenchcal.jacobian as jacobian
+
+    robot = get_robot("ur5e")
+    whole, _ = make_pools(robot, 400, np.random.default_rng(1))
+    ident, blocks = analyse_pool(robot, whole)
+    monkeypatch.setattr(jacobian, "PROBE_CONFIGURATIONS", 1)
+    calls: list[tuple[int, int]] = []
+    big_ident, big_blocks = analyse_large_pool(robot, whole.q, chunk=150, progress=lambda done, total: calls.append((done, total)))
+    assert big_ident.identifiable_names == ident.identifiable_names
+    np.testing.assert_array_equal(big_blocks.free, blocks.free)
+    np.testing.assert_allclose(big_blocks.blocks, blocks.blocks, rtol=2e-6, atol=2e-6 * np.abs(blocks.blocks).max())
+    assert calls == [(150, 400), (300, 400), (400, 400), (550, 800), (700, 800), (800, 800)]  # the second pass shows
+    monkeypatch.setattr(jacobian, "PROBE_CONFIGURATIONS", 400)
+    calls.clear()
+    analyse_large_pool(robot, whole.q, chunk=150, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(150, 400), (300, 400), (400, 400)]  # a probe that hits: one pass
+
+
 def test_frame_product_equals_numpy_einsum_bit_for_bit() -> None:
     rng = np.random.default_rng(3)
     for count in (1, 7, 8193):

@@ -143,7 +143,10 @@ choice, only the values of O1 and O3-O5.
 from __future__ import annotations
 
 import math
+import os
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Final, cast
 
@@ -242,6 +245,14 @@ class DetmaxSettings:
         An information matrix whose eigenvalue ratio ``lambda_min / lambda_max``
         is at most this value is singular: a start design that is, is rejected,
         and an O1 removal that would make it so ends the excursion (in (0, 1)).
+    threads : int or None
+        O1 (and the greedy start): threads sharing each pass over the pool, a
+        chunk of candidates each.  None (default): the cores this process may
+        use, at most :data:`MAX_PASS_THREADS`, for a pool of more than
+        :data:`THREADED_PASS_FROM` candidates, one thread for a smaller one
+        (where starting threads costs more than it saves).  Every chunk is
+        computed the same way whatever the thread count, so it changes no
+        choice and no value, only speed (>= 1).
     """
 
     start: str = START_GREEDY
@@ -256,6 +267,7 @@ class DetmaxSettings:
     screen_subspace: int = 8
     flush_fraction: float = 0.25
     singular_rtol: float = 1e-12
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         if self.start not in (START_GREEDY, START_RANDOM):
@@ -280,6 +292,8 @@ class DetmaxSettings:
             raise ValueError(f"flush_fraction must be in (0, 1]; got {self.flush_fraction}")
         if not 0.0 < self.singular_rtol < 1.0:
             raise ValueError(f"singular_rtol must be in (0, 1); got {self.singular_rtol}")
+        if self.threads is not None and (isinstance(self.threads, bool) or not isinstance(self.threads, (int, np.integer)) or self.threads < 1):
+            raise ValueError(f"threads must be None or an integer >= 1; got {self.threads!r}")
 
 
 @dataclass(frozen=True)
@@ -446,6 +460,26 @@ class _Pool:
         return total
 
 
+THREADED_PASS_FROM: Final[int] = 200_000
+"""Pools of more than this many candidates share O1's passes among threads by default
+(:attr:`DetmaxSettings.threads`): a pass then takes about a second, and the threads' start
+and the Python work between numpy calls are small beside it."""
+
+MAX_PASS_THREADS: Final[int] = 4
+"""Most threads :attr:`DetmaxSettings.threads` = None uses: a pass is bound by memory
+bandwidth beyond a few cores."""
+
+
+def pass_threads(settings_threads: int | None, size: int) -> int:
+    """Threads for O1's passes over a pool of ``size`` candidates (see :attr:`DetmaxSettings.threads`)."""
+    if settings_threads is not None:
+        return int(settings_threads)
+    if size <= THREADED_PASS_FROM:
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cores, MAX_PASS_THREADS))
+
+
 PASS_CHUNK: Final[int] = 4096
 """Candidates per chunk of O1's float32 passes over the pool (at most ``chunk_size``):
 the chunk's products, about ``4096 r m`` floats, stay in the processor's cache."""
@@ -524,7 +558,30 @@ class _GainBounds:
         self.evaluations = 0
         self.passes = 0
         self.hadamard_is_tight = True
-        self._product32 = np.empty(pool.pass_step * pool.rows * pool.params, dtype=np.float32)  # reused by every pass
+        self.threads = pass_threads(settings.threads, pool.size)
+        self._scratch = threading.local()  # each thread's float32 product buffer, reused by every pass
+
+    def _product32(self) -> NDArray[np.float32]:
+        """This thread's buffer for the float32 products of one pass chunk (``pass_step r m`` entries)."""
+        buffer: NDArray[np.float32] | None = getattr(self._scratch, "buffer", None)
+        if buffer is None:
+            buffer = np.empty(self.pool.pass_step * self.pool.rows * self.pool.params, dtype=np.float32)
+            self._scratch.buffer = buffer
+        return buffer
+
+    def _each_chunk(self, work: Callable[[int, int], None]) -> None:
+        """``work(a, b)`` for every pass chunk ``a:b`` of the pool, shared among :attr:`threads` threads.
+
+        Each call writes only its own slice of its outputs, so the result does
+        not depend on the number of threads or the order they run in.
+        """
+        if self.threads == 1:
+            for a, b in self.pool.pass_bounds:
+                work(a, b)
+            return
+        with ThreadPoolExecutor(self.threads) as executor:
+            for _ in executor.map(lambda bounds: work(*bounds), self.pool.pass_bounds):
+                pass  # re-raises a chunk's exception
 
     def _set(self, where: NDArray[np.intp] | slice, keys: NDArray[np.float64]) -> None:
         if self.saved is not None:
@@ -553,15 +610,18 @@ class _GainBounds:
         ``(Q_i)_aa = ||x||^2 <= (||x'|| + e)^2``; the float32 sum of squares adds its own
         relative error ``gamma_m``.
         """
-        root = _float32_row_norm_bounds(rows32, norms, whitener, self.pool.rows, out=self._product32)
+        root = _float32_row_norm_bounds(rows32, norms, whitener, self.pool.rows, out=self._product32())
         return np.log1p(root * root).sum(axis=1)
 
     def full_pass(self, whitener: NDArray[np.float64]) -> None:
         """Hadamard's bound of every candidate at ``M^-1 = whitener^T whitener`` (one float32 pass, ``O(N r m^2)``)."""
         hadamard = np.empty(self.pool.size)
         blocks32, norms = self.pool.blocks32, self.pool.row_norms
-        for a, b in self.pool.pass_bounds:
+
+        def chunk(a: int, b: int) -> None:
             hadamard[a:b] = self._hadamard(blocks32[a:b].reshape(-1, self.pool.params), norms[a:b], whitener)
+
+        self._each_chunk(chunk)
         self._set(slice(None), np.minimum(self.key, self._keys(hadamard)))
         self.passes += 1
 
@@ -591,16 +651,19 @@ class _GainBounds:
         whitener32 = whitener.astype(np.float32)
         rows, params = self.pool.rows, self.pool.params
         gemm_error = self._gemm_error(whitener)
-        for a, b in self.pool.pass_bounds:
+
+        def chunk(a: int, b: int) -> None:
             count = b - a
             # X'^T of every candidate, [k, i r + a] = (whitener J_i^T)[k, a], then in float64 as [a, k, i]
-            white32 = np.matmul(whitener32, blocks32[a:b].reshape(-1, params).T, out=self._product32[: params * rows * count].reshape(params, rows * count))
+            white32 = np.matmul(whitener32, blocks32[a:b].reshape(-1, params).T, out=self._product32()[: params * rows * count].reshape(params, rows * count))
             white = np.ascontiguousarray(white32.reshape(params, count, rows).transpose(2, 0, 1), dtype=np.float64)
             forms = self.packed.gram_rows(white)
             error = np.sqrt(np.einsum("ij,ij->i", norms[a:b], norms[a:b], dtype=np.float64)) * gemm_error
             logdet = self.packed.logdet(self.packed.identity_plus(forms, 1.0))
             upper[a:b] = logdet + 2.0 * math.sqrt(rows) * error + error * error
             hadamard[a:b] = np.log1p(forms[self.packed.diagonal]).sum(axis=0)
+
+        self._each_chunk(chunk)
         self._set(slice(None), np.minimum(self.key, self._keys(upper)))
         self.passes += 1
         upper[excluded] = -np.inf

@@ -202,20 +202,33 @@ def analyse_pool(robot: Robot, whole: ConfigurationPool, progress: Progress | No
     return ident, scaled_blocks(jacobian, np.asarray(ident.identifiable, dtype=np.intp))
 
 
+#: Configurations of the probe with which :func:`analyse_large_pool` guesses the identifiable set
+#: before its pass over the pool (evenly spaced in it).
+PROBE_CONFIGURATIONS: Final[int] = 20_000
+
+
 def analyse_large_pool(
     robot: Robot, q: Array, chunk: int = 10_000, dtype: type[np.floating] = np.float32, progress: Progress | None = None
 ) -> tuple[IdentifiabilityResult, ScaledBlocks]:
-    """:func:`analyse_pool` in bounded memory: two passes over the Jacobian, chunk by chunk.
+    """:func:`analyse_pool` in bounded memory: one pass over the Jacobian, chunk by chunk (two in rare cases).
 
-    Pass 1 accumulates the ``P x P`` triangular factor ``R`` of the stacked
-    Jacobian (``R <- qr([R; J_chunk])``) and its column sums of squares: the
-    identifiability analysis depends on the Jacobian only through ``J^T J = R^T R``
-    (it starts with the same QR itself; column norms, singular values and condition
-    numbers are those of ``J``), so it runs on ``R``.  Pass 2 computes the Jacobian
-    again and keeps only the identifiable columns, scaled by the pool's
-    ``D_j / sqrt(N)``, in ``dtype`` (float32 halves the memory; DETMAX computes in
-    float64 on these values).  Memory: the blocks, ``N x 6 x m`` of ``dtype``, plus
-    one chunk.  Time: two Jacobian evaluations of the pool.
+    The identifiability analysis depends on the Jacobian only through ``J^T J =
+    R^T R`` (it starts with the same QR itself; column norms, singular values and
+    condition numbers are those of ``J``), so it runs on the ``P x P`` triangular
+    factor ``R``, accumulated chunk by chunk (``R <- qr([R; J_chunk])``) with the
+    column sums of squares.  The blocks keep only the identifiable columns, scaled
+    by the pool's ``D_j / sqrt(N)``, which are known only after the whole pool: so
+    the identifiable set is first guessed from a probe, the first
+    :data:`PROBE_CONFIGURATIONS` configurations, and the pass keeps those columns
+    unscaled in ``dtype`` and scales them at the end (in float64, rounded to
+    ``dtype`` again: at most one more rounding than scaling first).  The probe is
+    every ``N // PROBE_CONFIGURATIONS``-th configuration, so that a pool given in
+    some order is sampled over its whole range.  Where the
+    pool's identifiable set differs from the probe's (a parameter at the rank
+    threshold), a second pass computes the Jacobian again for the right columns.
+    The analysis is the pool's in either case.  Memory: the blocks, ``N x 6 x m``
+    of ``dtype`` (float32 halves it; DETMAX computes in float64 on these values),
+    plus one chunk.  Time: one Jacobian evaluation of the pool and the probe's.
 
     Parameters
     ----------
@@ -227,7 +240,7 @@ def analyse_large_pool(
     dtype : numpy floating type
         Of the returned blocks.
     progress : callable(done, total), optional
-        Called after each chunk of both passes (``total = 2 N``).
+        Called after each chunk (``total = N``; ``2 N`` once a second pass is needed).
 
     Raises
     ------
@@ -244,19 +257,32 @@ def analyse_large_pool(
                 raise ValueError("pool holds configurations that cannot be assembled")
             yield start, d_wrench
 
+    probe = _TriangularFactor(params)
+    sample = q[:: max(1, size // PROBE_CONFIGURATIONS)][:PROBE_CONFIGURATIONS]  # spread over a pool given in order too
+    for start in range(0, sample.shape[0], chunk):
+        probe.add(robot.wrench_jacobians(sample[start : start + chunk], nominal)[1])
+    guess = np.asarray(robot_identifiability(robot, probe.factor(), robot.params.names).identifiable, dtype=np.intp)
+
     triangular = _TriangularFactor(params)
     squares = np.zeros(params)
+    blocks = np.empty((size, 6, guess.shape[0]), dtype=dtype)
     for start, jac in chunks():
         flat = jac.reshape(-1, params)
         triangular.add(jac)
         squares += np.einsum("ij,ij->j", flat, flat)
+        blocks[start : start + chunk] = jac[:, :, guess]
         if progress is not None:
-            progress(min(start + chunk, size), 2 * size)
+            progress(min(start + chunk, size), size)
     ident = robot_identifiability(robot, triangular.factor(), robot.params.names)
     free = np.asarray(ident.identifiable, dtype=np.intp)
     scale = np.sqrt(squares[free] / size)  # scaling.pool_block_scale of the free columns
     if np.any(scale <= 0.0):
         raise ValueError("an identifiable parameter has a zero column over the pool")
+    if np.array_equal(free, guess):
+        for start in range(0, size, chunk):
+            blocks[start : start + chunk] = blocks[start : start + chunk].astype(np.float64) / scale
+        return ident, ScaledBlocks(blocks, free, scale)
+    del blocks  # the probe missed: the pool's own columns, from a second pass
     blocks = np.empty((size, 6, free.shape[0]), dtype=dtype)
     for start, jac in chunks():
         blocks[start : start + chunk] = jac[:, :, free] / scale
