@@ -20,6 +20,7 @@ from wrenchcal.recording import (
     StillnessSettings,
     bag_to_recording,
     read_recording,
+    recording_from_still_windows,
     still_windows,
     write_recording,
 )
@@ -308,6 +309,21 @@ def test_still_windows_on_arrays() -> None:
     assert still_windows(t[:1], q[:1], MEDRUE_JOINTS, s).shape == (0, 2)
 
 
+def test_no_still_window_messages_on_arrays() -> None:
+    """Each cause first, then what to change: a joint without positions, samples shorter than min_still_s, windows without wrench samples."""
+    t = np.arange(300) / 100.0
+    q = np.zeros((t.size, 6))
+    wrench = np.zeros((t.size, 6))
+    cut = dict(joints=MEDRUE_JOINTS, joint_source=("j.csv", ""), wrench_source=("w.csv", "in the wrench log"))
+    q[::50, 3] = np.nan
+    with pytest.raises(InputError, match=r"^j.csv: no still window: q4 speed unknown \(a position or velocity not finite\) in the stillest 1.0 s; still for at most 0.4\d* s$"):
+        recording_from_still_windows(t, q, t, wrench, **cut)
+    with pytest.raises(InputError, match=r"^j.csv: no still window: the joint samples last only 0.5 s < min_still_s 1.0 s; lower --min-still-s$"):
+        recording_from_still_windows(t[:51], np.zeros((51, 6)), t, wrench, **cut)
+    with pytest.raises(InputError, match=r"^w.csv: no still window with at least min_samples 10 wrench samples in the wrench log: none of the 1 holds any$"):
+        recording_from_still_windows(t, np.zeros_like(q), t + 10.0, wrench, **cut)
+
+
 def test_still_windows_checks_its_arrays() -> None:
     with pytest.raises(ValueError, match="strictly increasing"):
         still_windows(np.array([0.0, 0.0]), np.zeros((2, 6)), MEDRUE_JOINTS)
@@ -535,6 +551,41 @@ def test_few_samples_and_non_finite_wrenches_are_left_out(tmp_path, trajectory) 
     np.testing.assert_array_equal(rec.counts, np.array(_expected_samples(trajectory, StillnessSettings())) - [0, 3, 0, 0])
 
 
+def test_unknown_velocities_fall_back_to_the_positions(tmp_path, trajectory) -> None:
+    """A NaN velocity is unknown: that sample and joint take the speed from the positions, as a message without velocities does."""
+    t = np.arange(800) / 100.0
+    q = np.zeros((t.size, 6))
+    q[(t > 3.0) & (t < 4.0), 2] = 0.5  # moving
+    s = StillnessSettings()
+    positions_only = still_windows(t, q, MEDRUE_JOINTS, s)
+    assert len(positions_only) == 2
+    np.testing.assert_array_equal(still_windows(t, q, MEDRUE_JOINTS, s, velocity=np.full_like(q, np.nan)), positions_only)
+    velocity = np.zeros_like(q)
+    velocity[100:200, 3] = np.nan
+    velocity[550, 1] = 0.01  # reported motion at one sample, above 5 mrad/s: splits the second window
+    w = still_windows(t, q, MEDRUE_JOINTS, s, velocity=velocity)
+    np.testing.assert_allclose(w, [positions_only[0], [positions_only[1, 0], t[549]], [t[551] + s.settle_s, t[-1]]], atol=1e-12)
+    # bags: NaN velocities in every message, or none in some messages and NaN for a joint in others
+    bag, wrench_true = make_bag(trajectory, np.random.default_rng(5), list(ROBOT.joints.names), with_velocity=True)
+    reference, _ = make_bag(trajectory, np.random.default_rng(5), list(ROBOT.joints.names), with_velocity=False)
+    topics = dict(joint_topic=bag.joint_topic, wrench_topic=bag.wrench_topic)
+    expected = bag_to_recording(write_bag(tmp_path / "positions.bag", reference, ros=1), ROBOT, **topics)
+    full = [k for k, (_, names, _, _) in enumerate(bag.joints) if len(names) > 1]
+    all_nan = replace(bag, joints=list(bag.joints))
+    mixed = replace(bag, joints=list(bag.joints))
+    for n, k in enumerate(full):
+        stamp, names, position, v = bag.joints[k]
+        all_nan.joints[k] = (stamp, names, position, np.full_like(v, np.nan))
+        mixed.joints[k] = (stamp, names, position, np.array([]) if n % 3 == 0 else np.where(np.arange(v.size) == 2, np.nan, v))
+    rec = bag_to_recording(write_bag(tmp_path / "nan.bag", all_nan, ros=1), ROBOT, **topics)
+    np.testing.assert_array_equal(rec.q, expected.q)
+    np.testing.assert_array_equal(rec.wrench, expected.wrench)
+    assert any(c.endswith("; speed from positions") for c in rec.comments)
+    rec = bag_to_recording(write_bag(tmp_path / "mixed", mixed, ros=2), ROBOT, **topics)
+    _check_recording(rec, mixed, trajectory, wrench_true, StillnessSettings())
+    assert any("reported velocities" in c for c in rec.comments)
+
+
 @pytest.fixture(scope="module")
 def small_bag_path(tmp_path_factory, trajectory) -> Path:
     bag, _ = make_bag(trajectory, np.random.default_rng(4), list(ROBOT.joints.names), with_velocity=False)
@@ -559,12 +610,12 @@ def small_bag_path(tmp_path_factory, trajectory) -> Path:
         ),
         (
             dict(settings=StillnessSettings(min_still_s=3.5)),
-            r"no still window: on topic /joint_states the joints never stay below max_joint_speed "
-            r"\(length 0.001 m/s, angle 0.005 rad/s\) for min_still_s 3.5 s",
+            r"ok_ros2: no still window on topic /joint_states: q\d at [\d.]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 3.5 s; "
+            r"still for at most 3 s; raise --max-speed-(deg|mm)-s or lower --min-still-s$",
         ),
         (
             dict(settings=StillnessSettings(min_samples=10_000)),
-            r"no still window with at least min_samples 10000 wrench samples on topic /ft_sensor/wrench \(4 still window\(s\) found\)",
+            r"ok_ros2: no still window with at least min_samples 10000 wrench samples on topic /ft_sensor/wrench: the fullest of 4 has 500 \(2.5 s\); lower --min-samples$",
         ),
     ],
     ids=["missing-topic", "wrench-type", "joint-type", "other-type", "joint-name", "no-window", "few-samples"],

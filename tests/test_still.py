@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import re
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -267,8 +267,8 @@ def test_cli_still_bad_input(tmp_path, small_log_files, which, change, message) 
         (["--joint-columns", "rail,left_a"], r"joint columns must name the 6 joints of robot 'medrue' \(q1, q2, q3, q4, q5, q6\) once each"),
         (["--joint-columns", ",".join(RAW_NAMES[:5] + ["elbow"])], r"joints.csv: missing column\(s\): elbow \(columns there: t, gripper_mm, wrist,"),
         (["--min-still-s", "0.2", "--settle-s", "0.5"], "min_still_s must be finite and > settle_s"),
-        (["--min-still-s", "10"], r"joints.csv: no still window: the joints never stay below max_joint_speed"),
-        (["--speed-span-s", "0"], r"joints.csv: no still window: the joints never stay below max_joint_speed"),
+        (["--min-still-s", "10"], r"joints.csv: no still window: q\d at [\d.]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 10.0 s"),
+        (["--speed-span-s", "0"], r"joints.csv: no still window: q[2-6] at 0.0(09|1)\d* rad/s > max_joint_speed 0.005 rad/s in the stillest 1.0 s"),
         (["--wrench-min"], "No such option"),
     ],
     ids=["column-count", "unknown-joint-column", "settings", "no-window", "quantisation", "bad-option"],
@@ -289,24 +289,109 @@ def test_cli_still_bad_arguments(tmp_path, small_log_files, args, message) -> No
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        (StillnessSettings(min_still_s=10.0), r"longest still stretch [34]\.\d+ s; stillest 10.0 s \(from t = -?[\d.]+ s\): q\d at [\d.e-]+ (rad|m)/s$"),
-        (StillnessSettings(speed_span_s=0.0), r"longest still stretch 0\.\d+ s; stillest 1.0 s \(from t = -?[\d.]+ s\): q[2-6] at 0.0(09|1)\d* rad/s$"),  # one count in 10 ms
-        (StillnessSettings(max_gap_s=0.005), r"never still; stillest 1.0 s \(from t = -?[\d.]+ s\): a 0.0\d+ s gap between joint samples \(max_gap_s 0.005 s\)$"),
+        (
+            StillnessSettings(min_still_s=10.0),
+            r"q\d at [\d.e-]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 10.0 s; still for at most [34](\.\d+)? s; "
+            r"raise --max-speed-(deg|mm)-s or lower --min-still-s$",
+        ),
+        (  # one count in 10 ms
+            StillnessSettings(speed_span_s=0.0),
+            r"q[2-6] at 0.0(09|1)\d* rad/s > max_joint_speed 0.005 rad/s in the stillest 1.0 s; still for at most 0\.\d+ s; raise --max-speed-deg-s or lower --min-still-s$",
+        ),
+        (StillnessSettings(max_gap_s=0.005), r"a 0.0\d+ s gap between joint samples > max_gap_s 0.005 s in the stillest 1.0 s; never still; raise --max-gap-s$"),
     ],
     ids=["too-long", "quantisation", "gaps"],
 )
 def test_no_still_window_says_how_close_it_came(log_files, settings, message) -> None:
     joints, wrench = log_files["units"]
-    prefix = r"joints.csv: no still window: the joints never stay below max_joint_speed \(length 0.001 m/s, angle 0.005 rad/s\) for min_still_s \d+.0 s; "
-    with pytest.raises(InputError, match=prefix) as info:
+    with pytest.raises(InputError, match=r"joints.csv: no still window: ") as info:
         logs_to_recording(joints, wrench, ROBOT, settings=settings)
     assert re.search(message, str(info.value)), str(info.value)
+
+
+def test_cli_no_still_window_names_the_joint_first_in_one_short_line(tmp_path, small_log_files, monkeypatch) -> None:
+    """The joint that moves and its speed against max_joint_speed, then the option to change: all within the 200 characters printed."""
+    _copy(small_log_files["units"], tmp_path)
+    monkeypatch.chdir(tmp_path)
+    cases = [
+        (
+            ["--min-still-s", "10"],
+            r"^joints.csv: no still window: q\d at [\d.]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 10.0 s; "
+            r"still for at most [34](\.\d+)? s; raise --max-speed-(deg|mm)-s or lower --min-still-s$",
+        ),
+        (
+            ["--max-speed-deg-s", "0.001"],
+            r"^joints.csv: no still window: q[2-6] at [\d.]+ rad/s > max_joint_speed 1.75e-05 rad/s in the stillest 1.0 s; "
+            r"(never still; raise --max-speed-deg-s or --speed-span-s|still for at most [\d.]+ s; raise --max-speed-deg-s or lower --min-still-s)$",
+        ),
+        (
+            ["--min-samples", "100000"],
+            r"^wrench.csv: no still window with at least min_samples 100000 wrench samples in the wrench log: the fullest of 3 has \d+ \([\d.]+ s\); "
+            r"lower --min-samples$",
+        ),
+    ]
+    for args, message in cases:
+        result = CliRunner().invoke(main, ["still", "--joints", "joints.csv", "--wrench", "wrench.csv", "--out", "rec.csv", *args])
+        errors = result.stderr.splitlines()
+        assert result.exit_code == 2 and len(errors) == 1, result.stderr
+        text = errors[0].removeprefix("wrenchcal: error: ")
+        assert len(text) < 200 and re.search(message, text), text
+
+
+@pytest.mark.parametrize(("low", "at"), [(-math.pi, math.pi), (0.0, 0.0)], ids=["minus-pi-to-pi", "zero-to-two-pi"])
+def test_a_wrapped_continuous_joint_is_still_and_averaged_across_the_wrap(tmp_path, valid_q, low, at) -> None:
+    """The wrist, logged wrapped into [low, low + 2π), flickers across the wrap in the second hold.
+
+    Its readings jump by 2π there, which is no motion: the hold is a window,
+    the mean lies at the wrap in the log's range (not half a turn away), and
+    the other joints and the windows are those of the unwrapped log.
+    """
+    logs = make_logs(valid_q[:3], np.random.default_rng(7), wrench_hz=100.0)
+    a, b = logs.holds[1]
+    held = (logs.t_joint > a) & (logs.t_joint < b)
+    shift = at - float(np.median(logs.q[held, 5])) - 0.5 * JOINT_STEP[5]  # the commonest reading half a count below the wrap
+    q = logs.q.copy()
+    q[:, 5] = low + np.mod(q[:, 5] + shift - low, 2 * math.pi)
+    assert np.ptp(q[held, 5]) > 6.0  # the readings do jump across the wrap
+    folder = tmp_path / "wrapped"
+    folder.mkdir()
+    rec = logs_to_recording(*write_logs(folder, replace(logs, q=q), raw=True), ROBOT, joint_columns=RAW_NAMES)
+    plain = logs_to_recording(*write_logs(tmp_path, logs, raw=True), ROBOT, joint_columns=RAW_NAMES)
+    assert rec.config_ids == plain.config_ids == ("w000", "w001", "w002")
+    np.testing.assert_array_equal(rec.sample_config, plain.sample_config)
+    np.testing.assert_array_equal(rec.q[:, :5], plain.q[:, :5])
+    turn = np.angle(np.exp(1j * (rec.q[:, 5] - (plain.q[:, 5] + shift))))  # the difference, as an angle in (-π, π]
+    np.testing.assert_allclose(turn, 0.0, rtol=0, atol=1e-9)
+    assert np.all(np.abs(rec.q[:, 5] - (low + math.pi)) <= math.pi), rec.q[:, 5]  # in the log's own range
+    assert abs(np.angle(np.exp(1j * (rec.q[1, 5] - at)))) < JOINT_STEP[5], rec.q[1, 5]  # at the wrap, not half a turn away
+
+
+@pytest.mark.parametrize(
+    ("files", "columns", "message"),
+    [
+        ("units", list(ROBOT.joints.columns), r"joints.csv: column q1_mm: joint columns are read in metres \(joint q1\), not millimetres; convert it, or give no joint columns"),
+        ("raw", [*RAW_NAMES[:5], "wrist_deg"], r"joints.csv: column wrist_deg: joint columns are read in radians \(joint q6\), not degrees; convert it"),
+    ],
+    ids=["robot-columns", "one-in-degrees"],
+)
+def test_cli_still_refuses_joint_columns_in_file_units(tmp_path, small_log_files, files, columns, message) -> None:
+    """--joint-columns are read in rad and m: a column named in mm or deg is refused, not read as SI (nor converted)."""
+    joints, wrench = _copy(small_log_files[files], tmp_path)
+    _edit(joints, lambda ls: [ls[0], ls[1].replace(",wrist,", ",wrist_deg,")] + ls[2:])  # gripper_mm, not a joint column, stays
+    out = tmp_path / "rec.csv"
+    result = CliRunner().invoke(main, ["still", "--joints", str(joints), "--wrench", str(wrench), "--out", str(out), "--joint-columns", ",".join(columns)])
+    assert result.exit_code == 2, result.output
+    errors = result.stderr.splitlines()
+    assert len(errors) == 1 and re.search(message, errors[0]), result.stderr
+    assert not out.exists()
 
 
 @pytest.mark.slow
 def test_too_few_wrench_samples(tmp_path, logs, log_files) -> None:
     joints, wrench = _copy(log_files["units"], tmp_path)
-    with pytest.raises(InputError, match=r"wrench.csv: no still window with at least min_samples 100000 wrench samples in the wrench log \(5 still window\(s\) found\)$"):
+    with pytest.raises(
+        InputError, match=r"wrench.csv: no still window with at least min_samples 100000 wrench samples in the wrench log: the fullest of 5 has \d+ \([34]\.\d+ s\); lower --min-samples$"
+    ):
         logs_to_recording(joints, wrench, ROBOT, settings=StillnessSettings(min_samples=100_000))
     # a wrench log that covers only part of the session: the windows it misses are left out and named
     lines = wrench.read_text().splitlines()

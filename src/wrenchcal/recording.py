@@ -22,15 +22,21 @@ recording by finding the windows where the robot stands still
     v_aj = (max_{a<=i<=b} q_ij − min_{a<=i<=b} q_ij) / (t_b − t_a)
 
 The interval ``[t_k, t_{k+1}]`` takes the speeds of the stillest span that
-contains it (and, where every message carries velocities, the larger of that
-and the reported ``|v|`` at both ends; an interval longer than ``max_gap_s`` is
-moving). Measured over 0.1 s, one encoder count of flicker does not read as
-motion, as it would between successive 10 ms samples. An interval is *still*
-when every joint is below its limit; a maximal run of still intervals spanning
-``[t_a, t_b]`` with ``t_b − t_a >= min_still_s`` is a still window, used from
-``t_a + settle_s`` to ``t_b``. Each window is one configuration: its joints are
-the mean joint position inside it, its samples the wrench samples whose time
-lies inside it.
+contains it (and, where velocities are reported, the larger of that and the
+reported ``|v|`` at both ends, a NaN velocity counting as unknown; an interval
+longer than ``max_gap_s`` is moving). Measured over 0.1 s, one encoder count of
+flicker does not read as motion, as it would between successive 10 ms samples.
+An interval is *still* when every joint is below its limit; a maximal run of
+still intervals spanning ``[t_a, t_b]`` with ``t_b − t_a >= min_still_s`` is a
+still window, used from ``t_a + settle_s`` to ``t_b``. Each window is one
+configuration: its joints are the mean joint position inside it, its samples
+the wrench samples whose time lies inside it.
+
+A revolute joint's positions are unwrapped first (:func:`numpy.unwrap`: a jump
+of more than π between successive samples is taken as a wrap of a continuous
+joint reported in [-π, π], not as motion), and a window's mean is given in the
+range the positions use: (-π, π] if they lie within [-π, π], [0, 2π) if within
+[0, 2π].
 """
 
 from __future__ import annotations
@@ -68,6 +74,7 @@ WRENCH_STAMPED_TYPE = "geometry_msgs/msg/WrenchStamped"
 
 _UNIT_WORDS = {"mm": "millimetres", "deg": "degrees", "N": "newtons", "Nm": "newton-metres", "s": "seconds"}
 _SPEED_UNITS = {"length": "m/s", "angle": "rad/s"}
+_SPEED_OPTIONS = {"length": "--max-speed-mm-s", "angle": "--max-speed-deg-s"}
 _NS = 1_000_000_000
 
 
@@ -434,8 +441,8 @@ def _speeds_on_intervals(t: Array, q: Array, limits: Array, settings: StillnessS
     non-finite position inside makes it ``inf``. An interval takes the speeds
     of the stillest span containing it (smallest largest ratio speed/limit);
     an interval no span contains is ``inf``. Reported velocities raise the
-    speed to the larger ``|v|`` at the interval's two ends; an interval longer
-    than ``max_gap_s`` is ``inf``.
+    speed to the larger ``|v|`` at the interval's two ends (a NaN velocity is
+    unknown and raises nothing); an interval longer than ``max_gap_s`` is ``inf``.
     """
     k_samples, n_joints = q.shape
     if k_samples < 2:
@@ -467,11 +474,9 @@ def _speeds_on_intervals(t: Array, q: Array, limits: Array, settings: StillnessS
         best = np.where(better, ratio, best)
         choice = np.where(better, start_c, choice)
     speed = span_speed[choice]
-    if velocity is not None:
+    if velocity is not None:  # np.fmax skips a NaN: an unknown velocity leaves the speed from the positions
         reported = np.abs(velocity)
-        with np.errstate(invalid="ignore"):
-            speed = np.maximum(speed, np.maximum(reported[:-1], reported[1:]))
-    speed[np.isnan(speed)] = np.inf
+        speed = np.fmax(speed, np.fmax(reported[:-1], reported[1:]))
     speed[np.diff(t) > settings.max_gap_s] = np.inf
     return speed
 
@@ -484,15 +489,17 @@ def still_windows(t: Array, q: Array, joints: JointSpec, settings: StillnessSett
     t : ndarray, shape (K,)
         Sample times, s, strictly increasing.
     q : ndarray, shape (K, n_joints)
-        Joint positions, SI (m, rad). A non-finite value makes every interval
-        whose speed span holds its sample moving.
+        Joint positions, SI (m, rad); revolute joints are unwrapped (module
+        docstring). A non-finite value makes every interval whose speed span
+        holds its sample moving.
     joints : JointSpec
         Kinds of the joints, for the speed limits.
     settings : StillnessSettings
         Speed limits, speed span, largest gap, shortest window and settle time.
     velocity : ndarray, shape (K, n_joints), optional
-        Reported joint velocities, m/s or rad/s; an interval is still only if
-        they are below the limit at both of its ends too.
+        Reported joint velocities, m/s or rad/s, NaN where unknown; an interval
+        is still only if the known ones are below the limit at both of its
+        ends too.
 
     Returns
     -------
@@ -514,6 +521,13 @@ def still_windows(t: Array, q: Array, joints: JointSpec, settings: StillnessSett
 
 
 def _check_trajectory(t: Array, q: Array, joints: JointSpec, velocity: Array | None) -> tuple[Array, Array, Array | None]:
+    """``t``, ``q`` and ``velocity`` as float arrays of matching shapes, ``q`` unwrapped (:func:`_unwrapped`).
+
+    Raises
+    ------
+    ValueError
+        As :func:`still_windows`.
+    """
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
     n_joints = len(joints)
@@ -525,7 +539,46 @@ def _check_trajectory(t: Array, q: Array, joints: JointSpec, velocity: Array | N
         velocity = np.asarray(velocity, dtype=float)
         if velocity.shape != q.shape:
             raise ValueError(f"velocity must have the shape of q {q.shape}, got {velocity.shape}")
-    return t, q, velocity
+    return t, _unwrapped(q, joints), velocity
+
+
+def _unwrapped(q: Array, joints: JointSpec) -> Array:
+    """``q`` with each revolute joint unwrapped over its finite positions (:func:`numpy.unwrap`, jumps over π)."""
+    q = np.array(q, dtype=float)
+    for j in np.flatnonzero(np.array(joints.kinds) == "angle"):
+        finite = np.isfinite(q[:, j])
+        q[finite, j] = np.unwrap(q[finite, j])
+    return q
+
+
+def _into_range(means: Array, q: Array, joints: JointSpec) -> Array:
+    """``means`` of unwrapped positions, each revolute joint turned by whole turns into the range ``q`` uses.
+
+    Parameters
+    ----------
+    means : ndarray, shape (W, n_joints)
+        Mean positions of the windows, from :func:`_unwrapped` positions.
+    q : ndarray, shape (K, n_joints)
+        The positions as given: a joint whose finite values lie within
+        [-π, π] gets its means in (-π, π], one within [0, 2π] in [0, 2π);
+        other joints keep theirs.
+    joints : JointSpec
+
+    Returns
+    -------
+    ndarray, shape (W, n_joints)
+    """
+    means = np.array(means, dtype=float)
+    turn = 2.0 * math.pi
+    for j in np.flatnonzero(np.array(joints.kinds) == "angle"):
+        given, mean = q[np.isfinite(q[:, j]), j], means[:, j]
+        if np.all(np.abs(given) <= math.pi):
+            outside = ~((mean > -math.pi) & (mean <= math.pi))
+            mean[outside] = math.pi - np.mod(math.pi - mean[outside], turn)
+        elif np.all((given >= 0.0) & (given <= turn)):
+            outside = ~((mean >= 0.0) & (mean < turn))
+            mean[outside] = np.mod(mean[outside], turn)
+    return means
 
 
 def _runs(t: Array, still: NDArray[np.bool_]) -> tuple[Array, Array]:
@@ -535,22 +588,26 @@ def _runs(t: Array, still: NDArray[np.bool_]) -> tuple[Array, Array]:
 
 
 def _why_not_still(t: Array, q: Array, joints: JointSpec, settings: StillnessSettings, velocity: Array | None) -> str:
-    """Why :func:`still_windows` found nothing: the longest still run, and the fastest joint of the stillest stretch.
+    """Why :func:`still_windows` found nothing, and the command-line option to change; short, the cause first.
 
-    The stillest stretch is the run of intervals lasting at least
-    ``min_still_s`` whose largest speed/limit ratio is smallest.
+    The cause is what moves in the stillest stretch, the run of intervals
+    lasting at least ``min_still_s`` whose largest speed/limit ratio is
+    smallest: its fastest joint and that joint's speed against
+    ``max_joint_speed``, or a gap over ``max_gap_s``; then the longest still
+    stretch (shorter than ``min_still_s``), or ``never still``.
     """
     t, q, velocity = _check_trajectory(t, q, joints, velocity)
+    if not t.size:
+        return "no joint samples"
+    if t[-1] - t[0] < settings.min_still_s:
+        return f"the joint samples last only {t[-1] - t[0]:.3g} s < min_still_s {settings.min_still_s!r} s; lower --min-still-s"
     limits = settings.speed_limits(joints)
     speed = _speeds_on_intervals(t, q, limits, settings, velocity)
-    if t.size < 2 or t[-1] - t[0] < settings.min_still_s:
-        return f"; the joint samples last only {t[-1] - t[0]:.3g} s" if t.size else ""
     ratio = np.max(speed / limits, axis=1)
     first, last = _runs(t, ratio < 1.0)
-    text = f"; longest still stretch {float(np.max(last - first)):.3g} s" if first.size else "; never still"
     # sliding maximum of ratio over the intervals i..e_i - 1, e_i the first sample >= t_i + min_still_s
     stops = np.searchsorted(t, t[:-1] + settings.min_still_s * (1.0 - 1e-9), side="left")
-    best_value, best_start, best_at = math.inf, -1, -1
+    best_value, best_at = math.inf, -1
     window: deque[int] = deque()  # indices of intervals, ratio decreasing
     right = 0
     for i in range(t.size - 1):
@@ -563,19 +620,21 @@ def _why_not_still(t: Array, q: Array, joints: JointSpec, settings: StillnessSet
             right += 1
         while window[0] < i:
             window.popleft()
-        if ratio[window[0]] < best_value or best_start < 0:
-            best_value, best_start, best_at = float(ratio[window[0]]), i, window[0]
-    if best_start < 0:
-        return text
+        if ratio[window[0]] < best_value or best_at < 0:
+            best_value, best_at = float(ratio[window[0]]), window[0]
+    stretch = f"still for at most {float(np.max(last - first)):.3g} s" if first.size else "never still"
     gap = t[best_at + 1] - t[best_at]
     if gap > settings.max_gap_s:
-        worst = f"a {gap:.3g} s gap between joint samples (max_gap_s {settings.max_gap_s!r} s)"
-    else:
-        j = int(np.argmax(speed[best_at] / limits))
-        value = speed[best_at, j]
-        kind = joints.kinds[j]
-        worst = f"{joints.names[j]} " + ("position missing" if not math.isfinite(value) else f"at {value:.3g} {_SPEED_UNITS.get(kind, '/s')}")
-    return f"{text}; stillest {settings.min_still_s!r} s (from t = {t[best_start]:.3f} s): {worst}"
+        return f"a {gap:.3g} s gap between joint samples > max_gap_s {settings.max_gap_s!r} s in the stillest {settings.min_still_s!r} s; {stretch}; raise --max-gap-s"
+    j = int(np.argmax(speed[best_at] / limits))
+    name, value, unit = joints.names[j], speed[best_at, j], _SPEED_UNITS.get(joints.kinds[j], "/s")
+    if not math.isfinite(value):
+        return f"{name} speed unknown (a position or velocity not finite) in the stillest {settings.min_still_s!r} s; {stretch}"
+    other = "lower --min-still-s" if first.size else "--speed-span-s"
+    return (
+        f"{name} at {value:.3g} {unit} > max_joint_speed {limits[j]:.3g} {unit} in the stillest {settings.min_still_s!r} s; {stretch}; "
+        f"raise {_SPEED_OPTIONS.get(joints.kinds[j], 'max_joint_speed')} or {other}"
+    )
 
 
 @dataclass(frozen=True)
@@ -663,7 +722,7 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
         raise InputError(f"{name}: no such bag file or folder")
     joint_stamps: list[int] = []
     positions: list[Array] = []
-    velocities: list[Array | None] = []
+    velocities: list[Array] = []
     seen_names: set[str] = set()
     joint_messages = 0
     earliest: int | None = None
@@ -704,7 +763,7 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
                 index = [column[joint] for joint in joint_names]
                 joint_stamps.append(stamp)
                 positions.append(position[index])
-                velocities.append(velocity[index] if velocity.size == len(names) else None)
+                velocities.append(velocity[index] if velocity.size == len(names) else np.full(len(index), np.nan))  # NaN: unknown
     except (InputError, MemoryError):
         raise
     except Exception as exc:  # a damaged bag makes rosbags raise whatever its parser hits: KeyError, struct.error, sqlite errors...
@@ -722,7 +781,7 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
     joint_ns = np.array(joint_stamps, dtype=np.int64)
     order = np.argsort(joint_ns, kind="stable")
     distinct = order[np.concatenate(([True], np.diff(joint_ns[order]) > 0))]
-    joint_velocity = None if any(v is None for v in velocities) else np.array(velocities)[distinct]
+    joint_velocity = np.array(velocities)[distinct]
     wrench_ns = np.array(wrench_stamps, dtype=np.int64)
     wrench = np.array(wrenches, dtype=float)
     finite = np.all(np.isfinite(wrench), axis=1)
@@ -732,7 +791,7 @@ def _read_bag(name: str, joint_topic: str, wrench_topic: str, joint_names: tuple
         origin=int(earliest),  # type: ignore[arg-type]  # both topics have messages
         joint_stamps=joint_ns[distinct],
         positions=np.array(positions)[distinct],
-        velocity=joint_velocity,
+        velocity=joint_velocity if np.any(np.isfinite(joint_velocity)) else None,
         joint_messages=joint_messages,
         wrench_stamps=wrench_ns[order_w],
         wrench=wrench[order_w],
@@ -760,7 +819,8 @@ def bag_to_recording(
         The robot whose joints the JointState messages carry.
     joint_topic : str
         Topic of ``sensor_msgs/msg/JointState`` messages; positions in m and
-        rad, velocities (optional) in m/s and rad/s.
+        rad, velocities (optional) in m/s and rad/s: where a message has none,
+        or a NaN, the speed comes from the positions alone.
     wrench_topic : str
         Topic of ``geometry_msgs/msg/WrenchStamped`` messages in the sensor
         frame, N and N·m.
@@ -839,9 +899,11 @@ def recording_from_still_windows(
     The common end of :func:`bag_to_recording` and
     :func:`wrenchcal.timeseries.logs_to_recording`: each window of
     :func:`still_windows` becomes a configuration ``"w000"``, ``"w001"``, ...
-    whose joints are the mean of the joint samples inside it and whose samples
-    are the wrench samples with ``start <= t <= end``. A window with fewer than
-    ``min_samples`` of them is left out (and named in the comments).
+    whose joints are the mean of the joint samples inside it (revolute joints
+    unwrapped, the mean in the range the positions use: module docstring) and
+    whose samples are the wrench samples with ``start <= t <= end``. A window
+    with fewer than ``min_samples`` of them is left out (and named in the
+    comments).
 
     Parameters
     ----------
@@ -856,7 +918,7 @@ def recording_from_still_windows(
     joints : JointSpec
     settings : StillnessSettings
     velocity : ndarray, shape (K, n_joints), optional
-        Reported joint velocities.
+        Reported joint velocities, NaN where unknown.
     comments : sequence of str
         Provenance lines; the settings and every window are appended.
     joint_source, wrench_source : (str, str)
@@ -871,30 +933,33 @@ def recording_from_still_windows(
     Raises
     ------
     InputError
-        No still window (the message says how close the stillest stretch came),
-        or none with ``min_samples`` wrench samples.
+        No still window (the message names the joint that moves in the
+        stillest stretch and its speed, or the gap, then the option to change),
+        or none with ``min_samples`` wrench samples (the message gives the most
+        a window has).
     """
     t_joint = np.asarray(t_joint, dtype=float)
     t_wrench = np.asarray(t_wrench, dtype=float)
     wrench = np.asarray(wrench, dtype=float)
     windows = still_windows(t_joint, q, joints, settings, velocity)
-    limits = ", ".join(f"{kind} {speed!r} {_SPEED_UNITS.get(kind, '/s')}" for kind, speed in settings.max_joint_speed.items())
     if not len(windows):
-        raise InputError(
-            f"{joint_source[0]}: no still window: {joint_source[1] + ' ' if joint_source[1] else ''}the joints never stay below max_joint_speed "
-            f"({limits}) for min_still_s {settings.min_still_s!r} s{_why_not_still(t_joint, q, joints, settings, velocity)}"
-        )
+        where = f" {joint_source[1]}" if joint_source[1] else ""
+        raise InputError(f"{joint_source[0]}: no still window{where}: {_why_not_still(t_joint, q, joints, settings, velocity)}")
+    limits = ", ".join(f"{kind} {speed!r} {_SPEED_UNITS.get(kind, '/s')}" for kind, speed in settings.max_joint_speed.items())
     lines = list(comments)
     lines.append(
         f"stillness: max_joint_speed {limits}; min_still_s {settings.min_still_s!r} s; settle_s {settings.settle_s!r} s; min_samples {settings.min_samples}; "
         f"speed_span_s {settings.speed_span_s!r} s; max_gap_s {settings.max_gap_s!r} s"
     )
-    positions = np.asarray(q, dtype=float)
+    given = np.asarray(q, dtype=float)
+    positions = _unwrapped(given, joints)
     config_q: list[Array] = []
     sample_config: list[NDArray[np.intp]] = []
     samples: list[NDArray[np.intp]] = []
+    fullest = (0, 0.0)  # wrench samples and duration of the window with the most
     for start, end in windows:
         inside = np.flatnonzero((t_wrench >= start) & (t_wrench <= end))
+        fullest = max(fullest, (inside.size, end - start))
         if inside.size < settings.min_samples:
             lines.append(f"left out: still window {start:.3f} s to {end:.3f} s has {inside.size} wrench samples (min_samples {settings.min_samples})")
             continue
@@ -904,14 +969,13 @@ def recording_from_still_windows(
         config_q.append(positions[(t_joint >= start) & (t_joint <= end)].mean(axis=0))
         samples.append(inside)
     if not config_q:
-        raise InputError(
-            f"{wrench_source[0]}: no still window with at least min_samples {settings.min_samples} wrench samples {wrench_source[1]} "
-            f"({len(windows)} still window(s) found)"
-        )
+        where = f" {wrench_source[1]}" if wrench_source[1] else ""
+        why = f"the fullest of {len(windows)} has {fullest[0]} ({fullest[1]:.3g} s); lower --min-samples" if fullest[0] else f"none of the {len(windows)} holds any"
+        raise InputError(f"{wrench_source[0]}: no still window with at least min_samples {settings.min_samples} wrench samples{where}: {why}")
     chosen = np.concatenate(samples)
     return Recording(
         config_ids=tuple(f"w{k:03d}" for k in range(len(config_q))),
-        q=np.array(config_q),
+        q=_into_range(np.array(config_q), given, joints),
         sample_config=np.concatenate(sample_config),
         wrench=wrench[chosen],
         t=t_wrench[chosen],

@@ -14,7 +14,8 @@ Files (``docs/recording.md``, "From two time-series logs"):
   strictly increase, the wrench log's never decrease;
 * joint log: the robot's file columns (``robot.joints.columns``, e.g.
   ``q1_mm, q2_deg``), or, with ``joint_columns``, the named columns in SI
-  (rad, m for prismatic joints) in robot joint order, other columns ignored;
+  (rad, m for prismatic joints) in robot joint order, other columns ignored
+  (a name in mm or deg, ``q2_deg``, is refused, not converted);
 * wrench log: ``Fx_N, Fy_N, Fz_N, Tx_Nm, Ty_Nm, Tz_Nm``;
 * ``#`` comment lines before the header; every cell a finite number.
 """
@@ -27,7 +28,9 @@ from typing import Sequence
 import numpy as np
 
 from wrenchcal.io import InputError, format_number, read_table
+from wrenchcal.params import FILE_UNIT
 from wrenchcal.recording import (
+    _UNIT_WORDS,
     Recording,
     StillnessSettings,
     _check_units,
@@ -39,6 +42,10 @@ from wrenchcal.robots.base import WRENCH_COLUMNS, Array, Robot
 
 #: Accepted names of the time column, s.
 TIME_COLUMNS: tuple[str, ...] = ("t", "t_s")
+#: Unit suffixes of joints in files (mm, deg), refused on joint columns, which are SI.
+_FILE_UNITS = frozenset({FILE_UNIT["length"], FILE_UNIT["angle"]})
+#: The SI unit of each joint kind, in words.
+_SI_WORDS = {"length": "metres", "angle": "radians"}
 
 
 def _read_log(name: str, wanted: Sequence[str], *, others_allowed: bool, what: str) -> tuple[Array, Array, list[int], list[str]]:
@@ -88,6 +95,27 @@ def _check_order(name: str, t: Array, lines: list[int], strict: bool, what: str)
         )
 
 
+def _check_si_suffixes(name: str, joint_columns: Sequence[str], robot: Robot) -> None:
+    """Refuse a joint column named in a file unit (``q2_deg``, ``q1_mm``): joint columns are SI.
+
+    As for any column in a unit wrenchcal does not expect there
+    (:func:`wrenchcal.recording._check_units`), the column is refused, not
+    converted.
+
+    Raises
+    ------
+    InputError
+        Naming the first such column and the unit expected for its joint.
+    """
+    for column, joint, kind in zip(joint_columns, robot.joints.names, robot.joints.kinds):
+        unit = column.rpartition("_")[2]
+        if "_" in column and unit in _FILE_UNITS:
+            raise InputError(
+                f"{name}: column {column}: joint columns are read in {_SI_WORDS[kind]} (joint {joint}), not {_UNIT_WORDS[unit]}; "
+                f"convert it, or give no joint columns for a log in the robot's columns {', '.join(robot.joints.columns)}"
+            )
+
+
 def logs_to_recording(
     joints_path: str | os.PathLike[str],
     wrench_path: str | os.PathLike[str],
@@ -109,7 +137,8 @@ def logs_to_recording(
     robot : Robot
     joint_columns : sequence of str, optional
         Names of the joint columns in robot joint order, values in rad (m for
-        prismatic joints); the log's other columns are ignored.
+        prismatic joints); the log's other columns are ignored. A name with a
+        file-unit suffix (``q2_deg``, ``q1_mm``) is refused.
     settings : StillnessSettings
         How still windows are found (:func:`wrenchcal.recording.still_windows`).
 
@@ -128,7 +157,8 @@ def logs_to_recording(
         that is not a finite number; joint times that do not strictly
         increase, wrench times that decrease; clocks that do not overlap; no
         still window, or none with ``min_samples`` wrench samples.
-        Also if ``joint_columns`` does not name each joint once.
+        Also if ``joint_columns`` does not name each joint once, or names one
+        in mm or deg.
     ValueError
         If ``settings`` has no speed limit for one of the robot's joint kinds.
     """
@@ -148,6 +178,7 @@ def logs_to_recording(
             raise InputError(
                 f"joint columns name the joints of robot {robot.name!r} in another order: give them in robot order, {', '.join(names)}"
             )
+        _check_si_suffixes(joints_name, joint_columns, robot)
     settings.speed_limits(robot.joints)  # a missing limit fails before the files are read
     wanted = list(robot.joints.columns if joint_columns is None else joint_columns)
     t_joint, q, joint_lines, joint_comments = _read_log(joints_name, wanted, others_allowed=joint_columns is not None, what="joint log")
