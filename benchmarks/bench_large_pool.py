@@ -4,7 +4,7 @@ For each robot and pool size, one fresh process per code version runs what
 ``wrenchcal select --no-cache --pool-size N --n 100`` runs: the pool Ω
 (:func:`wrenchcal.workspace.make_pools` from :func:`~wrenchcal.workspace.pool_generator`),
 its Jacobian, identifiability and scaled blocks (:func:`wrenchcal.jacobian.analyse_pool`:
-a pool of more than 200,000 in two chunked passes, float32 blocks) and O1 DETMAX
+a pool of more than 200,000 chunk by chunk, float32 blocks) and O1 DETMAX
 (:func:`wrenchcal.design.select_configurations`, seeded as the command seeds it).  It prints
 the CPU seconds of each stage, the whole process's CPU and wall time and its peak resident
 memory (``wait4``), and whether the versions agree: the same pool (bytes), the same
