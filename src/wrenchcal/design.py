@@ -146,7 +146,6 @@ import math
 import os
 import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Final, cast
 
@@ -250,7 +249,8 @@ class DetmaxSettings:
         chunk of candidates each.  None (default): the cores this process may
         use, at most :data:`MAX_PASS_THREADS`, for a pool of more than
         :data:`THREADED_PASS_FROM` candidates, one thread for a smaller one
-        (where starting threads costs more than it saves).  Every chunk is
+        (where starting threads costs more than it saves) and in a worker
+        process of a process pool or Dask (its siblings share the cores).  Every chunk is
         computed the same way whatever the thread count, so it changes no
         choice and no value, only speed (>= 1).
     """
@@ -476,6 +476,10 @@ def pass_threads(settings_threads: int | None, size: int) -> int:
         return int(settings_threads)
     if size <= THREADED_PASS_FROM:
         return 1
+    from multiprocessing import parent_process  # here: only large pools need it, and the import is not free
+
+    if parent_process() is not None:
+        return 1  # a worker process (sweep --workers, Dask): its siblings share the cores
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return max(1, min(cores, MAX_PASS_THREADS))
 
@@ -579,6 +583,8 @@ class _GainBounds:
             for a, b in self.pool.pass_bounds:
                 work(a, b)
             return
+        from concurrent.futures import ThreadPoolExecutor
+
         with ThreadPoolExecutor(self.threads) as executor:
             for _ in executor.map(lambda bounds: work(*bounds), self.pool.pass_bounds):
                 pass  # re-raises a chunk's exception
