@@ -358,6 +358,13 @@ def test_consecutive_move_times_equal_the_table() -> None:
 
 
 # -- 4. degenerate inputs ---------------------------------------------------------------------
+def test_a_trailing_comma_names_the_empty_column(work) -> None:
+    """A header (and rows) ending in a comma have an empty column: the message says so, not "unknown column(s):  "."""
+    lines = (work / "plan.csv").read_text().splitlines()
+    (work / "comma.csv").write_text("\n".join(line + "," for line in lines) + "\n")
+    assert_refused(work, ["simulate-recording", "--plan", "comma.csv", "--out", "r.csv"], "unknown column(s): (an empty name: a trailing comma?)")
+
+
 def test_a_pool_with_duplicate_rows_is_refused(work) -> None:
     lines = (work / "joints.csv").read_text().splitlines()
     (work / "dup.csv").write_text("\n".join([lines[0]] + [lines[1]] * 40) + "\n")

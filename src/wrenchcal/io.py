@@ -409,6 +409,11 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
 
 
 # -- inputs: bounded, strict -------------------------------------------------------
+def column_names(columns: Sequence[str]) -> list[str]:
+    """Column names for a message, an empty one shown as ``(an empty name: a trailing comma?)``."""
+    return [column if column else "(an empty name: a trailing comma?)" for column in columns]
+
+
 def read_bytes(path: str | os.PathLike[str], limit: int | None = None, name: str | None = None) -> bytes:
     """The bytes of a regular file of at most ``limit`` bytes (default :data:`MAX_INPUT_BYTES`).
 
@@ -583,7 +588,7 @@ def read_table(
     known = set(required) | set(optional)
     unknown = [column for column in header if column not in known]
     if unknown:
-        raise InputError(f"{name}: unknown column(s): {', '.join(unknown)} (expected {', '.join(required)})")
+        raise InputError(f"{name}: unknown column(s): {', '.join(column_names(unknown))} (expected {', '.join(required)})")
     missing = [column for column in required if column not in header]
     if missing:
         raise InputError(f"{name}: missing column(s): {', '.join(missing)}")

@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from wrenchcal.io import InputError, format_number, read_table
+from wrenchcal.io import InputError, column_names, format_number, read_table
 from wrenchcal.params import FILE_UNIT
 from wrenchcal.recording import (
     _UNIT_WORDS,
@@ -75,7 +75,7 @@ def _read_log(name: str, wanted: Sequence[str], *, others_allowed: bool, what: s
     if not others_allowed:
         _check_units(name, header, wanted)
         if others:
-            raise InputError(f"{name}: unknown column(s): {', '.join(others)} (expected {expected})")
+            raise InputError(f"{name}: unknown column(s): {', '.join(column_names(others))} (expected {expected})")
     missing = [column for column in wanted if column not in header]
     if missing:
         raise InputError(f"{name}: missing column(s): {', '.join(missing)} (columns there: {', '.join(header)})")
