@@ -320,7 +320,8 @@ def test_no_still_window_messages_on_arrays() -> None:
         recording_from_still_windows(t, q, t, wrench, **cut)
     with pytest.raises(InputError, match=r"^j.csv: no still window: the joint samples last only 0.5 s < min_still_s 1.0 s; lower --min-still-s$"):
         recording_from_still_windows(t[:51], np.zeros((51, 6)), t, wrench, **cut)
-    with pytest.raises(InputError, match=r"^w.csv: no still window with at least min_samples 10 wrench samples in the wrench log: none of the 1 holds any$"):
+    clocks = r"none of the 1 holds any; wrench t = 10–12.99, joints t = 0–2.99 s \(one clock\?\)$"
+    with pytest.raises(InputError, match=r"^w.csv: no still window with at least min_samples 10 wrench samples in the wrench log: " + clocks):
         recording_from_still_windows(t, np.zeros_like(q), t + 10.0, wrench, **cut)
 
 

@@ -881,6 +881,11 @@ def bag_to_recording(
     )
 
 
+def _span(t: Array) -> str:
+    """``first–last`` of sample times, for messages (``none`` when there are none)."""
+    return f"{float(t.min()):.6g}–{float(t.max()):.6g}" if t.size else "none"
+
+
 def recording_from_still_windows(
     t_joint: Array,
     q: Array,
@@ -970,7 +975,9 @@ def recording_from_still_windows(
         samples.append(inside)
     if not config_q:
         where = f" {wrench_source[1]}" if wrench_source[1] else ""
-        why = f"the fullest of {len(windows)} has {fullest[0]} ({fullest[1]:.3g} s); lower --min-samples" if fullest[0] else f"none of the {len(windows)} holds any"
+        why = f"the fullest of {len(windows)} has {fullest[0]} ({fullest[1]:.3g} s); lower --min-samples" if fullest[0] else (
+            f"none of the {len(windows)} holds any; wrench t = {_span(t_wrench)}, joints t = {_span(t_joint)} s (one clock?)"
+        )
         raise InputError(f"{wrench_source[0]}: no still window with at least min_samples {settings.min_samples} wrench samples{where}: {why}")
     chosen = np.concatenate(samples)
     return Recording(
