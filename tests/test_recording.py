@@ -309,6 +309,25 @@ def test_still_windows_on_arrays() -> None:
     assert still_windows(t[:1], q[:1], MEDRUE_JOINTS, s).shape == (0, 2)
 
 
+def test_a_wrapped_log_rounded_past_pi_gives_means_in_its_range() -> None:
+    """q6 flickers across ±π in a log written with six decimals (3.141593 > π): still, and its mean in (-π, π]."""
+    t = np.arange(300) / 100.0
+    q = np.zeros((t.size, 6))
+    q[:, 5] = np.where(np.arange(t.size) % 4 == 3, -3.141593, 3.141593)  # mostly just above π
+    rec = recording_from_still_windows(t, q, t, np.zeros((t.size, 6)), joints=MEDRUE_JOINTS, joint_source=("j.csv", ""), wrench_source=("w.csv", ""))
+    assert rec.config_ids == ("w000",)
+    assert -math.pi < rec.q[0, 5] <= math.pi and abs(abs(rec.q[0, 5]) - math.pi) < 1e-6, rec.q[0, 5]
+
+
+def test_a_joint_beyond_pi_is_never_unwrapped() -> None:
+    """A ±360° joint held at -90°, then (after a logging gap) at +200°: the log is not wrapped, the second mean is 200°."""
+    t = np.concatenate([np.arange(200) / 100.0, 5.0 + np.arange(200) / 100.0])
+    q = np.zeros((t.size, 6))
+    q[:, 1] = np.where(t < 3.0, -math.pi / 2, math.radians(200.0))
+    rec = recording_from_still_windows(t, q, t, np.zeros((t.size, 6)), joints=MEDRUE_JOINTS, joint_source=("j.csv", ""), wrench_source=("w.csv", ""))
+    np.testing.assert_allclose(rec.q[:, 1], [-math.pi / 2, math.radians(200.0)], rtol=0, atol=1e-12)
+
+
 def test_no_still_window_messages_on_arrays() -> None:
     """Each cause first, then what to change: a joint without positions, samples shorter than min_still_s, windows without wrench samples."""
     t = np.arange(300) / 100.0

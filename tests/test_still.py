@@ -386,6 +386,20 @@ def test_cli_still_refuses_joint_columns_in_file_units(tmp_path, small_log_files
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    ("spelling", "unit"),
+    [("wrist_DEG", "degrees"), ("wrist_degrees", "degrees"), ("wrist_deg_filt", "degrees"), ("wrist.deg", "degrees"), ("wrist_mrad", "milliradians"), ("wrist_cm", "centimetres")],
+)
+def test_cli_still_refuses_joint_columns_in_any_spelling_of_a_unit(tmp_path, small_log_files, spelling, unit) -> None:
+    joints, wrench = _copy(small_log_files["raw"], tmp_path)
+    _edit(joints, lambda ls: [ls[0], ls[1].replace(",wrist,", f",{spelling},")] + ls[2:])
+    out = tmp_path / "rec.csv"
+    result = CliRunner().invoke(main, ["still", "--joints", str(joints), "--wrench", str(wrench), "--out", str(out), "--joint-columns", ",".join([*RAW_NAMES[:5], spelling])])
+    assert result.exit_code == 2, result.output
+    assert f"column {spelling}: joint columns are read in radians (joint q6), not {unit}" in result.stderr, result.stderr
+    assert not out.exists()
+
+
 @pytest.mark.slow
 def test_too_few_wrench_samples(tmp_path, logs, log_files) -> None:
     joints, wrench = _copy(log_files["units"], tmp_path)

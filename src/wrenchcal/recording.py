@@ -542,26 +542,48 @@ def _check_trajectory(t: Array, q: Array, joints: JointSpec, velocity: Array | N
     return t, _unwrapped(q, joints), velocity
 
 
+#: Rounding allowed at the ends of a wrapped joint's range, rad: a log written with six
+#: decimals holds 3.141593 > π, float32 holds 3.1415927.
+WRAP_TOLERANCE = 1e-5
+
+
+def _wrapped_range(values: Array) -> tuple[float, float] | None:
+    """The range a revolute joint's log is wrapped into, ``(-π, π)`` or ``(0, 2π)``, or None.
+
+    A log whose finite values all lie within [-π, π] (or [0, 2π]), up to
+    :data:`WRAP_TOLERANCE`, may come from a driver that wraps the angle; any
+    other log (a ±360° joint at 200°) does not, and is never unwrapped.
+    """
+    finite = values[np.isfinite(values)]
+    if np.all(np.abs(finite) <= math.pi + WRAP_TOLERANCE):
+        return (-math.pi, math.pi)
+    if np.all((finite >= -WRAP_TOLERANCE) & (finite <= 2.0 * math.pi + WRAP_TOLERANCE)):
+        return (0.0, 2.0 * math.pi)
+    return None
+
+
 def _unwrapped(q: Array, joints: JointSpec) -> Array:
-    """``q`` with each revolute joint unwrapped over its finite positions (:func:`numpy.unwrap`, jumps over π)."""
+    """``q`` with each wrapped revolute joint (:func:`_wrapped_range`) unwrapped over its finite positions (jumps over π)."""
     q = np.array(q, dtype=float)
     for j in np.flatnonzero(np.array(joints.kinds) == "angle"):
+        if _wrapped_range(q[:, j]) is None:
+            continue
         finite = np.isfinite(q[:, j])
         q[finite, j] = np.unwrap(q[finite, j])
     return q
 
 
 def _into_range(means: Array, q: Array, joints: JointSpec) -> Array:
-    """``means`` of unwrapped positions, each revolute joint turned by whole turns into the range ``q`` uses.
+    """``means`` of unwrapped positions, each wrapped revolute joint turned by whole turns into its log's range.
 
     Parameters
     ----------
     means : ndarray, shape (W, n_joints)
         Mean positions of the windows, from :func:`_unwrapped` positions.
     q : ndarray, shape (K, n_joints)
-        The positions as given: a joint whose finite values lie within
-        [-π, π] gets its means in (-π, π], one within [0, 2π] in [0, 2π);
-        other joints keep theirs.
+        The positions as given: a joint wrapped into [-π, π] (:func:`_wrapped_range`,
+        rounding allowed) gets its means in (-π, π], one wrapped into [0, 2π] in
+        [0, 2π); other joints keep theirs.
     joints : JointSpec
 
     Returns
@@ -571,12 +593,16 @@ def _into_range(means: Array, q: Array, joints: JointSpec) -> Array:
     means = np.array(means, dtype=float)
     turn = 2.0 * math.pi
     for j in np.flatnonzero(np.array(joints.kinds) == "angle"):
-        given, mean = q[np.isfinite(q[:, j]), j], means[:, j]
-        if np.all(np.abs(given) <= math.pi):
-            outside = ~((mean > -math.pi) & (mean <= math.pi))
-            mean[outside] = math.pi - np.mod(math.pi - mean[outside], turn)
-        elif np.all((given >= 0.0) & (given <= turn)):
-            outside = ~((mean >= 0.0) & (mean < turn))
+        wrapped = _wrapped_range(q[:, j])
+        if wrapped is None:
+            continue
+        low, high = wrapped
+        mean = means[:, j]
+        if low < 0.0:
+            outside = ~((mean > low) & (mean <= high))
+            mean[outside] = high - np.mod(high - mean[outside], turn)
+        else:
+            outside = ~((mean >= low) & (mean < high))
             mean[outside] = np.mod(mean[outside], turn)
     return means
 

@@ -23,14 +23,13 @@ Files (``docs/recording.md``, "From two time-series logs"):
 from __future__ import annotations
 
 import os
+import re
 from typing import Sequence
 
 import numpy as np
 
 from wrenchcal.io import InputError, column_names, format_number, read_table
-from wrenchcal.params import FILE_UNIT
 from wrenchcal.recording import (
-    _UNIT_WORDS,
     Recording,
     StillnessSettings,
     _check_units,
@@ -42,10 +41,13 @@ from wrenchcal.robots.base import WRENCH_COLUMNS, Array, Robot
 
 #: Accepted names of the time column, s.
 TIME_COLUMNS: tuple[str, ...] = ("t", "t_s")
-#: Unit suffixes of joints in files (mm, deg), refused on joint columns, which are SI.
-_FILE_UNITS = frozenset({FILE_UNIT["length"], FILE_UNIT["angle"]})
 #: The SI unit of each joint kind, in words.
 _SI_WORDS = {"length": "metres", "angle": "radians"}
+#: Words of a column name (after its first, in any case) that say a unit other than rad or m.
+_NON_SI_SUFFIXES = {
+    **{word: "degrees" for word in ("deg", "degs", "degree", "degrees")},
+    "mm": "millimetres", "cm": "centimetres", "mrad": "milliradians", "urad": "microradians", "um": "micrometres",
+}
 
 
 def _read_log(name: str, wanted: Sequence[str], *, others_allowed: bool, what: str) -> tuple[Array, Array, list[int], list[str]]:
@@ -96,7 +98,7 @@ def _check_order(name: str, t: Array, lines: list[int], strict: bool, what: str)
 
 
 def _check_si_suffixes(name: str, joint_columns: Sequence[str], robot: Robot) -> None:
-    """Refuse a joint column named in a file unit (``q2_deg``, ``q1_mm``): joint columns are SI.
+    """Refuse a joint column named in a unit other than rad or m (``q2_deg``, ``q1_MM``, ``q5_deg_filt``): joint columns are SI.
 
     As for any column in a unit wrenchcal does not expect there
     (:func:`wrenchcal.recording._check_units`), the column is refused, not
@@ -108,10 +110,11 @@ def _check_si_suffixes(name: str, joint_columns: Sequence[str], robot: Robot) ->
         Naming the first such column and the unit expected for its joint.
     """
     for column, joint, kind in zip(joint_columns, robot.joints.names, robot.joints.kinds):
-        unit = column.rpartition("_")[2]
-        if "_" in column and unit in _FILE_UNITS:
+        words = [part.lower() for part in re.split(r"[_.\s]+", column)[1:]]  # after the name: q2_DEG, q5_deg_filt, q6.deg
+        unit = next((_NON_SI_SUFFIXES[word] for word in words if word in _NON_SI_SUFFIXES), None)
+        if unit is not None:
             raise InputError(
-                f"{name}: column {column}: joint columns are read in {_SI_WORDS[kind]} (joint {joint}), not {_UNIT_WORDS[unit]}; "
+                f"{name}: column {column}: joint columns are read in {_SI_WORDS[kind]} (joint {joint}), not {unit}; "
                 f"convert it, or give no joint columns for a log in the robot's columns {', '.join(robot.joints.columns)}"
             )
 
