@@ -27,7 +27,7 @@ from wrenchcal.calibrate import CalibrationFailed as OldCalibrationFailed
 from wrenchcal.cli import main
 from wrenchcal.errors import CalibrationFailed, InputError, VerdictError, WrenchcalError, format_items, one_line
 from wrenchcal.io import InputError as OldInputError
-from wrenchcal.io import atomic_write, check_paths, output_transaction, read_parameters, read_table, staged_folder
+from wrenchcal.io import FOLDER_MANIFEST, atomic_write, check_paths, output_transaction, read_parameters, read_table, staged_folder, write_folder_manifest
 from wrenchcal.robots.medrue import MEDRUE_PARAMETERS, MedRUE
 
 JOINTS = ["q1_mm", "q2_deg", "q3_deg", "q4_deg", "q5_deg", "q6_deg"]
@@ -148,15 +148,35 @@ def test_a_folder_of_the_users_files_is_never_replaced(work, command) -> None:
     """``--out DIR`` replaces DIR as a whole: refused for the current folder and for a folder of files wrenchcal did not write."""
     (work / "arm").mkdir()
     (work / "arm" / "notes.txt").write_text("precious\n")
+    (work / "hidden").mkdir()
+    (work / "hidden" / ".keep").write_text("")
+    (work / "fake").mkdir()
+    (work / "fake" / "results.json").mkdir()  # a marker's name is no proof
+    (work / "fake" / "sweep.csv").write_text("")
     assert_refused(work, [*command, "--out", "."], "is the current folder or holds it")
     assert_refused(work, [*command, "--out", str(work)], "is the current folder or holds it")
     assert_refused(work, [*command, "--out", "arm"], "holds files wrenchcal did not write (notes.txt)")
+    assert_refused(work, [*command, "--out", "hidden/"], "holds files wrenchcal did not write (.keep)")
+    assert_refused(work, [*command, "--out", "fake"], "holds files wrenchcal did not write")
+
+
+def test_an_earlier_report_with_a_file_added_or_changed_is_not_replaced(work) -> None:
+    """The manifest lists what wrenchcal wrote: a recording saved into the report, or an edited file, stops the run."""
+    _earlier_report(work / "rep", {"results.json": "{}", "chosen_O1.csv": "a\n"})
+    (work / "rep" / "recording.csv").write_text("the user's data\n")
+    (work / "rep" / "we\nird.txt").write_text("")
+    line = assert_refused(work, ["reproduce", "--quick", "--out", "rep"], "holds files wrenchcal did not write (recording.csv, 'we\\nird.txt')")
+    assert "\n" not in line
+    _earlier_report(work / "rep2", {"results.json": "{}", "report.md": "# report\n"})
+    (work / "rep2" / "report.md").write_text("# my notes on the report\n")
+    assert_refused(work, ["reproduce", "--quick", "--out", "rep2"], "files changed since wrenchcal wrote them (report.md)")
+    _earlier_report(work / "sw", {"sweep.csv": "x\n"}, command="sweep")
+    assert_refused(work, ["reproduce", "--quick", "--out", "sw"], "holds the output of wrenchcal sweep, which reproduce would replace")
 
 
 def test_an_output_folder_holding_the_robot_files_urdf_is_refused(work) -> None:
     """The URDF a robot file names is an input too, even when the robot file lies elsewhere."""
-    (work / "arm").mkdir()
-    (work / "arm" / "results.json").write_text("{}")  # looks like an earlier report: the URDF still protects it
+    _earlier_report(work / "arm", {"results.json": "{}"})
     (work / "arm" / "arm.urdf").write_text("<robot name='a'/>\n")
     (work / "robot.toml").write_text('[robot]\nname = "a"\nurdf = "arm/arm.urdf"\n')
     assert_refused(work, ["reproduce", "--quick", "--robot", "robot.toml", "--out", "arm"], "holds the input --robot's URDF")
@@ -164,16 +184,24 @@ def test_an_output_folder_holding_the_robot_files_urdf_is_refused(work) -> None:
 
 def test_an_empty_folder_or_an_earlier_report_is_replaced(work, monkeypatch) -> None:
     (work / "empty").mkdir()
-    (work / "old").mkdir()
-    (work / "old" / "results.json").write_text('{"seed": 5}')
+    _earlier_report(work / "old", {"results.json": '{"seed": 5}', "gone.csv": "deleted by the user"})
+    (work / "old" / "gone.csv").unlink()  # a file of the report deleted: nothing of the user's is lost
     _fake_study(monkeypatch, lambda study, out: (out / "results.json").write_text("{}") and {"seed": 6, "task_index": None})
-    for folder in ("empty", "old"):
+    for folder in ("empty", "old", "old"):  # twice: a report this version wrote is replaced too
         result = run(["reproduce", "--out", folder])
         assert result.code == 0, result.output
-        assert sorted(p.name for p in (work / folder).iterdir()) == ["results.json"]
+        assert sorted(p.name for p in (work / folder).iterdir()) == [FOLDER_MANIFEST, "results.json"]
 
 
 # -- 2. reproduce: one complete run or nothing -------------------------------------------
+def _earlier_report(folder: Path, files: dict[str, str], command: str = "reproduce") -> None:
+    """A folder as an earlier ``command`` left it: ``files`` and wrenchcal's list of them."""
+    folder.mkdir()
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    write_folder_manifest(folder, command)
+
+
 def _fake_study(monkeypatch, write) -> None:
     import wrenchcal.report.study_report as study_report
     import wrenchcal.study as study
@@ -183,8 +211,7 @@ def _fake_study(monkeypatch, write) -> None:
 
 
 def test_a_failed_reproduce_leaves_the_older_report_untouched(work, monkeypatch) -> None:
-    (work / "rep").mkdir()
-    (work / "rep" / "results.json").write_text('{"seed": 5}')
+    _earlier_report(work / "rep", {"results.json": '{"seed": 5}'})
 
     def write(study, out: Path) -> None:
         (out / "pool_whole.csv").write_text("seed 6")
@@ -198,8 +225,7 @@ def test_a_failed_reproduce_leaves_the_older_report_untouched(work, monkeypatch)
 
 
 def test_an_interrupted_reproduce_leaves_the_older_report_untouched(work, monkeypatch) -> None:
-    (work / "rep").mkdir()
-    (work / "rep" / "results.json").write_text('{"seed": 5}')
+    _earlier_report(work / "rep", {"results.json": '{"seed": 5}'})
 
     def write(study, out: Path) -> None:
         (out / "results.json").write_text('{"seed": 6}')
@@ -210,9 +236,7 @@ def test_an_interrupted_reproduce_leaves_the_older_report_untouched(work, monkey
 
 
 def test_a_finished_reproduce_replaces_the_whole_folder(work, monkeypatch) -> None:
-    (work / "rep").mkdir()
-    (work / "rep" / "results.json").write_text('{"seed": 5}')
-    (work / "rep" / "stale.csv").write_text("from an older run")
+    _earlier_report(work / "rep", {"results.json": '{"seed": 5}', "stale.csv": "from an older run"})
 
     def write(study, out: Path) -> dict:
         (out / "results.json").write_text('{"seed": 6}')
@@ -221,21 +245,24 @@ def test_a_finished_reproduce_replaces_the_whole_folder(work, monkeypatch) -> No
     _fake_study(monkeypatch, write)
     result = run(["reproduce", "--out", "rep"])
     assert result.code == 0, result.output
-    assert sorted(p.name for p in (work / "rep").iterdir()) == ["results.json"]
+    assert sorted(p.name for p in (work / "rep").iterdir()) == [FOLDER_MANIFEST, "results.json"]
     assert (work / "rep" / "results.json").read_text() == '{"seed": 6}'
     assert not [p for p in work.iterdir() if p.name.startswith(".")]
 
 
 def test_staged_folder_swaps_whole_folders(tmp_path) -> None:
     target = tmp_path / "out"
-    with staged_folder(target) as staging:
+    with staged_folder(target, "sweep") as staging:
         (staging / "a.txt").write_text("1")
-    assert sorted(p.name for p in target.iterdir()) == ["a.txt"]
+    assert sorted(p.name for p in target.iterdir()) == [FOLDER_MANIFEST, "a.txt"]
+    manifest = json.loads((target / FOLDER_MANIFEST).read_text())
+    assert manifest["format"] == "wrenchcal-folder/1" and manifest["command"] == "sweep" and list(manifest["files"]) == ["a.txt"]
+    assert manifest["files"]["a.txt"]["bytes"] == 1
     with pytest.raises(RuntimeError):
         with staged_folder(target) as staging:
             (staging / "b.txt").write_text("2")
             raise RuntimeError("boom")
-    assert sorted(p.name for p in target.iterdir()) == ["a.txt"]
+    assert sorted(p.name for p in target.iterdir()) == [FOLDER_MANIFEST, "a.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
@@ -548,15 +575,37 @@ def test_sigterm_unwinds_like_ctrl_c_and_restores_the_handler(work, monkeypatch)
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+def test_sigterm_while_outputs_are_put_in_place_waits_for_all_of_them(work, monkeypatch) -> None:
+    """No half-committed outputs: the signal is held until every output is in place, then the command ends with 143."""
+    import wrenchcal.io as io
+
+    put = io._put_in_place
+    calls: list[str] = []
+
+    def put_and_signal(tmp: str, target: str) -> None:
+        if not calls:
+            os.kill(os.getpid(), signal.SIGTERM)  # held: delivered when the commit ends
+        calls.append(target)
+        put(tmp, target)
+
+    monkeypatch.setattr(io, "_put_in_place", put_and_signal)
+    result = run(["simulate-recording", "--plan", "plan.csv", "--out", "r.csv", "--truth-out", "t.json"])
+    assert result.code == 143, result.output
+    assert len(calls) == 2, calls
+    assert (work / "r.csv").stat().st_size > 0 and json.loads((work / "t.json").read_text())
+    assert not [p for p in work.iterdir() if p.name.startswith(".")]
+
+
 def _children(pid: int) -> list[int]:
-    """The processes whose parent is ``pid`` (Linux /proc)."""
+    """The pool workers whose parent is ``pid`` (Linux /proc; multiprocessing's resource tracker, which ends on its own, left out)."""
     found = []
     for stat_file in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat_file.read_text().rsplit(")", 1)[1].split()
-        except OSError:
+            tracker = b"resource_tracker" in (stat_file.parent / "cmdline").read_bytes()
+        except OSError:  # the process has ended
             continue
-        if int(fields[1]) == pid:
+        if int(fields[1]) == pid and not tracker:
             found.append(int(stat_file.parent.name))
     return found
 

@@ -172,7 +172,7 @@ def _rows(folder: Path) -> list[dict[str, str]]:
 
 @pytest.mark.slow
 def test_sweep_writes_the_documented_table(serial_sweep: Path) -> None:
-    assert sorted(p.name for p in serial_sweep.iterdir()) == ["sweep.csv", "sweep.png"]
+    assert sorted(p.name for p in serial_sweep.iterdir()) == [".wrenchcal-folder.json", "sweep.csv", "sweep.png"]
     header = (serial_sweep / "sweep.csv").read_text().splitlines()[0]
     assert header.split(",") == list(SWEEP_COLUMNS)
     rows = _rows(serial_sweep)

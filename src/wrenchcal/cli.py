@@ -129,7 +129,7 @@ def command_paths(command: click.Command, params: Mapping[str, object]) -> tuple
 def check_command_paths(command: click.Command, params: Mapping[str, object]) -> None:
     """Refuse, before any work, outputs that are inputs or each other, folders, or unwritable (:func:`wrenchcal.io.check_paths`)."""
     inputs, outputs, folders = command_paths(command, params)
-    check_paths(inputs, outputs, folders)
+    check_paths(inputs, outputs, folders, command=command.name)
 
 
 class WrenchcalCommand(click.Command):
@@ -1152,7 +1152,7 @@ def reproduce(
         task_target_q=target_q, task_target_source="omega_t" if target_path is None else Path(target_path).name,
     )
     on_stage("writing report")
-    with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
+    with staged_folder(out_dir, "reproduce") as staging:  # a complete report replaces the folder at the end, or nothing does
         results = write_study(study, staging)
     _print_task_index(results["task_index"])
     click.echo("stage times (s):", err=True)
@@ -1244,7 +1244,7 @@ def _reproduce_arm(
         task_target_q=target_q, task_target_source="omega_t" if target_path is None else Path(target_path).name,
     )
     on_stage("writing report")
-    with staged_folder(out_dir) as staging:  # a complete report replaces the folder at the end, or nothing does
+    with staged_folder(out_dir, "reproduce") as staging:  # a complete report replaces the folder at the end, or nothing does
         results = write_arm_study(study, staging, command, robot_name)
     ident = results["identifiability"]
     independent = ident["independent_study"]
@@ -1345,6 +1345,6 @@ def sweep(
         fail(f"--robot {robot_name}: the sweep needs a robot with a workspace sampler and joint speeds")
     start = time.perf_counter()
     result = run_sweep(robot, grid, workers=workers, scheduler=scheduler, log=lambda line: click.echo(line, err=True), on_progress=_Progress())
-    with staged_folder(out_dir) as staging:  # a complete sweep replaces the folder at the end, or nothing does
+    with staged_folder(out_dir, "sweep") as staging:  # a complete sweep replaces the folder at the end, or nothing does
         write_sweep(result, staging)
     click.echo(f"{result.message}; {time.perf_counter() - start:.1f} s; wrote {Path(out_dir) / 'sweep.csv'} and sweep.png", err=True)

@@ -85,23 +85,26 @@ class OutputTransaction:
 
     def __init__(self) -> None:
         self.files: list[tuple[str, str]] = []  # (temporary, target)
-        self.folders: list[tuple[str, str]] = []  # (temporary folder, target folder)
+        self.folders: list[tuple[str, str, str]] = []  # (temporary folder, target folder, command that wrote it)
         self.made: list[str] = []  # parent folders created for outputs, outermost first
 
     def commit(self) -> None:
-        for tmp, target in self.files:
-            _put_in_place(tmp, target)
-        self.files.clear()
-        for tmp, target in self.folders:
-            _replace_folder(tmp, target)
-        self.folders.clear()
-        self.made.clear()
+        """Put every output in place; Ctrl-C and SIGTERM wait until it is done (no half-committed outputs)."""
+        with _signals_held():
+            for tmp, target in self.files:
+                _put_in_place(tmp, target)
+            self.files.clear()
+            for tmp, target, command in self.folders:
+                write_folder_manifest(tmp, command)
+                _replace_folder(tmp, target)
+            self.folders.clear()
+            self.made.clear()
 
     def rollback(self) -> None:
         for tmp, _ in self.files:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
-        for tmp, _ in self.folders:
+        for tmp, _, _ in self.folders:
             shutil.rmtree(tmp, ignore_errors=True)
         for folder in reversed(self.made):
             with contextlib.suppress(OSError):
@@ -259,13 +262,84 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[A
 
 
 @contextlib.contextmanager
-def staged_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
+def _signals_held() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM wait: noted, then raised again at its end to their own handlers.
+
+    Handlers can be set in the main thread only; elsewhere the block runs as it is.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    previous = {number: signal.signal(number, lambda signum, frame: held.append(signum)) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, signal.SIG_DFL if handler is None else handler)  # None: a handler not set from Python
+        if held:
+            signal.raise_signal(held[0])  # its handler runs now: Terminated or KeyboardInterrupt, after the outputs are in place
+
+
+#: The file in every folder wrenchcal writes as a whole (``reproduce``'s and ``sweep``'s
+#: ``--out``) that lists what it wrote: the only proof that replacing the folder loses
+#: nothing of the user's.
+FOLDER_MANIFEST = ".wrenchcal-folder.json"
+FOLDER_FORMAT = "wrenchcal-folder/1"
+
+
+def _folder_files(folder: str) -> dict[str, tuple[int, str]]:
+    """Every entry under ``folder`` but the manifest: relative path -> (bytes, sha256); ``(-1, "")`` for a non-file."""
+    import hashlib
+
+    found: dict[str, tuple[int, str]] = {}
+    for root, dirs, files in os.walk(folder):
+        for entry in sorted(dirs) + sorted(files):
+            path = os.path.join(root, entry)
+            relative = os.path.relpath(path, folder)
+            if relative == FOLDER_MANIFEST:
+                continue
+            info = os.lstat(path)
+            if stat.S_ISDIR(info.st_mode):
+                continue  # a folder is known by the files in it
+            if not stat.S_ISREG(info.st_mode):
+                found[relative] = (-1, "")  # a link, pipe or device: never wrenchcal's
+                continue
+            digest = hashlib.sha256()
+            with open(path, "rb") as stream:
+                for block in iter(lambda: stream.read(1 << 20), b""):
+                    digest.update(block)
+            found[relative] = (info.st_size, digest.hexdigest())
+    return found
+
+
+def write_folder_manifest(folder: str | os.PathLike[str], command: str) -> None:
+    """Write :data:`FOLDER_MANIFEST` into a complete ``folder``: the command and every file's size and sha256.
+
+    JSON ``{"format": "wrenchcal-folder/1", "command": "reproduce", "files":
+    {"report.md": {"bytes": 1234, "sha256": "…"}, ...}}``, the same bytes for the
+    same files (no times), read back by :func:`_check_replaceable` before the
+    folder is replaced.
+    """
+    files = {name: {"bytes": size, "sha256": digest} for name, (size, digest) in sorted(_folder_files(os.fspath(folder)).items())}
+    with open(os.path.join(folder, FOLDER_MANIFEST), "w", encoding="utf-8") as stream:
+        json.dump({"format": FOLDER_FORMAT, "command": command, "files": files}, stream, indent=1, sort_keys=True)
+        stream.write("\n")
+
+
+@contextlib.contextmanager
+def staged_folder(path: str | os.PathLike[str], command: str = "wrenchcal") -> Iterator[Path]:
     """A new temporary folder beside ``path`` to fill; it replaces ``path`` as a whole on success.
 
     An older folder at ``path`` is renamed away, the new one renamed in, and the
     old one removed, so ``path`` always holds one complete run (or is untouched
     when the command fails). Inside :func:`output_transaction` the swap waits for
-    the end of the transaction.
+    the end of the transaction. Before the swap, :func:`write_folder_manifest`
+    records what ``command`` wrote, so that a later run can tell whether the
+    folder still holds only that.
     """
     name = os.fspath(path)
     target = Path(os.path.realpath(name))
@@ -283,9 +357,11 @@ def staged_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
         os.chmod(tmp, 0o777 & ~umask)
         yield tmp
         if transaction is None:
-            _replace_folder(os.fspath(tmp), os.fspath(target))
+            with _signals_held():
+                write_folder_manifest(tmp, command)
+                _replace_folder(os.fspath(tmp), os.fspath(target))
         else:
-            transaction.folders.append((os.fspath(tmp), os.fspath(target)))
+            transaction.folders.append((os.fspath(tmp), os.fspath(target), command))
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -321,25 +397,47 @@ def _inside(path: str, folder: str) -> bool:
     return real == top or real.startswith(top.rstrip(os.sep) + os.sep)
 
 
-#: Files that mark a folder as an earlier output of wrenchcal (``reproduce``'s, ``sweep``'s), which a new run may replace.
-OUTPUT_FOLDER_MARKERS: tuple[str, ...] = ("results.json", "sweep.csv")
+def _shown(names: Sequence[str], most: int = 3) -> str:
+    """Up to ``most`` file names for a message, each printable (``repr`` where a name holds a newline or such)."""
+    shown = [name if name.isprintable() else repr(name) for name in names[:most]]
+    return ", ".join(shown) + (", …" if len(names) > most else "")
 
 
-def _check_replaceable(label: str, name: str, folder: str) -> None:
-    """Refuse to replace ``folder`` as a whole unless it is empty or an earlier report (:data:`OUTPUT_FOLDER_MARKERS`).
+def _check_replaceable(label: str, name: str, folder: str, command: str | None) -> None:
+    """Refuse to replace ``folder`` as a whole unless it is empty or holds only what wrenchcal wrote there.
 
-    The current folder, or one above it, is never replaced.
+    The current folder, or one above it, is never replaced. Otherwise the folder
+    must be empty, or hold a :data:`FOLDER_MANIFEST` (of the same ``command``
+    when given) that lists every file in it with its size and sha256 unchanged: a
+    file added, changed or of another run makes the command refuse (exit 2) and
+    touch nothing.
     """
     here = os.path.realpath(os.getcwd())
     if _inside(here, folder):
         raise InputError(f"{label} {name}: is the current folder or holds it, and would be replaced as a whole: name a folder of its own")
-    entries = sorted(os.listdir(folder))
-    if entries and not any(marker in entries for marker in OUTPUT_FOLDER_MARKERS):
-        shown = ", ".join(entries[:3]) + (", …" if len(entries) > 3 else "")
-        raise InputError(
-            f"{label} {name}: holds files wrenchcal did not write ({shown}) and would be replaced as a whole: "
-            "name a new or empty folder, or an earlier report's"
-        )
+    if not os.listdir(folder):
+        return
+    new_or_empty = "name a new or empty folder, or delete this one"
+    manifest_path = os.path.join(folder, FOLDER_MANIFEST)
+    try:
+        with open(manifest_path, encoding="utf-8") as stream:
+            manifest = json.load(stream)
+        listed = {entry: (int(value["bytes"]), str(value["sha256"])) for entry, value in manifest["files"].items()}
+        written_by = str(manifest["command"])
+        if manifest.get("format") != FOLDER_FORMAT:
+            raise ValueError(manifest.get("format"))
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        found = sorted(_folder_files(folder))
+        raise InputError(f"{label} {name}: holds files wrenchcal did not write ({_shown(found)}) and would be replaced as a whole: {new_or_empty}") from None
+    if command is not None and written_by != command:
+        raise InputError(f"{label} {name}: holds the output of wrenchcal {written_by}, which {command} would replace as a whole: name another folder")
+    present = _folder_files(folder)
+    added = sorted(entry for entry in present if entry not in listed)
+    if added:
+        raise InputError(f"{label} {name}: holds files wrenchcal did not write ({_shown(added)}) and would be replaced as a whole: {new_or_empty}")
+    changed = sorted(entry for entry, value in present.items() if value != listed[entry])
+    if changed:
+        raise InputError(f"{label} {name}: files changed since wrenchcal wrote them ({_shown(changed)}) would be replaced as a whole: {new_or_empty}")
 
 
 def _check_writable(label: str, name: str, folder: str) -> None:
@@ -368,7 +466,7 @@ def _labelled(paths: PathLabels | None) -> list[tuple[str, str]]:
     return [(label, os.fspath(path)) for label, path in items]
 
 
-def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | None = None) -> None:
+def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | None = None, command: str | None = None) -> None:
     """Refuse outputs that would destroy an input, collide, or cannot be written — before any work.
 
     Parameters
@@ -376,6 +474,10 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
     inputs, outputs, folders : mapping of label to path, or sequence of (label, path)
         Files read, files written (side files included) and folders written as a
         whole; the label (``"--out"``) names the path in messages.
+    command : str, optional
+        The command writing the folders (``"reproduce"``): an existing folder
+        must be empty or hold only that command's earlier output, unchanged
+        (:func:`_check_replaceable`).
 
     Raises
     ------
@@ -383,7 +485,8 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
         An output (or a file inside an output folder) is the same file as an
         input or another output, after symlinks, ``..`` and hard links; an
         output file is an existing folder, or an output folder an existing file;
-        or nothing can be created where an output goes.
+        an output folder is the current one or holds files wrenchcal did not
+        write there; or nothing can be created where an output goes.
     """
     sources = _labelled(inputs)
     seen: list[tuple[str, str]] = []
@@ -401,7 +504,7 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
             if _same_file(name, other) or (is_folder and _inside(other, name)):
                 raise InputError(f"{label} {name} and {other_label} {other} are the same file; give each output its own path")
         if is_folder and os.path.isdir(real):
-            _check_replaceable(label, name, real)
+            _check_replaceable(label, name, real, command)
         seen.append((label, name))
         if not is_folder and is_special_file(name):
             continue  # a device or pipe is written through (atomic_write): nothing is created beside it
