@@ -12,7 +12,10 @@ did), measured in this one run:
 * cold: the cache folder emptied before every run (sample, compute and write the entries);
 * warm: after one run has filled the cache;
 * --baseline REV: the same commands on the code of git revision REV (extracted
-  with `git archive` to a temporary folder), no cache.
+  with `git archive` to a temporary folder), with the same cache folder: its keys
+  cover the package source, so the first of its runs fills the cache with its own
+  entries and the median is a warm figure of the old code (a revision older than the
+  cache, no cache at all).
 
 The code timed is a copy of this checkout's src/ taken at the start (PYTHONPATH),
 so that edits made meanwhile neither change the figures nor the cache keys (which
