@@ -157,7 +157,7 @@ def test_a_folder_of_the_users_files_is_never_replaced(work, command) -> None:
     assert_refused(work, [*command, "--out", str(work)], "is the current folder or holds it")
     assert_refused(work, [*command, "--out", "arm"], "holds files wrenchcal did not write (notes.txt)")
     assert_refused(work, [*command, "--out", "hidden/"], "holds files wrenchcal did not write (.keep)")
-    assert_refused(work, [*command, "--out", "fake"], "holds files wrenchcal did not write")
+    assert_refused(work, [*command, "--out", "fake"], "holds a report without the list of its files")  # refused all the same
 
 
 def test_an_earlier_report_with_a_file_added_or_changed_is_not_replaced(work) -> None:
@@ -170,6 +170,9 @@ def test_an_earlier_report_with_a_file_added_or_changed_is_not_replaced(work) ->
     _earlier_report(work / "rep2", {"results.json": "{}", "report.md": "# report\n"})
     (work / "rep2" / "report.md").write_text("# my notes on the report\n")
     assert_refused(work, ["reproduce", "--quick", "--out", "rep2"], "files changed since wrenchcal wrote them (report.md)")
+    (work / "legacy").mkdir()
+    (work / "legacy" / "results.json").write_text("{}")  # a report of an earlier version: no list of its files
+    assert_refused(work, ["reproduce", "--quick", "--out", "legacy"], "holds a report without the list of its files (.wrenchcal-folder.json")
     _earlier_report(work / "sw", {"sweep.csv": "x\n"}, command="sweep")
     assert_refused(work, ["reproduce", "--quick", "--out", "sw"], "holds the output of wrenchcal sweep, which reproduce would replace")
 

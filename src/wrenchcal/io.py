@@ -397,6 +397,10 @@ def _inside(path: str, folder: str) -> bool:
     return real == top or real.startswith(top.rstrip(os.sep) + os.sep)
 
 
+#: Files by which a folder without a manifest is recognised as an earlier report (for the message only).
+_EARLIER_REPORT_FILES: tuple[str, ...] = ("results.json", "sweep.csv")
+
+
 def _shown(names: Sequence[str], most: int = 3) -> str:
     """Up to ``most`` file names for a message, each printable (``repr`` where a name holds a newline or such)."""
     shown = [name if name.isprintable() else repr(name) for name in names[:most]]
@@ -427,6 +431,11 @@ def _check_replaceable(label: str, name: str, folder: str, command: str | None) 
         if manifest.get("format") != FOLDER_FORMAT:
             raise ValueError(manifest.get("format"))
     except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        if any(os.path.isfile(os.path.join(folder, marker)) for marker in _EARLIER_REPORT_FILES):
+            raise InputError(
+                f"{label} {name}: holds a report without the list of its files ({FOLDER_MANIFEST}: written by an earlier wrenchcal, "
+                "or damaged), so it is not replaced: delete it, or name another folder"
+            ) from None
         found = sorted(_folder_files(folder))
         raise InputError(f"{label} {name}: holds files wrenchcal did not write ({_shown(found)}) and would be replaced as a whole: {new_or_empty}") from None
     if command is not None and written_by != command:
