@@ -630,7 +630,7 @@ def small_bag_path(tmp_path_factory, trajectory) -> Path:
         ),
         (
             dict(settings=StillnessSettings(min_still_s=3.5)),
-            r"ok_ros2: no still window on topic /joint_states: q\d at [\d.]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 3.5 s; "
+            r"ok_ros2: no still window on topic /joint_states: q\d at [\d.]+ (deg|mm)/s > max_joint_speed (0.286 deg|1 mm)/s in the stillest 3.5 s; "
             r"still for at most 3 s; raise --max-speed-(deg|mm)-s or lower --min-still-s$",
         ),
         (

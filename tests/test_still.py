@@ -267,8 +267,8 @@ def test_cli_still_bad_input(tmp_path, small_log_files, which, change, message) 
         (["--joint-columns", "rail,left_a"], r"joint columns must name the 6 joints of robot 'medrue' \(q1, q2, q3, q4, q5, q6\) once each"),
         (["--joint-columns", ",".join(RAW_NAMES[:5] + ["elbow"])], r"joints.csv: missing column\(s\): elbow \(columns there: t, gripper_mm, wrist,"),
         (["--min-still-s", "0.2", "--settle-s", "0.5"], "min_still_s must be finite and > settle_s"),
-        (["--min-still-s", "10"], r"joints.csv: no still window: q\d at [\d.]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 10.0 s"),
-        (["--speed-span-s", "0"], r"joints.csv: no still window: q[2-6] at 0.0(09|1)\d* rad/s > max_joint_speed 0.005 rad/s in the stillest 1.0 s"),
+        (["--min-still-s", "10"], r"joints.csv: no still window: q\d at [\d.]+ (deg|mm)/s > max_joint_speed (0.286 deg|1 mm)/s in the stillest 10.0 s"),
+        (["--speed-span-s", "0"], r"joints.csv: no still window: q[2-6] at 0\.[56]\d* deg/s > max_joint_speed 0.286 deg/s in the stillest 1.0 s"),
         (["--wrench-min"], "No such option"),
     ],
     ids=["column-count", "unknown-joint-column", "settings", "no-window", "quantisation", "bad-option"],
@@ -291,12 +291,12 @@ def test_cli_still_bad_arguments(tmp_path, small_log_files, args, message) -> No
     [
         (
             StillnessSettings(min_still_s=10.0),
-            r"q\d at [\d.e-]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 10.0 s; still for at most [34](\.\d+)? s; "
+            r"q\d at [\d.e-]+ (deg|mm)/s > max_joint_speed (0.286 deg|1 mm)/s in the stillest 10.0 s; still for at most [34](\.\d+)? s; "
             r"raise --max-speed-(deg|mm)-s or lower --min-still-s$",
         ),
         (  # one count in 10 ms
             StillnessSettings(speed_span_s=0.0),
-            r"q[2-6] at 0.0(09|1)\d* rad/s > max_joint_speed 0.005 rad/s in the stillest 1.0 s; still for at most 0\.\d+ s; raise --max-speed-deg-s or lower --min-still-s$",
+            r"q[2-6] at 0\.[56]\d* deg/s > max_joint_speed 0.286 deg/s in the stillest 1.0 s; still for at most 0\.\d+ s; raise --max-speed-deg-s or lower --min-still-s$",
         ),
         (StillnessSettings(max_gap_s=0.005), r"a 0.0\d+ s gap between joint samples > max_gap_s 0.005 s in the stillest 1.0 s; never still; raise --max-gap-s$"),
     ],
@@ -316,12 +316,12 @@ def test_cli_no_still_window_names_the_joint_first_in_one_short_line(tmp_path, s
     cases = [
         (
             ["--min-still-s", "10"],
-            r"^joints.csv: no still window: q\d at [\d.]+ (rad|m)/s > max_joint_speed 0.00[15] (rad|m)/s in the stillest 10.0 s; "
+            r"^joints.csv: no still window: q\d at [\d.]+ (deg|mm)/s > max_joint_speed (0.286 deg|1 mm)/s in the stillest 10.0 s; "
             r"still for at most [34](\.\d+)? s; raise --max-speed-(deg|mm)-s or lower --min-still-s$",
         ),
         (
             ["--max-speed-deg-s", "0.001"],
-            r"^joints.csv: no still window: q[2-6] at [\d.]+ rad/s > max_joint_speed 1.75e-05 rad/s in the stillest 1.0 s; "
+            r"^joints.csv: no still window: q[2-6] at [\d.]+ deg/s > max_joint_speed 0.001 deg/s in the stillest 1.0 s; "
             r"(never still; raise --max-speed-deg-s or --speed-span-s|still for at most [\d.]+ s; raise --max-speed-deg-s or lower --min-still-s)$",
         ),
         (

@@ -73,7 +73,8 @@ JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED_TYPE = "geometry_msgs/msg/WrenchStamped"
 
 _UNIT_WORDS = {"mm": "millimetres", "deg": "degrees", "N": "newtons", "Nm": "newton-metres", "s": "seconds"}
-_SPEED_UNITS = {"length": "m/s", "angle": "rad/s"}
+_SI_SPEED_UNITS = {"length": "m/s", "angle": "rad/s"}
+_SPEED_UNITS = {"length": ("mm/s", 1000.0), "angle": ("deg/s", 180.0 / math.pi)}  # of _SPEED_OPTIONS: (unit, per SI unit)
 _SPEED_OPTIONS = {"length": "--max-speed-mm-s", "angle": "--max-speed-deg-s"}
 _NS = 1_000_000_000
 
@@ -653,13 +654,14 @@ def _why_not_still(t: Array, q: Array, joints: JointSpec, settings: StillnessSet
     if gap > settings.max_gap_s:
         return f"a {gap:.3g} s gap between joint samples > max_gap_s {settings.max_gap_s!r} s in the stillest {settings.min_still_s!r} s; {stretch}; raise --max-gap-s"
     j = int(np.argmax(speed[best_at] / limits))
-    name, value, unit = joints.names[j], speed[best_at, j], _SPEED_UNITS.get(joints.kinds[j], "/s")
+    name, value, kind = joints.names[j], speed[best_at, j], joints.kinds[j]
     if not math.isfinite(value):
         return f"{name} speed unknown (a position or velocity not finite) in the stillest {settings.min_still_s!r} s; {stretch}"
+    unit, per_si = _SPEED_UNITS.get(kind, ("/s", 1.0))  # in the unit of the option named last
     other = "lower --min-still-s" if first.size else "--speed-span-s"
     return (
-        f"{name} at {value:.3g} {unit} > max_joint_speed {limits[j]:.3g} {unit} in the stillest {settings.min_still_s!r} s; {stretch}; "
-        f"raise {_SPEED_OPTIONS.get(joints.kinds[j], 'max_joint_speed')} or {other}"
+        f"{name} at {value * per_si:.3g} {unit} > max_joint_speed {limits[j] * per_si:.3g} {unit} in the stillest {settings.min_still_s!r} s; {stretch}; "
+        f"raise {_SPEED_OPTIONS.get(kind, 'max_joint_speed')} or {other}"
     )
 
 
@@ -976,7 +978,7 @@ def recording_from_still_windows(
     if not len(windows):
         where = f" {joint_source[1]}" if joint_source[1] else ""
         raise InputError(f"{joint_source[0]}: no still window{where}: {_why_not_still(t_joint, q, joints, settings, velocity)}")
-    limits = ", ".join(f"{kind} {speed!r} {_SPEED_UNITS.get(kind, '/s')}" for kind, speed in settings.max_joint_speed.items())
+    limits = ", ".join(f"{kind} {speed!r} {_SI_SPEED_UNITS.get(kind, '/s')}" for kind, speed in settings.max_joint_speed.items())
     lines = list(comments)
     lines.append(
         f"stillness: max_joint_speed {limits}; min_still_s {settings.min_still_s!r} s; settle_s {settings.settle_s!r} s; min_samples {settings.min_samples}; "
