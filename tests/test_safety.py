@@ -177,6 +177,54 @@ def test_an_earlier_report_with_a_file_added_or_changed_is_not_replaced(work) ->
     assert_refused(work, ["reproduce", "--quick", "--out", "sw"], "holds the output of wrenchcal sweep, which reproduce would replace")
 
 
+def test_a_file_saved_into_the_report_during_the_run_is_kept_and_so_is_the_new_output(work, monkeypatch) -> None:
+    """The folder is checked again at the end: changed meanwhile, it is left alone and the new output goes beside it."""
+    _earlier_report(work / "rep", {"results.json": '{"seed": 5}'})
+
+    def write(study, out: Path) -> dict:
+        (out / "results.json").write_text('{"seed": 6}')
+        (work / "rep" / "notes.txt").write_text("saved while the study ran\n")
+        return {"seed": 6, "task_index": None}
+
+    _fake_study(monkeypatch, write)
+    result = run(["reproduce", "--out", "rep"])
+    assert result.code == 2, result.output
+    assert "rep: changed during the run (holds files wrenchcal did not write (notes.txt)): left as it was; the new output is in rep.new-" in result.stderr
+    assert (work / "rep" / "notes.txt").read_text() == "saved while the study ran\n"
+    assert (work / "rep" / "results.json").read_text() == '{"seed": 5}'
+    kept = [p for p in work.iterdir() if p.name.startswith("rep.new-")]
+    assert len(kept) == 1 and (kept[0] / "results.json").read_text() == '{"seed": 6}' and str(kept[0].name) in result.stderr
+    assert not [p for p in work.iterdir() if p.name.startswith(".")]
+
+
+@pytest.mark.parametrize(
+    "manifest",
+    ['{"format": "wrenchcal-folder/1", "command": "reproduce", "files": {"results.json": {"bytes": Infinity, "sha256": "x"}}}', "[" * 100_000, None],
+    ids=["infinite-bytes", "deeply-nested", "a-pipe"],
+)
+def test_a_damaged_list_of_files_is_refused_in_one_line(work, manifest) -> None:
+    (work / "rep").mkdir()
+    (work / "rep" / "results.json").write_text("{}")
+    if manifest is None:
+        os.mkfifo(work / "rep" / FOLDER_MANIFEST)  # opening it would block
+    else:
+        (work / "rep" / FOLDER_MANIFEST).write_text(manifest)
+    assert_refused(work, ["reproduce", "--quick", "--out", "rep"], "holds a report without the list of its files")
+
+
+def test_an_added_folder_even_empty_or_unreadable_is_not_replaced(work) -> None:
+    _earlier_report(work / "rep", {"results.json": "{}"})
+    (work / "rep" / "mine").mkdir()
+    assert_refused(work, ["reproduce", "--quick", "--out", "rep"], "holds files wrenchcal did not write (mine)")
+    (work / "rep" / "mine" / "diary.txt").write_text("x")
+    (work / "rep" / "mine").chmod(0)
+    try:
+        if os.geteuid() != 0:  # root lists it all the same
+            assert_refused(work, ["reproduce", "--quick", "--out", "rep"], "holds files wrenchcal did not write (mine)")
+    finally:
+        (work / "rep" / "mine").chmod(0o755)
+
+
 def test_an_output_folder_holding_the_robot_files_urdf_is_refused(work) -> None:
     """The URDF a robot file names is an input too, even when the robot file lies elsewhere."""
     _earlier_report(work / "arm", {"results.json": "{}"})

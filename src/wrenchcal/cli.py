@@ -1054,7 +1054,7 @@ def still(
 
 
 @main.command()
-@click.option("--out", "out_dir", default="wrenchcal-report", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--out", "out_dir", default="wrenchcal-report", show_default=True, type=click.Path(file_okay=False), help="Output folder, replaced as a whole: new, empty, or an earlier reproduce's output unchanged (its .wrenchcal-folder.json lists it); any other is refused.")
 @seed_option
 @click.option("--quick", is_flag=True, help="A small, fast version of the study (MedRUE: 4,000-configuration pool, 3 Monte Carlo robots; an arm: 4,000 configurations, 5 robots).")
 @click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=0), default=None, help="Simulated robots K of the Monte Carlo (MedRUE: default 20, 3 with --quick; an arm: default 20, 5 with --quick, at least 1).")
@@ -1310,7 +1310,7 @@ def _float_list(option: str, text: str) -> tuple[float, ...]:
 @click.option("--samples", "samples_list", default="50", show_default=True, metavar="S1,S2,…", help="Samples per configuration, comma-separated.")
 @click.option("--noise", "noise_list", default="1.0", show_default=True, metavar="F1,F2,…", help="Factors on simulate-recording's sensor noise σ, comma-separated (1.0 = that noise: the ATI Mini40 accuracy as 3σ).")
 @click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=1), default=20, show_default=True, help="Simulated robots K per cell.")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output folder: sweep.csv and sweep.png (replaced as a whole).")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output folder: sweep.csv and sweep.png, replaced as a whole: new, empty, or an earlier sweep's output unchanged (its .wrenchcal-folder.json lists it); any other is refused.")
 @robot_option
 @pool_size_option
 @seed_option

@@ -95,6 +95,7 @@ class OutputTransaction:
                 _put_in_place(tmp, target)
             self.files.clear()
             for tmp, target, command in self.folders:
+                _check_still_replaceable(tmp, target, command)
                 write_folder_manifest(tmp, command)
                 _replace_folder(tmp, target)
             self.folders.clear()
@@ -292,11 +293,21 @@ FOLDER_FORMAT = "wrenchcal-folder/1"
 
 
 def _folder_files(folder: str) -> dict[str, tuple[int, str]]:
-    """Every entry under ``folder`` but the manifest: relative path -> (bytes, sha256); ``(-1, "")`` for a non-file."""
+    """Every entry under ``folder`` but the manifest: relative path -> (bytes, sha256).
+
+    A folder is ``(0, "folder")``; a link, pipe or device ``(-1, "")``; a folder
+    that cannot be listed ``(-1, "unreadable")``: none of these but folders is
+    ever in a manifest, so such an entry keeps the folder from being replaced.
+    """
     import hashlib
 
     found: dict[str, tuple[int, str]] = {}
-    for root, dirs, files in os.walk(folder):
+
+    def unreadable(error: OSError) -> None:
+        if error.filename is not None:
+            found[os.path.relpath(error.filename, folder)] = (-1, "unreadable")
+
+    for root, dirs, files in os.walk(folder, onerror=unreadable):
         for entry in sorted(dirs) + sorted(files):
             path = os.path.join(root, entry)
             relative = os.path.relpath(path, folder)
@@ -304,27 +315,27 @@ def _folder_files(folder: str) -> dict[str, tuple[int, str]]:
                 continue
             info = os.lstat(path)
             if stat.S_ISDIR(info.st_mode):
-                continue  # a folder is known by the files in it
-            if not stat.S_ISREG(info.st_mode):
+                found.setdefault(relative, (0, "folder"))
+            elif not stat.S_ISREG(info.st_mode):
                 found[relative] = (-1, "")  # a link, pipe or device: never wrenchcal's
-                continue
-            digest = hashlib.sha256()
-            with open(path, "rb") as stream:
-                for block in iter(lambda: stream.read(1 << 20), b""):
-                    digest.update(block)
-            found[relative] = (info.st_size, digest.hexdigest())
-    return found
+            else:
+                digest = hashlib.sha256()
+                with open(path, "rb") as stream:
+                    for block in iter(lambda: stream.read(1 << 20), b""):
+                        digest.update(block)
+                found[relative] = (info.st_size, digest.hexdigest())
+    return dict(sorted(found.items()))
 
 
 def write_folder_manifest(folder: str | os.PathLike[str], command: str) -> None:
     """Write :data:`FOLDER_MANIFEST` into a complete ``folder``: the command and every file's size and sha256.
 
     JSON ``{"format": "wrenchcal-folder/1", "command": "reproduce", "files":
-    {"report.md": {"bytes": 1234, "sha256": "…"}, ...}}``, the same bytes for the
-    same files (no times), read back by :func:`_check_replaceable` before the
-    folder is replaced.
+    {"report.md": {"bytes": 1234, "sha256": "…"}, "figures": {"bytes": 0,
+    "sha256": "folder"}, ...}}``, the same bytes for the same files (no times),
+    read back by :func:`replace_refusal` before the folder is replaced.
     """
-    files = {name: {"bytes": size, "sha256": digest} for name, (size, digest) in sorted(_folder_files(os.fspath(folder)).items())}
+    files = {name: {"bytes": size, "sha256": digest} for name, (size, digest) in _folder_files(os.fspath(folder)).items()}
     with open(os.path.join(folder, FOLDER_MANIFEST), "w", encoding="utf-8") as stream:
         json.dump({"format": FOLDER_FORMAT, "command": command, "files": files}, stream, indent=1, sort_keys=True)
         stream.write("\n")
@@ -358,6 +369,7 @@ def staged_folder(path: str | os.PathLike[str], command: str = "wrenchcal") -> I
         yield tmp
         if transaction is None:
             with _signals_held():
+                _check_still_replaceable(os.fspath(tmp), os.fspath(target), command)
                 write_folder_manifest(tmp, command)
                 _replace_folder(os.fspath(tmp), os.fspath(target))
         else:
@@ -365,6 +377,30 @@ def staged_folder(path: str | os.PathLike[str], command: str = "wrenchcal") -> I
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _check_still_replaceable(tmp: str, target: str, command: str) -> None:
+    """Refuse, at the end of a run, to replace a ``target`` that changed meanwhile (a file saved into it); the new output is kept.
+
+    The new folder is renamed to a visible ``<target>.new-…`` beside it and the
+    error names it: nothing of ``target`` and nothing computed is lost.
+    """
+    if not os.path.isdir(target):
+        return
+    reason = replace_refusal(target, command)
+    if reason is None:
+        return
+    kept = tempfile.mkdtemp(prefix=f"{os.path.basename(target)}.new-", dir=os.path.dirname(target))
+    os.rmdir(kept)
+    write_folder_manifest(tmp, command)
+    os.rename(tmp, kept)
+    head = re.split(r" and would be replaced| would be replaced|, so it is not replaced|, which ", reason)[0]
+
+    def shown(path: str) -> str:
+        relative = os.path.relpath(path)
+        return relative if len(relative) < len(path) else path
+
+    raise InputError(f"{shown(target)}: changed during the run ({head}): left as it was; the new output is in {shown(kept)}")
 
 
 def _replace_folder(tmp: str, target: str) -> None:
@@ -407,46 +443,63 @@ def _shown(names: Sequence[str], most: int = 3) -> str:
     return ", ".join(shown) + (", …" if len(names) > most else "")
 
 
-def _check_replaceable(label: str, name: str, folder: str, command: str | None) -> None:
-    """Refuse to replace ``folder`` as a whole unless it is empty or holds only what wrenchcal wrote there.
+def _read_manifest(folder: str) -> tuple[str, dict[str, tuple[int, str]]] | None:
+    """The command and the listed entries of ``folder``'s :data:`FOLDER_MANIFEST`, or None when absent or not a valid one."""
+    path = os.path.join(folder, FOLDER_MANIFEST)
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode):  # a pipe would block, a link could point anywhere
+            return None
+        manifest = load_json(path, "wrenchcal folder list")
+        if not isinstance(manifest, dict) or manifest.get("format") != FOLDER_FORMAT or not isinstance(manifest.get("command"), str):
+            return None
+        listed = {str(entry): (int(value["bytes"]), str(value["sha256"])) for entry, value in manifest["files"].items()}
+    except (OSError, InputError, ValueError, TypeError, KeyError, AttributeError, OverflowError):
+        return None
+    return manifest["command"], listed
 
-    The current folder, or one above it, is never replaced. Otherwise the folder
-    must be empty, or hold a :data:`FOLDER_MANIFEST` (of the same ``command``
-    when given) that lists every file in it with its size and sha256 unchanged: a
-    file added, changed or of another run makes the command refuse (exit 2) and
-    touch nothing.
+
+def replace_refusal(folder: str | os.PathLike[str], command: str | None) -> str | None:
+    """Why ``folder`` may not be replaced as a whole, or None when it may: it is empty, or holds just what wrenchcal wrote.
+
+    A folder may be replaced when it is empty, or when its :data:`FOLDER_MANIFEST`
+    (written by ``command``, when given) lists every entry in it, each file with
+    its size and sha256 unchanged. A file or folder added (even an empty one, or
+    one that cannot be read), a file changed, another command's output, or no
+    valid manifest: a reason, as the end of a one-line message.
     """
+    folder = os.fspath(folder)
+    if not os.listdir(folder):
+        return None
+    new_or_empty = "name a new or empty folder, or delete this one"
+    present = _folder_files(folder)
+    manifest = _read_manifest(folder)
+    if manifest is None:
+        if any(os.path.isfile(os.path.join(folder, marker)) for marker in _EARLIER_REPORT_FILES):
+            return (
+                f"holds a report without the list of its files ({FOLDER_MANIFEST}: written by an earlier wrenchcal, or damaged), "
+                f"so it is not replaced ({_shown(sorted(present))}): name another folder, or delete this one if nothing in it is yours"
+            )
+        return f"holds files wrenchcal did not write ({_shown(sorted(present))}) and would be replaced as a whole: {new_or_empty}"
+    written_by, listed = manifest
+    if command is not None and written_by != command:
+        return f"holds the output of wrenchcal {written_by}, which {command} would replace as a whole: name another folder"
+    added = sorted(entry for entry in present if entry not in listed)
+    if added:
+        return f"holds files wrenchcal did not write ({_shown(added)}) and would be replaced as a whole: {new_or_empty}"
+    changed = sorted(entry for entry, value in present.items() if value != listed[entry])
+    if changed:
+        return f"files changed since wrenchcal wrote them ({_shown(changed)}) would be replaced as a whole: {new_or_empty}"
+    return None
+
+
+def _check_replaceable(label: str, name: str, folder: str, command: str | None) -> None:
+    """Refuse to replace ``folder`` as a whole: the current folder or one above it, or a :func:`replace_refusal`."""
     here = os.path.realpath(os.getcwd())
     if _inside(here, folder):
         raise InputError(f"{label} {name}: is the current folder or holds it, and would be replaced as a whole: name a folder of its own")
-    if not os.listdir(folder):
-        return
-    new_or_empty = "name a new or empty folder, or delete this one"
-    manifest_path = os.path.join(folder, FOLDER_MANIFEST)
-    try:
-        with open(manifest_path, encoding="utf-8") as stream:
-            manifest = json.load(stream)
-        listed = {entry: (int(value["bytes"]), str(value["sha256"])) for entry, value in manifest["files"].items()}
-        written_by = str(manifest["command"])
-        if manifest.get("format") != FOLDER_FORMAT:
-            raise ValueError(manifest.get("format"))
-    except (OSError, ValueError, TypeError, KeyError, AttributeError):
-        if any(os.path.isfile(os.path.join(folder, marker)) for marker in _EARLIER_REPORT_FILES):
-            raise InputError(
-                f"{label} {name}: holds a report without the list of its files ({FOLDER_MANIFEST}: written by an earlier wrenchcal, "
-                "or damaged), so it is not replaced: delete it, or name another folder"
-            ) from None
-        found = sorted(_folder_files(folder))
-        raise InputError(f"{label} {name}: holds files wrenchcal did not write ({_shown(found)}) and would be replaced as a whole: {new_or_empty}") from None
-    if command is not None and written_by != command:
-        raise InputError(f"{label} {name}: holds the output of wrenchcal {written_by}, which {command} would replace as a whole: name another folder")
-    present = _folder_files(folder)
-    added = sorted(entry for entry in present if entry not in listed)
-    if added:
-        raise InputError(f"{label} {name}: holds files wrenchcal did not write ({_shown(added)}) and would be replaced as a whole: {new_or_empty}")
-    changed = sorted(entry for entry, value in present.items() if value != listed[entry])
-    if changed:
-        raise InputError(f"{label} {name}: files changed since wrenchcal wrote them ({_shown(changed)}) would be replaced as a whole: {new_or_empty}")
+    reason = replace_refusal(folder, command)
+    if reason is not None:
+        raise InputError(f"{label} {name}: {reason}")
 
 
 def _check_writable(label: str, name: str, folder: str) -> None:
@@ -517,7 +570,7 @@ def check_paths(inputs: PathLabels, outputs: PathLabels, folders: PathLabels | N
         seen.append((label, name))
         if not is_folder and is_special_file(name):
             continue  # a device or pipe is written through (atomic_write): nothing is created beside it
-        _check_writable(label, name, real if is_folder else os.path.dirname(real))
+        _check_writable(label, name, os.path.dirname(real))  # a folder too: its new version is made beside it, then renamed
 
 
 # -- inputs: bounded, strict -------------------------------------------------------
