@@ -32,7 +32,10 @@ Conventions (README "Files"):
   400-digit integer both become infinite and are refused as non-finite).
 * :func:`check_paths` refuses, before any work, an output that is a folder, lies
   in a folder that cannot be written, or is the same file (after symlinks, ``..``
-  and hard links) as an input or another output.
+  and hard links) as an input or another output; and an output folder that is
+  not new, empty or the same command's earlier output unchanged
+  (:func:`replace_refusal`, from the folder's :data:`FOLDER_MANIFEST`), checked
+  again when the folder is put in place.
 """
 
 from __future__ import annotations
