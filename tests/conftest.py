@@ -5,7 +5,10 @@ from __future__ import annotations
 import copy
 import os
 import shutil
+import signal
+import subprocess
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -57,3 +60,18 @@ def perturbed_params(medrue: MedRUE) -> np.ndarray:
         scale = {"length": 2e-3, "angle": np.deg2rad(1.0), "mass": 0.02 * p[k]}[kind]
         p[k] += rng.uniform(-scale, scale)
     return p
+
+
+def assert_signal_unwinds(process: subprocess.Popen, number: int, folder: Path, timeout: float) -> str:
+    """Send ``number`` (SIGINT or SIGTERM) to a running wrenchcal; within ``timeout`` s it exits 130 or 143 with one line, leaving ``folder`` empty.
+
+    Returns its stderr.
+    """
+    process.send_signal(number)
+    _, stderr = process.communicate(timeout=timeout)
+    code, line = (130, "wrenchcal: interrupted") if number == signal.SIGINT else (143, "wrenchcal: terminated")
+    assert process.returncode == code, stderr
+    assert stderr.strip().splitlines()[-1] == line
+    assert "Traceback" not in stderr
+    assert list(folder.iterdir()) == []
+    return stderr

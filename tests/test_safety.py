@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from conftest import sample_valid_q
+from conftest import assert_signal_unwinds, sample_valid_q
 from wrenchcal.calibrate import CalibrationFailed as OldCalibrationFailed
 from wrenchcal.cli import main
 from wrenchcal.errors import CalibrationFailed, InputError, VerdictError, WrenchcalError, format_items, one_line
@@ -604,12 +604,7 @@ def test_sigint_in_a_real_process_exits_130(tmp_path) -> None:
     child = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); from wrenchcal.cli import main; main()"
     process = subprocess.Popen([sys.executable, "-c", child, "reproduce", "--quick", "--out", str(tmp_path / "rep")], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     time.sleep(4.0)
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
-    assert stderr.strip().splitlines()[-1] == "wrenchcal: interrupted"
-    assert "Aborted" not in stderr and "Traceback" not in stderr
-    assert list(tmp_path.iterdir()) == []
+    assert "Aborted" not in assert_signal_unwinds(process, signal.SIGINT, tmp_path, timeout=60)
 
 
 def test_sigterm_unwinds_like_ctrl_c_and_restores_the_handler(work, monkeypatch) -> None:
@@ -680,13 +675,8 @@ def test_sigterm_stops_a_sweep_and_its_workers_and_leaves_no_temporary(tmp_path)
         time.sleep(0.5)
         workers = _children(process.pid)
     time.sleep(2.0)
-    process.send_signal(signal.SIGTERM)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 143, stderr
-    assert stderr.strip().splitlines()[-1] == "wrenchcal: terminated"
-    assert "Traceback" not in stderr
+    assert_signal_unwinds(process, signal.SIGTERM, tmp_path, timeout=60)
     assert workers and not [pid for pid in workers if _running(pid)]
-    assert list(tmp_path.iterdir()) == []
 
 
 # -- 7. the error hierarchy -----------------------------------------------------------------------

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from conftest import assert_signal_unwinds
 from wrenchcal.cli import main
 from wrenchcal.errors import InputError
 from wrenchcal.executor import map_tasks
@@ -225,12 +226,7 @@ def test_ctrl_c_leaves_no_folder(tmp_path: Path) -> None:
         if "calibrations (" in line:
             break
     time.sleep(2.0)
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130, stderr
-    assert stderr.strip().splitlines()[-1] == "wrenchcal: interrupted"
-    assert "Traceback" not in stderr
-    assert list(tmp_path.iterdir()) == []
+    assert_signal_unwinds(process, signal.SIGINT, tmp_path, timeout=120)
 
 
 @pytest.mark.slow

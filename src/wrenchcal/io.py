@@ -51,7 +51,7 @@ import shutil
 import stat
 import tempfile
 from pathlib import Path
-from typing import IO, Any, Iterator, Mapping, Sequence, overload
+from typing import IO, Any, Iterator, Mapping, NamedTuple, Sequence, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -98,9 +98,7 @@ class OutputTransaction:
                 _put_in_place(tmp, target)
             self.files.clear()
             for tmp, target, command in self.folders:
-                _check_still_replaceable(tmp, target, command)
-                write_folder_manifest(tmp, command)
-                _replace_folder(tmp, target)
+                _put_folder_in_place(tmp, target, command)
             self.folders.clear()
             self.made.clear()
 
@@ -372,9 +370,7 @@ def staged_folder(path: str | os.PathLike[str], command: str = "wrenchcal") -> I
         yield tmp
         if transaction is None:
             with _signals_held():
-                _check_still_replaceable(os.fspath(tmp), os.fspath(target), command)
-                write_folder_manifest(tmp, command)
-                _replace_folder(os.fspath(tmp), os.fspath(target))
+                _put_folder_in_place(os.fspath(tmp), os.fspath(target), command)
         else:
             transaction.folders.append((os.fspath(tmp), os.fspath(target), command))
     except BaseException:
@@ -382,28 +378,28 @@ def staged_folder(path: str | os.PathLike[str], command: str = "wrenchcal") -> I
         raise
 
 
-def _check_still_replaceable(tmp: str, target: str, command: str) -> None:
-    """Refuse, at the end of a run, to replace a ``target`` that changed meanwhile (a file saved into it); the new output is kept.
+def _put_folder_in_place(tmp: str, target: str, command: str) -> None:
+    """Replace ``target`` by the complete ``tmp``, with its :data:`FOLDER_MANIFEST`, unless ``target`` changed during the run.
 
-    The new folder is renamed to a visible ``<target>.new-…`` beside it and the
-    error names it: nothing of ``target`` and nothing computed is lost.
+    A ``target`` that can no longer be replaced (a file saved into it meanwhile,
+    :func:`replace_refusal`) is left as it was; the new folder is renamed to a
+    visible ``<target>.new-…`` beside it and the error names it: nothing of
+    ``target`` and nothing computed is lost.
     """
-    if not os.path.isdir(target):
-        return
-    reason = replace_refusal(target, command)
-    if reason is None:
+    write_folder_manifest(tmp, command)
+    refusal = replace_refusal(target, command) if os.path.isdir(target) else None
+    if refusal is None:
+        _replace_folder(tmp, target)
         return
     kept = tempfile.mkdtemp(prefix=f"{os.path.basename(target)}.new-", dir=os.path.dirname(target))
     os.rmdir(kept)
-    write_folder_manifest(tmp, command)
     os.rename(tmp, kept)
-    head = re.split(r" and would be replaced| would be replaced|, so it is not replaced|, which ", reason)[0]
 
     def shown(path: str) -> str:
         relative = os.path.relpath(path)
         return relative if len(relative) < len(path) else path
 
-    raise InputError(f"{shown(target)}: changed during the run ({head}): left as it was; the new output is in {shown(kept)}")
+    raise InputError(f"{shown(target)}: changed during the run ({refusal.cause}): left as it was; the new output is in {shown(kept)}")
 
 
 def _replace_folder(tmp: str, target: str) -> None:
@@ -461,14 +457,24 @@ def _read_manifest(folder: str) -> tuple[str, dict[str, tuple[int, str]]] | None
     return manifest["command"], listed
 
 
-def replace_refusal(folder: str | os.PathLike[str], command: str | None) -> str | None:
+class Refusal(NamedTuple):
+    """Why a folder may not be replaced: ``cause`` (what is in it) and ``rest`` (what replacing it would do, and what to do)."""
+
+    cause: str
+    rest: str
+
+    def __str__(self) -> str:
+        return self.cause + self.rest
+
+
+def replace_refusal(folder: str | os.PathLike[str], command: str | None) -> Refusal | None:
     """Why ``folder`` may not be replaced as a whole, or None when it may: it is empty, or holds just what wrenchcal wrote.
 
     A folder may be replaced when it is empty, or when its :data:`FOLDER_MANIFEST`
     (written by ``command``, when given) lists every entry in it, each file with
     its size and sha256 unchanged. A file or folder added (even an empty one, or
     one that cannot be read), a file changed, another command's output, or no
-    valid manifest: a reason, as the end of a one-line message.
+    valid manifest: a :class:`Refusal`, whose text ends a one-line message.
     """
     folder = os.fspath(folder)
     if not os.listdir(folder):
@@ -478,20 +484,20 @@ def replace_refusal(folder: str | os.PathLike[str], command: str | None) -> str 
     manifest = _read_manifest(folder)
     if manifest is None:
         if any(os.path.isfile(os.path.join(folder, marker)) for marker in _EARLIER_REPORT_FILES):
-            return (
-                f"holds a report without the list of its files ({FOLDER_MANIFEST}: written by an earlier wrenchcal, or damaged), "
-                f"so it is not replaced ({_shown(sorted(present))}): name another folder, or delete this one if nothing in it is yours"
+            return Refusal(
+                f"holds a report without the list of its files ({FOLDER_MANIFEST}: written by an earlier wrenchcal, or damaged)",
+                f", so it is not replaced ({_shown(sorted(present))}): name another folder, or delete this one if nothing in it is yours",
             )
-        return f"holds files wrenchcal did not write ({_shown(sorted(present))}) and would be replaced as a whole: {new_or_empty}"
+        return Refusal(f"holds files wrenchcal did not write ({_shown(sorted(present))})", f" and would be replaced as a whole: {new_or_empty}")
     written_by, listed = manifest
     if command is not None and written_by != command:
-        return f"holds the output of wrenchcal {written_by}, which {command} would replace as a whole: name another folder"
+        return Refusal(f"holds the output of wrenchcal {written_by}", f", which {command} would replace as a whole: name another folder")
     added = sorted(entry for entry in present if entry not in listed)
     if added:
-        return f"holds files wrenchcal did not write ({_shown(added)}) and would be replaced as a whole: {new_or_empty}"
+        return Refusal(f"holds files wrenchcal did not write ({_shown(added)})", f" and would be replaced as a whole: {new_or_empty}")
     changed = sorted(entry for entry, value in present.items() if value != listed[entry])
     if changed:
-        return f"files changed since wrenchcal wrote them ({_shown(changed)}) would be replaced as a whole: {new_or_empty}"
+        return Refusal(f"files changed since wrenchcal wrote them ({_shown(changed)})", f" would be replaced as a whole: {new_or_empty}")
     return None
 
 

@@ -218,7 +218,7 @@ def analyse_large_pool(
     factor ``R``, accumulated chunk by chunk (``R <- qr([R; J_chunk])``) with the
     column sums of squares.  The blocks keep only the identifiable columns, scaled
     by the pool's ``D_j / sqrt(N)``, which are known only after the whole pool: so
-    the identifiable set is first guessed from a probe, the first
+    the identifiable set is first guessed from a probe of
     :data:`PROBE_CONFIGURATIONS` configurations, and the pass keeps those columns
     unscaled in ``dtype`` and scales them at the end (in float64, rounded to
     ``dtype`` again: at most one more rounding than scaling first).  The probe is
@@ -250,17 +250,16 @@ def analyse_large_pool(
     size, params = q.shape[0], len(robot.params)
     nominal = robot.params.nominal
 
-    def chunks():
-        for start in range(0, size, chunk):
-            assembled, d_wrench = robot.wrench_jacobians(q[start : start + chunk], nominal)
+    def chunks(rows: Array = q):
+        for start in range(0, rows.shape[0], chunk):
+            assembled, d_wrench = robot.wrench_jacobians(rows[start : start + chunk], nominal)
             if not np.all(assembled):
                 raise ValueError("pool holds configurations that cannot be assembled")
             yield start, d_wrench
 
     probe = _TriangularFactor(params)
-    sample = q[:: max(1, size // PROBE_CONFIGURATIONS)][:PROBE_CONFIGURATIONS]  # spread over a pool given in order too
-    for start in range(0, sample.shape[0], chunk):
-        probe.add(robot.wrench_jacobians(sample[start : start + chunk], nominal)[1])
+    for _, jac in chunks(q[:: max(1, size // PROBE_CONFIGURATIONS)][:PROBE_CONFIGURATIONS]):  # spread over a pool given in order too
+        probe.add(jac)
     guess = np.asarray(robot_identifiability(robot, probe.factor(), robot.params.names).identifiable, dtype=np.intp)
 
     triangular = _TriangularFactor(params)

@@ -180,7 +180,7 @@ def _chain(f: _File) -> tuple[Chain, JointSpec]:
         base_link = robot.get("base_link")
         if base_link is not None and not isinstance(base_link, str):
             raise f.fail("[robot] base_link", "must be a link name")
-        urdf_path = (f.path.parent / urdf) if not os.path.isabs(urdf) else Path(urdf)
+        urdf_path = _urdf_path(f.path, urdf)
         chain = chain_from_urdf(urdf_path, base_link, sensor_link, name_for_errors=f"{f.path.name}: {urdf_path.name}")
         names = tuple(_name(f, "robot", "urdf joint name", j.name) for j in chain.joints)
         kinds = tuple(j.kind for j in chain.joints)
@@ -313,7 +313,12 @@ def referenced_files(path: str | os.PathLike[str]) -> list[Path]:
         return []
     if not isinstance(urdf, str) or not urdf:
         return []
-    return [Path(urdf) if os.path.isabs(urdf) else Path(path).parent / urdf]
+    return [_urdf_path(Path(path), urdf)]
+
+
+def _urdf_path(robot_file: Path, urdf: str) -> Path:
+    """The URDF a robot file names: ``urdf`` as given when absolute, else relative to the robot file's folder."""
+    return Path(urdf) if os.path.isabs(urdf) else robot_file.parent / urdf
 
 
 def load_robot_file(path: str | os.PathLike[str], name: str | None = None) -> SerialArm:
