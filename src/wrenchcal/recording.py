@@ -32,11 +32,12 @@ still window, used from ``t_a + settle_s`` to ``t_b``. Each window is one
 configuration: its joints are the mean joint position inside it, its samples
 the wrench samples whose time lies inside it.
 
-A revolute joint's positions are unwrapped first (:func:`numpy.unwrap`: a jump
-of more than π between successive samples is taken as a wrap of a continuous
-joint reported in [-π, π], not as motion), and a window's mean is given in the
-range the positions use: (-π, π] if they lie within [-π, π], [0, 2π) if within
-[0, 2π].
+A revolute joint whose log lies within [-π, π] or [0, 2π] (up to
+:data:`WRAP_TOLERANCE` of rounding) may be reported wrapped: its positions are
+unwrapped first (:func:`numpy.unwrap`: a jump of more than π between successive
+samples is taken as a wrap, not as motion), and a window's mean is given in that
+range, (-π, π] or [0, 2π). A joint whose log leaves both ranges (a ±360° joint at
+200°) is never unwrapped.
 """
 
 from __future__ import annotations
