@@ -436,6 +436,44 @@ def test_scipy_robust_loss_resists_outliers(arm):
     assert np.sum(err_robust) < 0.2 * np.sum(err_linear)
 
 
+@pytest.mark.parametrize("loss", ["soft_l1", "huber", "cauchy", "arctan"])
+def test_robust_gauss_newton_finds_scipys_robust_solution(arm, loss):
+    """Iteratively reweighted Gauss–Newton minimises scipy's robust objective: the same solution, weighted or not."""
+    predict, measured = arm
+    rng = np.random.default_rng(22)
+    noisy = measured + 0.01 * rng.standard_normal(measured.size)
+    noisy[rng.choice(measured.size, 5, replace=False)] += 3.0
+    weights = 1.0 / np.tile(SIGMA_HETERO, measured.size // SIGMA_HETERO.size)
+    for w, f_scale in ((None, 0.03), (weights, 3.0)):
+        start = identify(predict, noisy, P_NOMINAL, FREE, weights=w).p  # both from the least-squares fit, as calibrate starts them
+        ours = identify(predict, noisy, start, FREE, weights=w, settings=IdentifySettings(loss=loss, f_scale=f_scale))
+        reference = identify(predict, noisy, start, FREE, weights=w, settings=IdentifySettings(method="scipy", scipy=ScipySettings(loss=loss, f_scale=f_scale)))
+        assert ours.success and reference.success, (ours.message, reference.message)
+        assert ours.method == "gauss-newton"
+        # the same minimum, to a millionth of a standard error (both stop at their own tolerances)
+        np.testing.assert_allclose((ours.p - reference.p)[FREE] / ours.standard_errors[FREE], 0.0, atol=1e-6)
+        np.testing.assert_array_equal(ours.p[6], start[6])  # fixed entries untouched
+        assert np.all(np.diff(ours.cost_history) <= 0.0)  # the robust objective never rises
+        z = ((1.0 if w is None else w) * ours.residuals / f_scale) ** 2
+        rho = {"soft_l1": 2.0 * (np.sqrt(1.0 + z) - 1.0), "huber": np.where(z <= 1.0, z, 2.0 * np.sqrt(z) - 1.0), "cauchy": np.log1p(z), "arctan": np.arctan(z)}[loss]
+        assert ours.cost_history[-1] == pytest.approx(f_scale**2 * rho.sum(), rel=1e-12)
+        assert ours.cost == pytest.approx(np.sum(((1.0 if w is None else w) * ours.residuals) ** 2), rel=1e-12)  # cost stays the plain C
+    err_robust = np.abs(ours.p - P_TRUE)[FREE]
+    err_linear = np.abs(start - P_TRUE)[FREE]
+    if loss == "soft_l1":
+        assert np.sum(err_robust) < 0.2 * np.sum(err_linear)
+
+
+def test_linear_loss_is_least_squares(arm):
+    """loss='linear' is the plain Gauss–Newton, bit for bit (the default)."""
+    predict, measured = arm
+    noisy = measured + 0.01 * np.random.default_rng(23).standard_normal(measured.size)
+    plain = identify(predict, noisy, P_NOMINAL, FREE)
+    explicit = identify(predict, noisy, P_NOMINAL, FREE, settings=IdentifySettings(loss="linear", f_scale=7.0))
+    np.testing.assert_array_equal(plain.p, explicit.p)
+    np.testing.assert_array_equal(plain.cost_history, explicit.cost_history)
+
+
 # --------------------------------------------------------------------------- #
 # Input validation
 # --------------------------------------------------------------------------- #
@@ -521,6 +559,8 @@ def test_bad_prediction_raises(arm):
         (IdentifySettings, {"method": "newton"}, "method must be 'gauss-newton' or 'scipy'"),
         (IdentifySettings, {"covariance": "sandwich"}, "covariance must be 'estimated' or 'known'"),
         (IdentifySettings, {"singular_rtol": 0.0}, r"singular_rtol must lie in \(0, 1\)"),
+        (IdentifySettings, {"loss": "l1"}, "loss must be one of"),
+        (IdentifySettings, {"f_scale": 0.0}, "f_scale must be a finite number > 0"),
     ],
 )
 def test_bad_settings_raise(factory, kwargs, match):

@@ -20,8 +20,9 @@ the paper. wrenchcal identifies the robot's identifiable parameters jointly with
    moving it to absorb a CoG error would spoil the positions. The data must identify that set: a rank-deficient problem
    is an error, never a silent fit.
 3. **Robust fit.** A weighted Gauss–Newton fit from the start values, then
-   ``scipy.optimize.least_squares`` with a soft-L1 loss on the residuals weighted
-   by ``1/σ``, started there; then each configuration's squared standardised
+   a fit with a soft-L1 loss on the residuals weighted by ``1/σ``, started
+   there (scipy's robust objective, minimised by iteratively reweighted
+   Gauss–Newton: :mod:`wrenchcal.identify`); then each configuration's squared standardised
    residual ``Σ (r/σ)²`` is compared with the χ²(6) quantile ``outlier_quantile``.
    Flagged configurations are reported and, by default, left out of a final
    weighted Gauss–Newton fit (linear loss), whose covariance
@@ -42,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.errors import CalibrationFailed, InputError
-from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
+from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, identify
 from wrenchcal.jacobian import robot_identifiability
 from wrenchcal.plausibility import Finding
 from wrenchcal.recording import Recording
@@ -74,8 +75,9 @@ class CalibrateSettings:
         Configurations with fewer samples are not filtered (their MAD means
         little); nor is one where the filter would drop more than half.
     robust_loss : str
-        Loss of the robust fit (``scipy.optimize.least_squares``): 'soft_l1',
-        'huber', 'cauchy', 'arctan' or 'linear'.
+        Loss of the robust fit (as ``scipy.optimize.least_squares`` defines
+        them; minimised by :func:`wrenchcal.identify.identify`'s iteratively
+        reweighted Gauss–Newton): 'soft_l1', 'huber', 'cauchy', 'arctan' or 'linear'.
     robust_scale : float
         ``f_scale`` of the robust loss, in units of σ.
     outlier_quantile : float
@@ -495,7 +497,7 @@ def calibrate(
     plain = fit(every, start, sigma_mean)
     if not plain.success:
         raise CalibrationFailed(f"did not converge: {plain.message}")
-    robust_settings = IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale))  # type: ignore[arg-type]  # robust_loss is a str: ScipySettings checks it against the losses
+    robust_settings = IdentifySettings(loss=settings.robust_loss, f_scale=settings.robust_scale)  # type: ignore[arg-type]  # robust_loss is a str: IdentifySettings checks it against the losses
     robust = fit(every, plain.p, sigma_mean, robust_settings)
     if not robust.success:
         raise CalibrationFailed(f"robust fit did not converge: {robust.message}")

@@ -840,6 +840,11 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
 )
 @click.option("--no-prior", "no_prior", is_flag=True, help="Plain least squares of the identifiable parameters, without the robot's tolerances as a prior (the verdict still judges it with the prior).")
 @click.option("--strict", is_flag=True, help="Exit with status 4 on an 'inconclusive' verdict too (default: only 'not_better' and 'inconsistent').")
+@click.option(
+    "--no-figures", "no_figures", is_flag=True,
+    help="Write the report without its five PNGs (they take about two thirds of the command's time); figures of an earlier run of the same OUT are removed, "
+    "so that none is left that does not match the new files.",
+)
 @robot_option
 @no_cache_option
 @click.option(
@@ -848,7 +853,7 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
     "identify, and the pools (4,000 and Ω_t) the predicted accuracy is computed over. The fit itself draws nothing; the same seed gives the same files.",
 )
 @reports_input_errors
-def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, fit: str, no_prior: bool, strict: bool, robot_name: str, seed: int) -> None:
+def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outliers: bool, fit: str, no_prior: bool, strict: bool, no_figures: bool, robot_name: str, seed: int) -> None:
     """Identify the robot's parameters, the sensor bias and the tool's mass and CoG from a recording.
 
     Gravity sees orientation only: translations, heading about gravity and the
@@ -860,8 +865,8 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     the fit's summary) and, with OUT's stem: `_residuals.csv` (per configuration),
     `_accuracy.csv` (predicted position error per workspace configuration),
     `_report.md` / `_report.html` and the report's figures `_accuracy.png`,
-    `_before_after.png`, `_correlation.png`, `_parameters.png`, `_residuals.png`.
-    A fit that is rank-deficient or does not converge writes nothing and exits
+    `_before_after.png`, `_correlation.png`, `_parameters.png`, `_residuals.png`
+    (not with --no-figures). A fit that is rank-deficient or does not converge writes nothing and exits
     with status 3.
 
     The fit is maximum a posteriori: the robot's tolerances (robot file
@@ -886,7 +891,14 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     write_table(residual_path, result.residual_columns(robot), comments=[f"robot: {robot.name}", RESIDUAL_TABLE_COMMENT])
     write_table(sides["accuracy"], accuracy_columns(result.predicted), comments=[f"robot: {robot.name}", ACCURACY_TABLE_COMMENT])
     write_json(Path(out_path), result.as_dict())
-    document = result.report(residual_path.name, robot, {key: path for key, path in sides.items() if key.startswith("figure_")}, sides["accuracy"].name)
+    figure_paths = {key: path for key, path in sides.items() if key.startswith("figure_")}
+    if no_figures:
+        stale = [path for path in figure_paths.values() if path.is_file()]
+        for path in stale:
+            path.unlink()
+        if stale:
+            click.echo(f"removed {len(stale)} figure(s) of an earlier run of {out_path} (--no-figures): {', '.join(path.name for path in stale)}", err=True)
+    document = result.report(residual_path.name, robot, None if no_figures else figure_paths, sides["accuracy"].name)
     with atomic_write(sides["report_md"]) as stream:
         stream.write(document.to_markdown())
     with atomic_write(sides["report_html"]) as stream:

@@ -69,6 +69,22 @@ are tried with ``λ = initial_damping · damping_growth^i`` (dimensionless, as t
 scaled columns have unit norm). Rejected trials and shortened steps are counted
 in the result.
 
+Robust losses (method ``"gauss-newton"``, ``IdentifySettings.loss``)
+--------------------------------------------------------------------
+With a loss other than ``'linear'`` the iteration minimises scipy's robust
+objective ``C_ρ(p) = f² Σ_i ρ(z_i)``, ``z_i = (w_i r_i / f)²`` (``f``:
+``f_scale``; ``ρ`` as ``scipy.optimize.least_squares`` defines it: soft_l1
+``2(√(1+z) − 1)``, huber ``z`` up to 1 then ``2√z − 1``, cauchy ``ln(1+z)``,
+arctan ``arctan z``) by iteratively reweighted least squares: every iteration
+solves the scaled problem above with row ``i`` multiplied by ``s_i = √ρ'(z_i)``
+at the current residuals. Its step is a descent direction of ``C_ρ`` (the
+gradient is ``−2 J_wᵀ S² w r``), the step control accepts a trial that does not
+raise ``C_ρ``, and the tolerances apply to ``C_ρ`` and to the reweighted scaled
+step, so the fixed point is the stationary point of ``C_ρ`` that
+``least_squares`` finds, without importing scipy.optimize (about 0.5 s of a
+command's start). ``cost`` stays the plain ``C`` at the solution;
+``cost_history`` holds ``C_ρ``.
+
 Method ``"scipy"``
 ------------------
 ``scipy.optimize.least_squares`` on the free parameters with the caller's
@@ -95,6 +111,7 @@ The Gauss–Newton covariance is reported for every loss, including robust ones.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import itertools
 import numbers
@@ -235,6 +252,35 @@ class StepControlSettings:
             raise ValueError(f"damping_growth must be > 1, got {self.damping_growth!r}")
 
 
+def _soft_l1(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    root = np.sqrt(1.0 + z)
+    return 2.0 * (root - 1.0), 1.0 / root
+
+
+def _huber(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    inside = z <= 1.0
+    root = np.sqrt(np.where(inside, 1.0, z))
+    return np.where(inside, z, 2.0 * root - 1.0), np.where(inside, 1.0, 1.0 / root)
+
+
+def _cauchy(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    return np.log1p(z), 1.0 / (1.0 + z)
+
+
+def _arctan(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    return np.arctan(z), 1.0 / (1.0 + z * z)
+
+
+LOSSES: dict[str, Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]] | None] = {
+    "linear": None,
+    "soft_l1": _soft_l1,
+    "huber": _huber,
+    "cauchy": _cauchy,
+    "arctan": _arctan,
+}
+"""The losses ``ρ(z)`` of ``scipy.optimize.least_squares``: ``z -> (ρ(z), ρ'(z))`` (None: least squares)."""
+
+
 @dataclass(frozen=True)
 class ScipySettings:
     """Options of method ``"scipy"`` (passed to ``scipy.optimize.least_squares``).
@@ -269,9 +315,8 @@ class ScipySettings:
     def __post_init__(self) -> None:
         if self.method not in ("trf", "lm"):
             raise ValueError(f"method must be 'trf' or 'lm', got {self.method!r}")
-        losses = ("linear", "soft_l1", "huber", "cauchy", "arctan")
-        if self.loss not in losses:
-            raise ValueError(f"loss must be one of {losses}, got {self.loss!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {tuple(LOSSES)}, got {self.loss!r}")
         if self.method == "lm" and self.loss != "linear":
             raise ValueError(f"method 'lm' needs loss 'linear', got {self.loss!r}")
         _require_positive("f_scale", self.f_scale)
@@ -304,7 +349,14 @@ class IdentifySettings:
     step_control : StepControlSettings
         Backtracking and damping of the Gauss–Newton method.
     scipy : ScipySettings
-        Options of the scipy method.
+        Options of the scipy method (its loss is ``scipy.loss``).
+    loss : {'linear', 'soft_l1', 'huber', 'cauchy', 'arctan'}
+        Gauss–Newton method: the loss on the weighted residuals ('linear':
+        least squares; the others by iteratively reweighted least squares,
+        see the module notes).
+    f_scale : float
+        Gauss–Newton method: soft margin between inlier and outlier weighted
+        residuals of a robust loss (units of ``w r``).
     """
 
     method: Literal["gauss-newton", "scipy"] = "gauss-newton"
@@ -313,6 +365,8 @@ class IdentifySettings:
     termination: TerminationSettings = field(default_factory=TerminationSettings)
     step_control: StepControlSettings = field(default_factory=StepControlSettings)
     scipy: ScipySettings = field(default_factory=ScipySettings)
+    loss: Literal["linear", "soft_l1", "huber", "cauchy", "arctan"] = "linear"
+    f_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.method not in ("gauss-newton", "scipy"):
@@ -325,6 +379,9 @@ class IdentifySettings:
             )
         if not 0.0 < self.singular_rtol < 1.0:
             raise ValueError(f"singular_rtol must lie in (0, 1), got {self.singular_rtol!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {tuple(LOSSES)}, got {self.loss!r}")
+        _require_positive("f_scale", self.f_scale)
         for name, kind in (
             ("termination", TerminationSettings),
             ("step_control", StepControlSettings),
@@ -360,8 +417,9 @@ class IdentificationResult:
     cost : float
         Final weighted cost ``C = Σ (w r)²`` (NaN on an invalid start).
     cost_history : ndarray, shape (iterations + 1,)
-        Cost at the start and after every accepted update; empty on an
-        invalid start. scipy: start and final cost only.
+        Cost at the start and after every accepted update (``C``; ``C_ρ`` with
+        a robust ``loss``); empty on an invalid start. scipy: start and final
+        ``C`` only.
     step_rmse_history : ndarray, shape (iterations,)
         RMSE of the scaled step taken at every accepted update. scipy: empty
         (scipy does not expose its iterates).
@@ -720,10 +778,39 @@ def _trial_steps(
         damping *= control.damping_growth
 
 
+@dataclass(frozen=True)
+class _Objective:
+    """What the Gauss–Newton iteration minimises: ``C``, or ``C_ρ`` of a robust loss with its row weights ``√ρ'``."""
+
+    loss: Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]] | None
+    f_scale: float
+
+    def _z(self, evaluation: _Evaluation) -> NDArray[np.float64]:
+        return (evaluation.weighted_residuals / self.f_scale) ** 2
+
+    def value(self, evaluation: _Evaluation) -> float:
+        """``C`` (the linear loss) or ``C_ρ = f² Σ ρ(z)``."""
+        if self.loss is None:
+            return evaluation.cost
+        return float(self.f_scale**2 * np.sum(self.loss(self._z(evaluation))[0]))
+
+    def reweighted(self, evaluation: _Evaluation) -> _Evaluation:
+        """``evaluation`` with its weighted rows multiplied by ``√ρ'(z)`` (itself for the linear loss)."""
+        if self.loss is None:
+            return evaluation
+        rows = np.sqrt(self.loss(self._z(evaluation))[1])
+        return dataclasses.replace(
+            evaluation,
+            weighted_residuals=rows * evaluation.weighted_residuals,
+            weighted_jacobian=rows[:, None] * evaluation.weighted_jacobian,
+        )
+
+
 def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
     settings = problem.settings
     term = settings.termination
     counters = problem.counters
+    objective = _Objective(LOSSES[settings.loss], settings.f_scale)
     p = problem.p_start.copy()
     current = problem.evaluate(p)
     if not current.valid:
@@ -734,22 +821,24 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
             iterations=0,
             n_evaluations=counters.evaluations,
         )
-    costs = [current.cost]
+    current_value = objective.value(current)
+    costs = [current_value]
     steps: list[float] = []
     status = IdentifyStatus.MAX_ITERATIONS
     message = ""
     for iteration in range(1, term.max_iterations + 1):
-        lin = _Linearisation.of(current, problem.free, settings.singular_rtol)
+        model = objective.reweighted(current)
+        lin = _Linearisation.of(model, problem.free, settings.singular_rtol)
         if lin.singular_message:
             status = IdentifyStatus.SINGULAR
             message = f"iteration {iteration}: {lin.singular_message}"
             break
-        rhs = current.weighted_residuals
+        rhs = model.weighted_residuals
         gn_step = cast(NDArray[np.float64], np.linalg.lstsq(lin.scaled, rhs, rcond=None)[0])  # Eq. 26; numpy's stubs widen float64 to floating
         gn_rmse = _rms(gn_step)
         predicted_decrease = float(np.sum((lin.scaled @ gn_step) ** 2))
         step_small = gn_rmse <= term.step_tolerance
-        decrease_small = predicted_decrease <= term.residual_tolerance * current.cost
+        decrease_small = predicted_decrease <= term.residual_tolerance * current_value
         trials = _trial_steps(lin, rhs, gn_step, settings.step_control)
         if step_small or decrease_small:
             trials = itertools.islice(trials, 1)  # at the tolerance: the full step only
@@ -758,8 +847,8 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
             candidate_p = p.copy()
             candidate_p[problem.free] += scaled_step / lin.scales  # Eqs. 27-28
             candidate = problem.evaluate(candidate_p)
-            if candidate.valid and candidate.cost <= current.cost:
-                accepted = (kind, scaled_step, candidate_p, candidate)
+            if candidate.valid and (candidate_value := objective.value(candidate)) <= current_value:
+                accepted = (kind, scaled_step, candidate_p, candidate, candidate_value)
                 break
             counters.rejected += 1
         if accepted is None:
@@ -773,7 +862,7 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
                 status = IdentifyStatus.CONVERGED_RESIDUAL
                 message = (
                     f"converged: predicted relative cost decrease "
-                    f"{predicted_decrease / current.cost:.3g} <= residual_tolerance "
+                    f"{predicted_decrease / current_value:.3g} <= residual_tolerance "
                     f"{term.residual_tolerance:g} (last step not applied)"
                 )
             else:
@@ -783,15 +872,15 @@ def _solve_gauss_newton(problem: _Problem) -> IdentificationResult:
                     "cost; check that the Jacobian matches the values"
                 )
             break
-        kind, scaled_step, p, candidate = accepted
-        previous_cost, current = current.cost, candidate
+        kind, scaled_step, p, current, candidate_value = accepted
+        previous_cost, current_value = current_value, candidate_value
         if kind != "full":
             counters.shortened += 1
         if kind == "damped":
             counters.damped += 1
-        costs.append(current.cost)
+        costs.append(current_value)
         steps.append(_rms(scaled_step))
-        relative_change = (previous_cost - current.cost) / previous_cost if previous_cost else 0.0
+        relative_change = (previous_cost - current_value) / previous_cost if previous_cost else 0.0
         taken = np.abs(scaled_step / lin.scales)
         parameter_rtol = float(np.max(taken / np.maximum(np.abs(p[problem.free]), term.parameter_floor)))
         if parameter_rtol <= term.parameter_tolerance:

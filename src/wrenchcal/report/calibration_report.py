@@ -412,6 +412,11 @@ def build_calibration_document(
         + (f"; predicted accuracy per configuration: `{accuracy_file}`" if accuracy_file else "")
         + ". Every other number of this report is in the calibrated parameter file (JSON, `calibration`)."
     )
+    if figure_paths is None:
+        doc.paragraph(
+            "This report was written without its figures (`calibrate --no-figures`). They are drawn from the parameter file and the two tables by "
+            "`wrenchcal.report.calibration_report.render_figures(figure_data(document, residuals, accuracy))`, or by running `calibrate` again without the option."
+        )
     return doc
 
 
