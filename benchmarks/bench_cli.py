@@ -63,7 +63,7 @@ print(f"in one process, CPU s: sample Ω ({len(whole)}) {sample:.2f}, Jacobian +
       f"cache miss (the same + store) {miss_pools:.2f} + {miss_analysis:.2f}, store overhead {miss_pools + miss_analysis - sample - analyse:.2f}; "
       f"cache hit (load + verify) {hit_pools:.2f} + {hit_analysis:.2f}")
 """
-TARGETS_S = {"select": (1.5, 4.0), "plan": (2.0, 4.0), "calibrate": (1.0, 4.0)}  # (warm, cold)
+TARGETS_S = {"select": (1.5, 4.0), "plan": (2.0, 4.0), "calibrate": (1.0, 4.0), "calibrate --no-figures": (1.0, 4.0)}  # (warm, cold)
 
 
 class Timing(NamedTuple):
@@ -100,7 +100,7 @@ def main() -> None:
     parser.add_argument("--robot", default="medrue")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--baseline", metavar="REV", help="also time the code of this git revision (e.g. HEAD~5)")
-    parser.add_argument("--only", help="comma-separated subset of: select, 'select --index I', plan, 'plan --index I', identifiability, calibrate")
+    parser.add_argument("--only", help="comma-separated subset of: select, 'select --index I', plan, 'plan --index I', identifiability, calibrate, 'calibrate --no-figures'")
     options = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -121,6 +121,7 @@ def main() -> None:
             "plan --index I": ["plan", *robot, "--index", "I", "--n", "60", "--out", str(work / "plan_I.csv")],
             "identifiability": ["identifiability", *robot],
             "calibrate": ["calibrate", *robot, "--data", str(work / "rec.csv"), "--out", str(work / "cal.json")],
+            "calibrate --no-figures": ["calibrate", *robot, "--data", str(work / "rec.csv"), "--out", str(work / "cal_nf.json"), "--no-figures"],  # the option is new in session 8: a baseline before it fails
         }
         if options.only:
             commands = {name: commands[name] for name in options.only.split(",")}
@@ -148,7 +149,10 @@ def main() -> None:
         for name, args in commands.items():
             row = f"{name:<18}"
             if old_env is not None:
-                row += f"{str(timed(new + args, old_env, options.repeats)):>14}"
+                try:
+                    row += f"{str(timed(new + args, old_env, options.repeats)):>14}"
+                except subprocess.CalledProcessError:  # an option the baseline does not have
+                    row += f"{'n/a':>14}"
             uncached = timed(new + args + ["--no-cache"], env, options.repeats)
             cold = timed(new + args, env, options.repeats, before=empty_cache)
             warm = timed(new + args, env, options.repeats)  # the last cold run filled the cache

@@ -248,7 +248,7 @@ def test_make_plan_simulate_plan_and_calibrate_recording_are_what_the_cli_writes
         assert (tmp_path / name).read_bytes() == (loop_files / name).read_bytes(), name
 
 
-def test_no_figures_writes_no_png_removes_stale_ones_and_loads_neither_matplotlib_nor_scipy_optimize(loop_files, tmp_path) -> None:
+def test_no_figures_writes_no_png_removes_stale_ones_and_loads_no_matplotlib_scipy_optimize_or_special(loop_files, tmp_path) -> None:
     """`calibrate --no-figures`: the same parameter file, a report that says it has no figures, no PNG left of an earlier run."""
     import subprocess
     import sys
@@ -262,11 +262,11 @@ def test_no_figures_writes_no_png_removes_stale_ones_and_loads_neither_matplotli
     code = (
         "import sys\nfrom wrenchcal.cli import main\ntry:\n"
         f"    main(['calibrate', '--data', {str(loop_files / 'rec.csv')!r}, '--out', {str(out)!r}, '--no-figures'], standalone_mode=False)\n"
-        "finally:\n    print(sorted(m for m in ('matplotlib', 'scipy.optimize', 'scipy.stats') if m in sys.modules))"
+        "finally:\n    print(sorted(m for m in ('matplotlib', 'scipy.optimize', 'scipy.special', 'scipy.stats') if m in sys.modules))"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.strip().splitlines()[-1] == "[]"  # the robust fit is wrenchcal's own Gauss–Newton: no scipy.optimize
+    assert run.stdout.strip().splitlines()[-1] == "[]"  # the robust fit is wrenchcal's own Gauss–Newton, the quantiles its own: neither scipy.optimize nor scipy.special
     assert "removed 2 figure(s) of an earlier run" in run.stderr
     assert not any(path.exists() for key, path in sides.items() if key.startswith("figure_"))
     assert "written without its figures" in sides["report_md"].read_text() and "<img" not in sides["report_html"].read_text()

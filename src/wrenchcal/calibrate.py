@@ -46,6 +46,7 @@ from wrenchcal.errors import CalibrationFailed, InputError
 from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, identify
 from wrenchcal.jacobian import robot_identifiability
 from wrenchcal.plausibility import Finding
+from wrenchcal.quantiles import chi2_quantile, student_t_quantile
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
 from wrenchcal.tool_orientation import cog_in_sensor_frame
@@ -375,6 +376,8 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
     kinematics stay at their start values). Exact ties are broken by the robot's
     ``tie_preference`` (keep the sensor position, identify the centre of gravity).
     With ``explain`` every parameter left out gets its reason (about a second).
+    The result is kept in the pool cache (:mod:`wrenchcal.cache`), keyed by the
+    robot, ``fit``, ``explain`` and the reference pool's size and seed.
 
     Raises
     ------
@@ -386,11 +389,25 @@ def select_parameters(robot: Robot, settings: CalibrateSettings, fit: str = "all
         constant wrench is as well explained by the tool, the mounting or the
         mass as by the bias, and nothing the fit returned could be trusted.
     """
-    from wrenchcal.explain import explain_eliminated
-    from wrenchcal.cache import make_pools
+    from wrenchcal.cache import cached
 
     if fit not in FIT_CHOICES:
         raise ValueError(f"fit must be one of {', '.join(FIT_CHOICES)}, got {fit!r}")
+
+    def compute() -> dict[str, NDArray[Any]]:
+        selection = _select_parameters(robot, settings, fit, explain)
+        return {"free": selection.free.astype(np.int64), "fixed_names": np.array(list(selection.fixed), dtype=str), "fixed_reasons": np.array(list(selection.fixed.values()), dtype=str)}
+
+    arrays = cached("selection", robot, {"fit": fit, "explain": explain, "reference_pool": settings.reference_pool, "seed": settings.seed}, compute, {"robot": robot.name, "fit": fit})
+    fixed = {str(name): str(reason) for name, reason in zip(arrays["fixed_names"], arrays["fixed_reasons"])}
+    return ParameterSelection(arrays["free"].astype(np.intp), fit, fixed)
+
+
+def _select_parameters(robot: Robot, settings: CalibrateSettings, fit: str, explain: bool) -> ParameterSelection:
+    """:func:`select_parameters`, computed."""
+    from wrenchcal.explain import explain_eliminated
+    from wrenchcal.cache import make_pools
+
     whole, _ = make_pools(robot, settings.reference_pool, np.random.default_rng(settings.seed))
     jac = nominal_augmented_jacobian(robot, whole.q).reshape(-1, len(robot.params) + 6)
     names = robot.params.names + BIAS_NAMES
@@ -506,7 +523,7 @@ def calibrate(
     # σ per group (forces, torques) by the median standardised residual of the
     # robust fit, never below 1, and fit again
     residual = robust.residuals[: n * 6].reshape(n, 6) / sigma_mean
-    half = _chi2_quantile(0.5, 3)
+    half = chi2_quantile(0.5, 3)
     inflation = np.array([max(1.0, float(np.sqrt(np.median(np.sum(residual[:, g] ** 2, axis=1)) / half))) for g in (slice(0, 3), slice(3, 6))])
     sigma_eff = sigma_mean * np.repeat(inflation, 3)
     if np.any(inflation > 1.0):
@@ -514,7 +531,7 @@ def calibrate(
         if not robust.success:
             raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
     standardised = np.sum((robust.residuals[: n * 6].reshape(n, 6) / sigma_eff) ** 2, axis=1)
-    flagged = standardised > _chi2_quantile(settings.outlier_quantile, 6)
+    flagged = standardised > chi2_quantile(settings.outlier_quantile, 6)
     used = ~flagged if settings.exclude_flagged else np.ones(n, dtype=bool)
     if data.excluded is not None:
         used &= ~data.excluded
@@ -542,9 +559,7 @@ def calibrate(
         se = np.zeros(n_params + 6)
         se[fit_set] = np.sqrt(np.diag(cov))
     dof = max(int(used.sum()) * 6 - int(round(effective)), 1)
-    from scipy import special
-
-    t = float(special.stdtrit(dof, 0.975))
+    t = student_t_quantile(0.975, dof)
     interval = np.column_stack([final.p - t * se, final.p + t * se])
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd)
@@ -588,13 +603,6 @@ def _posterior_covariance(weighted_jacobian: Array, chi2: float, prior_sigma: Ar
     effective = float(np.trace(a @ scaled_inverse(a + precision)))
     s2 = chi2 / max(weighted_jacobian.shape[0] - effective, 1.0)
     return scaled_inverse(a / s2 + precision), effective
-
-
-def _chi2_quantile(probability: float, dof: int) -> float:
-    """Quantile of the χ² distribution (``scipy.stats.chi2.ppf``, without importing scipy.stats: ~1 s)."""
-    from scipy import special
-
-    return float(2.0 * special.gammaincinv(0.5 * dof, probability))
 
 
 def _check_rank(jacobian: Array, what: str) -> None:
