@@ -83,6 +83,24 @@ def test_a_cached_analysis_equals_the_computed_one(folder, ur5e) -> None:
     assert len(entry_files(folder)) == 1
 
 
+@pytest.mark.parametrize("fit", ["all", "payload"])
+def test_a_cached_parameter_selection_equals_the_computed_one(folder, ur5e, fit) -> None:
+    from wrenchcal.calibrate import CalibrateSettings, _select_parameters, select_parameters
+
+    settings = CalibrateSettings(reference_pool=300, seed=4)
+    computed = _select_parameters(ur5e, settings, fit, True)
+    assert computed.fixed  # gravity leaves something out: the reasons travel through the entry
+    for _ in range(2):  # miss, then hit
+        got = select_parameters(ur5e, settings, fit)
+        assert got.free.tobytes() == computed.free.tobytes() and got.free.dtype == np.intp
+        assert (got.fit, list(got.fixed.items())) == (computed.fit, list(computed.fixed.items()))
+    assert len([p for p in entry_files(folder) if p.name.startswith("selection-")]) == 1
+    # another seed of the reference pool, or no reasons asked for, is another entry
+    select_parameters(ur5e, CalibrateSettings(reference_pool=300, seed=5), fit)
+    assert select_parameters(ur5e, settings, fit, explain=False).fixed == {k: v for k, v in computed.fixed.items() if fit == "payload" and "--fit payload" in v}
+    assert len([p for p in entry_files(folder) if p.name.startswith("selection-")]) == 3
+
+
 def test_keys_follow_the_robot_file_the_seed_and_the_size(tmp_path, ur5e) -> None:
     def key(robot, size: int, seed: int) -> str:
         return cache.entry_key("pools", robot, {"pool_size": size, "rng": cache._generator_state(np.random.default_rng(seed))})

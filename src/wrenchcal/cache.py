@@ -193,7 +193,7 @@ def entry_key(kind: str, robot: Robot | None, settings: Mapping[str, object]) ->
     Parameters
     ----------
     kind : str
-        What the entry holds (``"pools"``, ``"analysis"``, ``"recording-blocks"``).
+        What the entry holds (``"pools"``, ``"analysis"``, ``"recording-blocks"``, ``"selection"``, …).
     robot : Robot or None
         The robot; its name, parameters and loaded state enter the key (None: an
         entry that depends on its settings alone, such as arrays given whole).
