@@ -248,7 +248,7 @@ def test_make_plan_simulate_plan_and_calibrate_recording_are_what_the_cli_writes
         assert (tmp_path / name).read_bytes() == (loop_files / name).read_bytes(), name
 
 
-def test_no_figures_writes_no_png_removes_stale_ones_and_loads_no_matplotlib_scipy_optimize_or_special(loop_files, tmp_path) -> None:
+def test_no_figures_writes_no_png_removes_stale_ones_and_loads_no_matplotlib_or_scipy_optimize(loop_files, tmp_path) -> None:
     """`calibrate --no-figures`: the same parameter file, a report that says it has no figures, no PNG left of an earlier run."""
     import subprocess
     import sys
@@ -262,14 +262,66 @@ def test_no_figures_writes_no_png_removes_stale_ones_and_loads_no_matplotlib_sci
     code = (
         "import sys\nfrom wrenchcal.cli import main\ntry:\n"
         f"    main(['calibrate', '--data', {str(loop_files / 'rec.csv')!r}, '--out', {str(out)!r}, '--no-figures'], standalone_mode=False)\n"
-        "finally:\n    print(sorted(m for m in ('matplotlib', 'scipy.optimize', 'scipy.special', 'scipy.stats') if m in sys.modules))"
+        "finally:\n    print(sorted(m for m in ('matplotlib', 'scipy.optimize', 'scipy.stats') if m in sys.modules))"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.strip().splitlines()[-1] == "[]"  # the robust fit is wrenchcal's own Gauss–Newton, the quantiles its own: neither scipy.optimize nor scipy.special
-    assert "removed 2 figure(s) of an earlier run" in run.stderr
+    assert run.stdout.strip().splitlines()[-1] == "[]"  # the robust fit is wrenchcal's own Gauss–Newton: no scipy.optimize
+    assert "removed 2 figure(s) named after cal.json's stem, left by an earlier run" in run.stderr
     assert not any(path.exists() for key, path in sides.items() if key.startswith("figure_"))
     assert "written without its figures" in sides["report_md"].read_text() and "<img" not in sides["report_html"].read_text()
     with_figures, without = json.loads((loop_files / "cal.json").read_text()), json.loads(out.read_text())
     for entry in ("parameters", "standard_errors", "sensor_bias"):
         assert without[entry] == with_figures[entry]
+
+
+def test_a_robust_fit_that_does_not_converge_falls_back_to_scipy(loop_files, monkeypatch) -> None:
+    """Where the robust Gauss–Newton fails (a recording the model is far from), scipy's trust region takes over: the same answer."""
+    import dataclasses
+
+    import wrenchcal.calibrate as calibrate_module
+    from wrenchcal.calibrate import calibrate_recording
+    from wrenchcal.recording import read_recording
+
+    robot = MedRUE()
+    recording = read_recording(loop_files / "rec.csv", robot)
+    reference = calibrate_recording(robot, recording)
+    methods = []
+    real_identify = calibrate_module.identify
+
+    def failing_robust_gauss_newton(*args, settings, **kwargs):
+        result = real_identify(*args, settings=settings, **kwargs)
+        methods.append((settings.method, settings.loss if settings.method == "gauss-newton" else settings.scipy.loss))
+        if settings.method == "gauss-newton" and settings.loss != "linear":
+            return dataclasses.replace(result, success=False)
+        return result
+
+    monkeypatch.setattr(calibrate_module, "identify", failing_robust_gauss_newton)
+    fallback = calibrate_recording(robot, recording)
+    assert ("scipy", "soft_l1") in methods and methods.index(("scipy", "soft_l1")) == methods.index(("gauss-newton", "soft_l1")) + 1
+    assert fallback.outcome.flagged.tolist() == reference.outcome.flagged.tolist()
+    se = reference.outcome.standard_errors
+    informed = se > 0
+    np.testing.assert_allclose((np.concatenate([fallback.outcome.p, fallback.outcome.bias]) - np.concatenate([reference.outcome.p, reference.outcome.bias]))[informed] / se[informed], 0.0, atol=1e-5)
+
+
+def test_no_figures_names_a_stale_figure_it_cannot_remove_and_writes_everything_else(loop_files, tmp_path, monkeypatch) -> None:
+    from wrenchcal.cli import calibration_side_files
+
+    out = tmp_path / "cal.json"
+    sides = calibration_side_files(out)
+    for key in ("figure_residuals", "figure_parameters"):
+        sides[key].write_bytes(b"a figure of an earlier run")
+    real_unlink = Path.unlink
+
+    def unlink(self, missing_ok=False):
+        if self.name == sides["figure_parameters"].name:
+            raise PermissionError(1, "Operation not permitted")
+        return real_unlink(self, missing_ok)
+
+    monkeypatch.setattr(Path, "unlink", unlink)
+    result = CliRunner().invoke(main, ["calibrate", "--data", str(loop_files / "rec.csv"), "--out", str(out), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert "could not remove 1 figure(s) of an earlier run, which do not match the new files: cal_parameters.png (Operation not permitted)" in result.output
+    assert not sides["figure_residuals"].exists() and sides["figure_parameters"].exists()
+    assert all(sides[key].is_file() for key in ("residuals", "accuracy", "report_md", "report_html")) and out.is_file()

@@ -21,8 +21,10 @@ the paper. wrenchcal identifies the robot's identifiable parameters jointly with
    is an error, never a silent fit.
 3. **Robust fit.** A weighted Gauss–Newton fit from the start values, then
    a fit with a soft-L1 loss on the residuals weighted by ``1/σ``, started
-   there (scipy's robust objective, minimised by iteratively reweighted
-   Gauss–Newton: :mod:`wrenchcal.identify`); then each configuration's squared standardised
+   there (scipy's robust objective, minimised by Gauss–Newton on rescaled rows:
+   :mod:`wrenchcal.identify`; where that does not converge in its 100
+   iterations, as on a recording the model is far from explaining, by
+   ``scipy.optimize.least_squares``, whose trust region copes better); then each configuration's squared standardised
    residual ``Σ (r/σ)²`` is compared with the χ²(6) quantile ``outlier_quantile``.
    Flagged configurations are reported and, by default, left out of a final
    weighted Gauss–Newton fit (linear loss), whose covariance
@@ -43,10 +45,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wrenchcal.errors import CalibrationFailed, InputError
-from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, identify
+from wrenchcal.identify import IdentificationResult, IdentifySettings, Prediction, ScipySettings, identify
 from wrenchcal.jacobian import robot_identifiability
 from wrenchcal.plausibility import Finding
-from wrenchcal.quantiles import chi2_quantile, student_t_quantile
 from wrenchcal.recording import Recording
 from wrenchcal.robots.base import WRENCH_COLUMNS, Robot
 from wrenchcal.tool_orientation import cog_in_sensor_frame
@@ -515,7 +516,14 @@ def calibrate(
     if not plain.success:
         raise CalibrationFailed(f"did not converge: {plain.message}")
     robust_settings = IdentifySettings(loss=settings.robust_loss, f_scale=settings.robust_scale)  # type: ignore[arg-type]  # robust_loss is a str: IdentifySettings checks it against the losses
-    robust = fit(every, plain.p, sigma_mean, robust_settings)
+    fallback_settings = IdentifySettings(method="scipy", scipy=ScipySettings(loss=settings.robust_loss, f_scale=settings.robust_scale))  # type: ignore[arg-type]
+
+    def robust_fit(x0: Array, sigma: Array) -> IdentificationResult:
+        """The robust fit; scipy's trust region where the Gauss–Newton line search does not converge (a model far from the data)."""
+        result = fit(every, x0, sigma, robust_settings)
+        return result if result.success else fit(every, x0, sigma, fallback_settings)
+
+    robust = robust_fit(plain.p, sigma_mean)
     if not robust.success:
         raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
     # errors that repeat within a configuration but not across them (deflection,
@@ -523,15 +531,15 @@ def calibrate(
     # σ per group (forces, torques) by the median standardised residual of the
     # robust fit, never below 1, and fit again
     residual = robust.residuals[: n * 6].reshape(n, 6) / sigma_mean
-    half = chi2_quantile(0.5, 3)
+    half = _chi2_quantile(0.5, 3)
     inflation = np.array([max(1.0, float(np.sqrt(np.median(np.sum(residual[:, g] ** 2, axis=1)) / half))) for g in (slice(0, 3), slice(3, 6))])
     sigma_eff = sigma_mean * np.repeat(inflation, 3)
     if np.any(inflation > 1.0):
-        robust = fit(every, robust.p, sigma_eff, robust_settings)
+        robust = robust_fit(robust.p, sigma_eff)
         if not robust.success:
             raise CalibrationFailed(f"robust fit did not converge: {robust.message}")
     standardised = np.sum((robust.residuals[: n * 6].reshape(n, 6) / sigma_eff) ** 2, axis=1)
-    flagged = standardised > chi2_quantile(settings.outlier_quantile, 6)
+    flagged = standardised > _chi2_quantile(settings.outlier_quantile, 6)
     used = ~flagged if settings.exclude_flagged else np.ones(n, dtype=bool)
     if data.excluded is not None:
         used &= ~data.excluded
@@ -559,7 +567,9 @@ def calibrate(
         se = np.zeros(n_params + 6)
         se[fit_set] = np.sqrt(np.diag(cov))
     dof = max(int(used.sum()) * 6 - int(round(effective)), 1)
-    t = student_t_quantile(0.975, dof)
+    from scipy import special
+
+    t = float(special.stdtrit(dof, 0.975))
     interval = np.column_stack([final.p - t * se, final.p + t * se])
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd)
@@ -603,6 +613,13 @@ def _posterior_covariance(weighted_jacobian: Array, chi2: float, prior_sigma: Ar
     effective = float(np.trace(a @ scaled_inverse(a + precision)))
     s2 = chi2 / max(weighted_jacobian.shape[0] - effective, 1.0)
     return scaled_inverse(a / s2 + precision), effective
+
+
+def _chi2_quantile(probability: float, dof: int) -> float:
+    """Quantile of the χ² distribution (``scipy.stats.chi2.ppf``, without importing scipy.stats: ~1 s)."""
+    from scipy import special
+
+    return float(2.0 * special.gammaincinv(0.5 * dof, probability))
 
 
 def _check_rank(jacobian: Array, what: str) -> None:

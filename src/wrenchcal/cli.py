@@ -825,6 +825,26 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
     }
 
 
+def _remove_stale_figures(out_path: str, paths: list[Path]) -> None:
+    """``calibrate --no-figures``: remove the PNGs named after OUT's stem that an earlier run left (after the new files are written).
+
+    A file that cannot be removed is named on stderr and left; the run goes on (its other files are written).
+    """
+    removed, kept = [], []
+    for path in paths:
+        if not path.is_file():  # none, or a folder (refused earlier), or a dangling link
+            continue
+        try:
+            path.unlink()
+            removed.append(path.name)
+        except OSError as exc:
+            kept.append(f"{path.name} ({exc.strerror or exc})")
+    if removed:
+        click.echo(f"removed {len(removed)} figure(s) named after {Path(out_path).name}'s stem, left by an earlier run (--no-figures): {', '.join(removed)}", err=True)
+    if kept:
+        click.echo(f"could not remove {len(kept)} figure(s) of an earlier run, which do not match the new files: {', '.join(kept)}", err=True)
+
+
 @main.command()
 @click.option("--data", "data_path", required=True, type=click.Path(dir_okay=False), help="Recorded-data CSV (config_id, joints, Fx_N … Tz_Nm, optional t_s).")
 @click.option(
@@ -842,8 +862,8 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
 @click.option("--strict", is_flag=True, help="Exit with status 4 on an 'inconclusive' verdict too (default: only 'not_better' and 'inconsistent').")
 @click.option(
     "--no-figures", "no_figures", is_flag=True,
-    help="Write the report without its five PNGs (they take about two thirds of the command's time); figures of an earlier run of the same OUT are removed, "
-    "so that none is left that does not match the new files.",
+    help="Write the report without its five PNGs (they take about two thirds of the command's time); PNGs named after OUT's stem that an earlier run left "
+    "are removed once the new files are written, so that none is left that does not match them.",
 )
 @robot_option
 @no_cache_option
@@ -892,17 +912,13 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
     write_table(sides["accuracy"], accuracy_columns(result.predicted), comments=[f"robot: {robot.name}", ACCURACY_TABLE_COMMENT])
     write_json(Path(out_path), result.as_dict())
     figure_paths = {key: path for key, path in sides.items() if key.startswith("figure_")}
-    if no_figures:
-        stale = [path for path in figure_paths.values() if path.is_file()]
-        for path in stale:
-            path.unlink()
-        if stale:
-            click.echo(f"removed {len(stale)} figure(s) of an earlier run of {out_path} (--no-figures): {', '.join(path.name for path in stale)}", err=True)
     document = result.report(residual_path.name, robot, None if no_figures else figure_paths, sides["accuracy"].name)
     with atomic_write(sides["report_md"]) as stream:
         stream.write(document.to_markdown())
     with atomic_write(sides["report_html"]) as stream:
         stream.write(document.to_html())
+    if no_figures:
+        _remove_stale_figures(out_path, list(figure_paths.values()))
     click.echo(f"calibrated: {result.message}; wrote {out_path}", err=True)
     verdict = result.verdict
     if verdict.fails or (strict and verdict.verdict == "inconclusive"):

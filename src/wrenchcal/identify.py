@@ -75,15 +75,21 @@ With a loss other than ``'linear'`` the iteration minimises scipy's robust
 objective ``C_ρ(p) = f² Σ_i ρ(z_i)``, ``z_i = (w_i r_i / f)²`` (``f``:
 ``f_scale``; ``ρ`` as ``scipy.optimize.least_squares`` defines it: soft_l1
 ``2(√(1+z) − 1)``, huber ``z`` up to 1 then ``2√z − 1``, cauchy ``ln(1+z)``,
-arctan ``arctan z``) by iteratively reweighted least squares: every iteration
-solves the scaled problem above with row ``i`` multiplied by ``s_i = √ρ'(z_i)``
-at the current residuals. Its step is a descent direction of ``C_ρ`` (the
-gradient is ``−2 J_wᵀ S² w r``), the step control accepts a trial that does not
-raise ``C_ρ``, and the tolerances apply to ``C_ρ`` and to the reweighted scaled
-step, so the fixed point is the stationary point of ``C_ρ`` that
-``least_squares`` finds, without importing scipy.optimize (about 0.5 s of a
-command's start). ``cost`` stays the plain ``C`` at the solution;
-``cost_history`` holds ``C_ρ``.
+arctan ``arctan z``): every iteration solves the scaled problem above on rows
+rescaled at the current residuals as ``least_squares`` rescales them (Triggs et
+al., "Bundle adjustment — a modern synthesis", 2000, §4.3): the Jacobian row by
+``s_i = √max(ρ'_i + 2 z_i ρ''_i, c ρ'_i)`` (``c`` = :data:`CURVATURE_FLOOR`,
+0.1, where scipy uses machine epsilon and a trust region), the residual by
+``ρ'_i / s_i``. The
+linearised problem then has the gradient of ``C_ρ`` (``−2 J_wᵀ diag(ρ') w r``) and a
+Gauss–Newton matrix that includes the loss's curvature, so its step is a descent
+direction of ``C_ρ`` that converges about as fast as least squares does (plain
+reweighting by ``√ρ'`` converges only linearly: hundreds of iterations on a
+recording with gross errors). The step control accepts a trial that does not raise
+``C_ρ``, and the tolerances apply to ``C_ρ`` and to the rescaled step, so the fixed
+point is the stationary point of ``C_ρ`` that ``least_squares`` finds, without
+importing scipy.optimize (about 0.5 s of a command's start). ``cost`` stays the
+plain ``C`` at the solution; ``cost_history`` holds ``C_ρ``.
 
 Method ``"scipy"``
 ------------------
@@ -252,33 +258,49 @@ class StepControlSettings:
             raise ValueError(f"damping_growth must be > 1, got {self.damping_growth!r}")
 
 
-def _soft_l1(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    root = np.sqrt(1.0 + z)
-    return 2.0 * (root - 1.0), 1.0 / root
+_Derivatives = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
-def _huber(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _soft_l1(z: NDArray[np.float64]) -> _Derivatives:
+    t = 1.0 + z
+    root = np.sqrt(t)
+    return 2.0 * (root - 1.0), 1.0 / root, -0.5 / (t * root)
+
+
+def _huber(z: NDArray[np.float64]) -> _Derivatives:
     inside = z <= 1.0
     root = np.sqrt(np.where(inside, 1.0, z))
-    return np.where(inside, z, 2.0 * root - 1.0), np.where(inside, 1.0, 1.0 / root)
+    return np.where(inside, z, 2.0 * root - 1.0), np.where(inside, 1.0, 1.0 / root), np.where(inside, 0.0, -0.5 / (z * root))
 
 
-def _cauchy(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    return np.log1p(z), 1.0 / (1.0 + z)
+def _cauchy(z: NDArray[np.float64]) -> _Derivatives:
+    t = 1.0 + z
+    return np.log1p(z), 1.0 / t, -1.0 / (t * t)
 
 
-def _arctan(z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    return np.arctan(z), 1.0 / (1.0 + z * z)
+def _arctan(z: NDArray[np.float64]) -> _Derivatives:
+    t = 1.0 + z * z
+    return np.arctan(z), 1.0 / t, -2.0 * z / (t * t)
 
 
-LOSSES: dict[str, Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]] | None] = {
+LOSSES: dict[str, Callable[[NDArray[np.float64]], _Derivatives] | None] = {
     "linear": None,
     "soft_l1": _soft_l1,
     "huber": _huber,
     "cauchy": _cauchy,
     "arctan": _arctan,
 }
-"""The losses ``ρ(z)`` of ``scipy.optimize.least_squares``: ``z -> (ρ(z), ρ'(z))`` (None: least squares)."""
+"""The losses ``ρ(z)`` of ``scipy.optimize.least_squares``: ``z -> (ρ(z), ρ'(z), ρ''(z))`` (None: least squares)."""
+
+CURVATURE_FLOOR = 0.1
+"""A row's Gauss–Newton weight ``s² = ρ' + 2 z ρ''`` is at least this fraction of ``ρ'``.
+
+Past the bend of huber, cauchy and arctan the loss's curvature is zero or
+negative; scipy floors it at machine epsilon and relies on its trust region, but
+a line search on that problem solves for residuals ``ρ'/s`` of 10⁸ and loses the
+step to rounding. With the floor such rows weigh as in iteratively reweighted
+least squares (times the floor), and soft-L1 rows with ``z < 9`` (within 3
+``f_scale``) keep their exact curvature."""
 
 
 @dataclass(frozen=True)
@@ -782,7 +804,7 @@ def _trial_steps(
 class _Objective:
     """What the Gauss–Newton iteration minimises: ``C``, or ``C_ρ`` of a robust loss with its row weights ``√ρ'``."""
 
-    loss: Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]] | None
+    loss: Callable[[NDArray[np.float64]], _Derivatives] | None
     f_scale: float
 
     def _z(self, evaluation: _Evaluation) -> NDArray[np.float64]:
@@ -795,13 +817,23 @@ class _Objective:
         return float(self.f_scale**2 * np.sum(self.loss(self._z(evaluation))[0]))
 
     def reweighted(self, evaluation: _Evaluation) -> _Evaluation:
-        """``evaluation`` with its weighted rows multiplied by ``√ρ'(z)`` (itself for the linear loss)."""
+        """``evaluation`` with each weighted row rescaled for the robust loss (itself for the linear loss).
+
+        The Jacobian row is multiplied by ``s = √max(ρ' + 2 z ρ'', c ρ')``
+        (:data:`CURVATURE_FLOOR` ``c``) and the residual by ``ρ'/s`` (Triggs et
+        al., as ``least_squares`` does, with another floor): the linearised
+        problem's gradient is that of ``C_ρ`` and its Gauss–Newton matrix
+        ``Σ s² J Jᵀ`` includes the loss's curvature, so the iteration converges
+        about as fast as on a least-squares problem.
+        """
         if self.loss is None:
             return evaluation
-        rows = np.sqrt(self.loss(self._z(evaluation))[1])
+        z = self._z(evaluation)
+        _, slope, curvature = self.loss(z)
+        rows = np.sqrt(np.maximum(slope + 2.0 * z * curvature, CURVATURE_FLOOR * slope))
         return dataclasses.replace(
             evaluation,
-            weighted_residuals=rows * evaluation.weighted_residuals,
+            weighted_residuals=(slope / rows) * evaluation.weighted_residuals,
             weighted_jacobian=rows[:, None] * evaluation.weighted_jacobian,
         )
 
