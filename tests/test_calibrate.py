@@ -248,6 +248,7 @@ def test_make_plan_simulate_plan_and_calibrate_recording_are_what_the_cli_writes
         assert (tmp_path / name).read_bytes() == (loop_files / name).read_bytes(), name
 
 
+@pytest.mark.slow  # the loop_files fixture runs plan, simulate-recording and calibrate
 def test_no_figures_writes_no_png_removes_stale_ones_and_loads_no_matplotlib_or_scipy_optimize(loop_files, tmp_path) -> None:
     """`calibrate --no-figures`: the same parameter file, a report that says it has no figures, no PNG left of an earlier run."""
     import subprocess
@@ -275,6 +276,7 @@ def test_no_figures_writes_no_png_removes_stale_ones_and_loads_no_matplotlib_or_
         assert without[entry] == with_figures[entry]
 
 
+@pytest.mark.slow  # the loop_files fixture runs plan, simulate-recording and calibrate
 def test_a_robust_fit_that_does_not_converge_falls_back_to_scipy(loop_files, monkeypatch) -> None:
     """Where the robust Gauss–Newton fails (a recording the model is far from), scipy's trust region takes over: the same answer."""
     import dataclasses
@@ -305,6 +307,7 @@ def test_a_robust_fit_that_does_not_converge_falls_back_to_scipy(loop_files, mon
     np.testing.assert_allclose((np.concatenate([fallback.outcome.p, fallback.outcome.bias]) - np.concatenate([reference.outcome.p, reference.outcome.bias]))[informed] / se[informed], 0.0, atol=1e-5)
 
 
+@pytest.mark.slow  # the loop_files fixture runs plan, simulate-recording and calibrate
 def test_no_figures_names_a_stale_figure_it_cannot_remove_and_writes_everything_else(loop_files, tmp_path, monkeypatch) -> None:
     from wrenchcal.cli import calibration_side_files
 
