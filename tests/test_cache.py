@@ -217,7 +217,7 @@ def test_entries_hold_no_pickles(folder, tmp_path) -> None:
     run(["select", "--robot", "ur5e", "--pool-size", "300", "--n", "20", "--out", str(tmp_path / "s.csv")])
     run(["plan", "--robot", "ur5e", "--pool-size", "300", "--n", "20", "--out", str(tmp_path / "p.csv")])
     files = entry_files(folder)
-    assert {p.stem.rsplit("-", 1)[0] for p in files} == {"pools", "analysis", "recording-blocks", "greedy"}
+    assert {p.stem.rsplit("-", 1)[0] for p in files} == {"pools", "analysis", "recording-blocks", "greedy", "selection"}  # plan keeps its parameter selection
     assert len([p for p in files if p.name.startswith("greedy-")]) == 2  # select's and plan's blocks differ
     for path in files:
         with np.load(path, allow_pickle=False) as stored:
