@@ -13,9 +13,11 @@ did), measured in this one run:
 * warm: after one run has filled the cache;
 * --baseline REV: the same commands on the code of git revision REV (extracted
   with `git archive` to a temporary folder), with the same cache folder: its keys
-  cover the package source, so the first of its runs fills the cache with its own
-  entries and the median is a warm figure of the old code (a revision older than the
-  cache, no cache at all).
+  cover the package source, so an untimed first run fills the cache with its own
+  entries and the figure is a warm one of the old code (a revision older than the
+  cache, no cache at all). The baseline's runs alternate with the warm runs of the
+  new code, and the last column is the median of those paired ratios (new/old):
+  the machine's speed drifts between runs, and a pair sees the same drift.
 
 The code timed is a copy of this checkout's src/ taken at the start (PYTHONPATH),
 so that edits made meanwhile neither change the figures nor the cache keys (which
@@ -95,6 +97,24 @@ def timed(args: list[str], env: dict[str, str], repeats: int, before=None) -> Ti
     return Timing(statistics.median(walls), statistics.median(cpus))
 
 
+def timed_pairs(args: list[str], old_env: dict[str, str], env: dict[str, str], repeats: int) -> tuple[Timing, Timing, float]:
+    """The baseline and the new code, warm, timed alternately: their medians and the median of the ``repeats`` ratios new/old.
+
+    One untimed baseline run first fills the baseline's own cache entries (the cold
+    runs emptied the folder). Alternating puts a drift of the machine's speed on
+    both sides of every pair (seen here: ±30% between identical runs).
+    """
+    subprocess.run(args, check=True, capture_output=True, env=old_env)
+    olds, news = [], []
+    for _ in range(repeats):
+        olds.append(timed(args, old_env, 1))
+        news.append(timed(args, env, 1))
+    ratios = [n.wall / o.wall for o, n in zip(olds, news)]
+    old = Timing(statistics.median(t.wall for t in olds), statistics.median(t.cpu for t in olds))
+    new = Timing(statistics.median(t.wall for t in news), statistics.median(t.cpu for t in news))
+    return old, new, statistics.median(ratios)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", default="medrue")
@@ -145,22 +165,26 @@ def main() -> None:
         print(f"seconds, wall (CPU): python start-up {python}; python -c 'import wrenchcal' {imported}, {imported.wall - python.wall:.2f} over the start-up (target 0.30); wrenchcal --help {help_}")
         subprocess.run([sys.executable, "-c", STAGES, options.robot], check=True, env=dict(env, WRENCHCAL_CACHE=str(work / "stages-cache")))
         header = f"{'command':<18}" + (f"{'baseline':>14}" if old_env else "") + f"{'no-cache':>14}{'cold':>14}{'warm':>14}{'no-cache/warm':>15}{'target warm/cold':>20}{'entries':>10}"
-        print(header)
+        print(header + (f"{'warm/baseline, paired':>24}" if old_env else ""))
         for name, args in commands.items():
-            row = f"{name:<18}"
-            if old_env is not None:
-                try:
-                    row += f"{str(timed(new + args, old_env, options.repeats)):>14}"
-                except subprocess.CalledProcessError:  # an option the baseline does not have
-                    row += f"{'n/a':>14}"
             uncached = timed(new + args + ["--no-cache"], env, options.repeats)
             cold = timed(new + args, env, options.repeats, before=empty_cache)
-            warm = timed(new + args, env, options.repeats)  # the last cold run filled the cache
+            size = sum(p.stat().st_size for p in cache.glob("*.npz")) / 2**20  # this command's entries: the cold runs emptied the folder
+            baseline, paired = "", ""
+            if old_env is None:
+                warm = timed(new + args, env, options.repeats)  # the last cold run filled the cache
+            else:
+                try:
+                    old_timing, warm, paired_ratio = timed_pairs(new + args, old_env, env, options.repeats)
+                    baseline, paired = str(old_timing), f"{paired_ratio:.2f}x"
+                except subprocess.CalledProcessError:  # an option the baseline does not have
+                    warm = timed(new + args, env, options.repeats)
+                    baseline, paired = "n/a", "n/a"
             target = TARGETS_S.get(name)
             verdict = "" if target is None else f"{target[0]:.1f}/{target[1]:.1f} s {'OK' if warm.wall <= target[0] and cold.wall <= target[1] else 'OVER'}"
-            size = sum(p.stat().st_size for p in cache.glob("*.npz")) / 2**20  # this command's entries: the cold runs emptied the folder
             ratio = f"{uncached.wall / warm.wall:.2f}x ({uncached.cpu / warm.cpu:.2f}x)"
-            row += f"{str(uncached):>14}{str(cold):>14}{str(warm):>14}{ratio:>15}{verdict:>20}{size:>6.0f} MiB"
+            row = f"{name:<18}" + (f"{baseline:>14}" if old_env else "")
+            row += f"{str(uncached):>14}{str(cold):>14}{str(warm):>14}{ratio:>15}{verdict:>20}{size:>6.0f} MiB" + (f"{paired:>24}" if old_env else "")
             print(row, flush=True)
 
 
