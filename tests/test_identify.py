@@ -464,6 +464,21 @@ def test_robust_gauss_newton_finds_scipys_robust_solution(arm, loss):
         assert np.sum(err_robust) < 0.2 * np.sum(err_linear)
 
 
+@pytest.mark.parametrize("loss", ["soft_l1", "huber", "cauchy", "arctan"])
+def test_loss_derivatives_match_central_differences(loss):
+    from wrenchcal.identify import LOSSES
+
+    function = LOSSES[loss]
+    assert function is not None
+    z = np.array([1e-3, 0.3, 0.9, 1.7, 4.0, 25.0, 1e3])  # both sides of huber's bend at 1
+    h = 1e-6 * np.maximum(z, 1.0)
+    rho, slope, curvature = function(z)
+    plus, minus = function(z + h), function(z - h)
+    np.testing.assert_allclose(slope, (plus[0] - minus[0]) / (2 * h), rtol=1e-6)
+    np.testing.assert_allclose(curvature, (plus[1] - minus[1]) / (2 * h), rtol=1e-5, atol=1e-12)
+    assert function(np.zeros(1))[0][0] == 0.0 and function(np.zeros(1))[1][0] == 1.0  # ρ(0) = 0, ρ'(0) = 1: least squares near zero
+
+
 def test_linear_loss_is_least_squares(arm):
     """loss='linear' is the plain Gauss–Newton, bit for bit (the default)."""
     predict, measured = arm

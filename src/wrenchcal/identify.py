@@ -80,9 +80,9 @@ rescaled at the current residuals as ``least_squares`` rescales them (Triggs et
 al., "Bundle adjustment — a modern synthesis", 2000, §4.3): the Jacobian row by
 ``s_i = √max(ρ'_i + 2 z_i ρ''_i, c ρ'_i)`` (``c`` = :data:`CURVATURE_FLOOR`,
 0.1, where scipy uses machine epsilon and a trust region), the residual by
-``ρ'_i / s_i``. The
-linearised problem then has the gradient of ``C_ρ`` (``−2 J_wᵀ diag(ρ') w r``) and a
-Gauss–Newton matrix that includes the loss's curvature, so its step is a descent
+``ρ'_i / s_i``. The linearised problem then has the gradient of ``C_ρ``
+(``−2 J_wᵀ diag(ρ') w r``) and a Gauss–Newton matrix that includes the loss's
+curvature, so its step is a descent
 direction of ``C_ρ`` that converges about as fast as least squares does (plain
 reweighting by ``√ρ'`` converges only linearly: hundreds of iterations on a
 recording with gross errors). The step control accepts a trial that does not raise
@@ -269,8 +269,9 @@ def _soft_l1(z: NDArray[np.float64]) -> _Derivatives:
 
 def _huber(z: NDArray[np.float64]) -> _Derivatives:
     inside = z <= 1.0
-    root = np.sqrt(np.where(inside, 1.0, z))
-    return np.where(inside, z, 2.0 * root - 1.0), np.where(inside, 1.0, 1.0 / root), np.where(inside, 0.0, -0.5 / (z * root))
+    outside = np.where(inside, 1.0, z)  # no division by a zero z inside
+    root = np.sqrt(outside)
+    return np.where(inside, z, 2.0 * root - 1.0), np.where(inside, 1.0, 1.0 / root), np.where(inside, 0.0, -0.5 / (outside * root))
 
 
 def _cauchy(z: NDArray[np.float64]) -> _Derivatives:
