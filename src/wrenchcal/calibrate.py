@@ -78,8 +78,8 @@ class CalibrateSettings:
         little); nor is one where the filter would drop more than half.
     robust_loss : str
         Loss of the robust fit (as ``scipy.optimize.least_squares`` defines
-        them; minimised by :func:`wrenchcal.identify.identify`'s iteratively
-        reweighted Gauss–Newton): 'soft_l1', 'huber', 'cauchy', 'arctan' or 'linear'.
+        them; minimised by :func:`wrenchcal.identify.identify`'s Gauss–Newton
+        on rows rescaled for the loss): 'soft_l1', 'huber', 'cauchy', 'arctan' or 'linear'.
     robust_scale : float
         ``f_scale`` of the robust loss, in units of σ.
     outlier_quantile : float

@@ -375,8 +375,8 @@ class IdentifySettings:
         Options of the scipy method (its loss is ``scipy.loss``).
     loss : {'linear', 'soft_l1', 'huber', 'cauchy', 'arctan'}
         Gauss–Newton method: the loss on the weighted residuals ('linear':
-        least squares; the others by iteratively reweighted least squares,
-        see the module notes).
+        least squares; the others on rows rescaled for the loss, see the
+        module notes).
     f_scale : float
         Gauss–Newton method: soft margin between inlier and outlier weighted
         residuals of a robust loss (units of ``w r``).
@@ -803,7 +803,7 @@ def _trial_steps(
 
 @dataclass(frozen=True)
 class _Objective:
-    """What the Gauss–Newton iteration minimises: ``C``, or ``C_ρ`` of a robust loss with its row weights ``√ρ'``."""
+    """What the Gauss–Newton iteration minimises: ``C``, or ``C_ρ`` of a robust loss, and the rows its linearisation solves."""
 
     loss: Callable[[NDArray[np.float64]], _Derivatives] | None
     f_scale: float

@@ -437,9 +437,8 @@ _EARLIER_REPORT_FILES: tuple[str, ...] = ("results.json", "sweep.csv")
 
 
 def _shown(names: Sequence[str], most: int = 3) -> str:
-    """Up to ``most`` file names for a message, each printable (``repr`` where a name holds a newline or such)."""
-    shown = [name if name.isprintable() else repr(name) for name in names[:most]]
-    return ", ".join(shown) + (", …" if len(names) > most else "")
+    """Up to ``most`` file names for a message (:func:`~wrenchcal.errors.format_items`), each printable (``repr`` where a name holds a newline or such)."""
+    return format_items((name if name.isprintable() else repr(name) for name in names), most)
 
 
 def _read_manifest(folder: str) -> tuple[str, dict[str, tuple[int, str]]] | None:

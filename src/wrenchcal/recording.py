@@ -49,7 +49,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Mapping, Protocol, Sequence, cast
+from typing import TYPE_CHECKING, Iterator, Mapping, Protocol, Sequence, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -564,12 +564,18 @@ def _wrapped_range(values: Array) -> tuple[float, float] | None:
     return None
 
 
+def _wrapped_joints(q: Array, joints: JointSpec) -> Iterator[tuple[int, tuple[float, float]]]:
+    """``(j, range)`` of each revolute joint whose positions ``q[:, j]`` are wrapped into ``range`` (:func:`_wrapped_range`)."""
+    for j in np.flatnonzero(np.array(joints.kinds) == "angle"):
+        wrapped = _wrapped_range(q[:, j])
+        if wrapped is not None:
+            yield int(j), wrapped
+
+
 def _unwrapped(q: Array, joints: JointSpec) -> Array:
     """``q`` with each wrapped revolute joint (:func:`_wrapped_range`) unwrapped over its finite positions (jumps over π)."""
     q = np.array(q, dtype=float)
-    for j in np.flatnonzero(np.array(joints.kinds) == "angle"):
-        if _wrapped_range(q[:, j]) is None:
-            continue
+    for j, _ in _wrapped_joints(q, joints):
         finite = np.isfinite(q[:, j])
         q[finite, j] = np.unwrap(q[finite, j])
     return q
@@ -594,11 +600,7 @@ def _into_range(means: Array, q: Array, joints: JointSpec) -> Array:
     """
     means = np.array(means, dtype=float)
     turn = 2.0 * math.pi
-    for j in np.flatnonzero(np.array(joints.kinds) == "angle"):
-        wrapped = _wrapped_range(q[:, j])
-        if wrapped is None:
-            continue
-        low, high = wrapped
+    for j, (low, high) in _wrapped_joints(q, joints):
         mean = means[:, j]
         if low < 0.0:
             outside = ~((mean > low) & (mean <= high))
