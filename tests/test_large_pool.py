@@ -56,6 +56,64 @@ def test_a_probe_that_misses_the_identifiable_set_costs_a_second_pass_not_a_wron
     assert calls == [(150, 400), (300, 400), (400, 400)]  # a probe that hits: one pass
 
 
+def test_qr_updates_in_a_second_thread_give_the_inline_analysis_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each chunk's QR update overlapping the next chunk's Jacobian changes nothing: the same R, scales and blocks."""
+    import wrenchcal.design as design
+
+    robot = get_robot("medrue")
+    whole, _ = make_pools(robot, 900, np.random.default_rng(2))
+    monkeypatch.setattr(design, "THREADED_PASS_FROM", 10**9)
+    inline_ident, inline = analyse_large_pool(robot, whole.q, chunk=100)
+    monkeypatch.setattr(design, "THREADED_PASS_FROM", 0)
+    monkeypatch.setattr(design, "pass_threads", lambda threads, size, threaded_from=0: 2)
+    threaded_ident, threaded = analyse_large_pool(robot, whole.q, chunk=100)
+    np.testing.assert_array_equal(threaded.blocks, inline.blocks)
+    np.testing.assert_array_equal(threaded.scale, inline.scale)
+    np.testing.assert_array_equal(threaded_ident.singular_values, inline_ident.singular_values)
+    assert threaded_ident.identifiable_names == inline_ident.identifiable_names
+
+
+def test_an_error_in_the_background_qr_update_is_raised_not_lost(monkeypatch: pytest.MonkeyPatch) -> None:
+    import wrenchcal.design as design
+    import wrenchcal.jacobian as jacobian
+
+    robot = get_robot("medrue")
+    whole, _ = make_pools(robot, 300, np.random.default_rng(2))
+    monkeypatch.setattr(design, "pass_threads", lambda threads, size, threaded_from=0: 2)
+    original = jacobian._TriangularFactor.add
+    calls: list[int] = []
+
+    def failing(self: _TriangularFactor, jac: np.ndarray) -> None:
+        calls.append(jac.shape[0])
+        if len(calls) == 4:  # the pass's second chunk (the probe took two)
+            raise ValueError("LAPACK dgeqrf failed (info -4)")
+        original(self, jac)
+
+    monkeypatch.setattr(jacobian._TriangularFactor, "add", failing)
+    with pytest.raises(ValueError, match="dgeqrf failed"):
+        analyse_large_pool(robot, whole.q, chunk=100)
+
+
+def test_inverse_kinematics_in_parts_and_threads_equals_one_call(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A batch solved in parts of 700 poses, on 3 threads, is the batch solved at once, bit for bit."""
+    import wrenchcal.design as design
+
+    robot = get_robot("medrue")
+    rng = np.random.default_rng(7)
+    config = robot.config["pools"]["whole"]
+    count = 5000
+    position = np.column_stack([rng.uniform(*config["x_mm"], count), rng.uniform(*config["y_mm"], count), rng.choice(config["layers_z_mm"], count)]) * 1e-3
+    angles = np.deg2rad(np.column_stack([rng.uniform(*config[key], count) for key in ("alpha_deg", "beta_deg", "gamma_deg")]))
+    whole = robot.inverse(position, euler_xyz(angles[:, 0], angles[:, 1], angles[:, 2]))
+    monkeypatch.setattr(workspace, "INVERSE_PART", 700)
+    monkeypatch.setattr(workspace, "THREADED_INVERSE_FROM", 1000)
+    monkeypatch.setattr(design, "pass_threads", lambda threads, size, threaded_from=0: 3 if size > threaded_from else 1)
+    q, valid = workspace._inverse(robot, position, angles)
+    assert 0 < np.count_nonzero(valid) < count
+    np.testing.assert_array_equal(valid, whole.valid)
+    np.testing.assert_array_equal(q, whole.q)
+
+
 def test_frame_product_equals_numpy_einsum_bit_for_bit() -> None:
     rng = np.random.default_rng(3)
     for count in (1, 7, 8193):

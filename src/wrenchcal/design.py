@@ -470,11 +470,15 @@ MAX_PASS_THREADS: Final[int] = 4
 bandwidth beyond a few cores."""
 
 
-def pass_threads(settings_threads: int | None, size: int) -> int:
-    """Threads for O1's passes over a pool of ``size`` candidates (see :attr:`DetmaxSettings.threads`)."""
+def pass_threads(settings_threads: int | None, size: int, threaded_from: int = THREADED_PASS_FROM) -> int:
+    """Threads for O1's passes over a pool of ``size`` candidates (see :attr:`DetmaxSettings.threads`).
+
+    ``threaded_from``: the size above which more than one thread is used (other
+    batched work, such as the pool's inverse kinematics, has its own).
+    """
     if settings_threads is not None:
         return int(settings_threads)
-    if size <= THREADED_PASS_FROM:
+    if size <= threaded_from:
         return 1
     from multiprocessing import parent_process  # here: only large pools need it, and the import is not free
 

@@ -12,6 +12,7 @@ of calibration configurations as the prediction function of
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Final
 
@@ -169,6 +170,48 @@ class _TriangularFactor:
         return out if out.shape[0] else np.zeros((1, self.params))
 
 
+class _Background:
+    """Runs one task at a time in a second thread, in the order given, or inline when ``enabled`` is False.
+
+    :meth:`run` waits for the previous task before it starts the next one, so
+    the tasks run one after the other exactly as inline (the same results, bit
+    for bit), while the caller's own work overlaps the task in flight.  Used as
+    a context manager, it waits for the last task on exit and re-raises its
+    exception.
+    """
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self._executor: ThreadPoolExecutor | None = None
+        self._pending: Future[None] | None = None
+
+    def __enter__(self) -> _Background:
+        if self.enabled:
+            self._executor = ThreadPoolExecutor(1)
+        return self
+
+    def run(self, task: Callable[[Array], None], argument: Array) -> None:
+        """Wait for the previous task (re-raising its exception), then start ``task(argument)``."""
+        if self._executor is None:
+            task(argument)
+            return
+        self._wait()
+        self._pending = self._executor.submit(task, argument)
+
+    def _wait(self) -> None:
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            pending.result()
+
+    def __exit__(self, *exc_info: object) -> None:
+        try:
+            if exc_info[0] is None:
+                self._wait()
+        finally:
+            if self._executor is not None:
+                self._executor.shutdown(wait=True, cancel_futures=True)
+
+
 LARGE_POOL: Final[int] = 200_000
 """Pools of more configurations are analysed in bounded memory by :func:`analyse_large_pool`
 (float32 blocks): a float64 Jacobian of 10⁶ MedRUE configurations alone is 2.4 GB."""
@@ -228,7 +271,10 @@ def analyse_large_pool(
     threshold), a second pass computes the Jacobian again for the right columns.
     The analysis is the pool's in either case.  Memory: the blocks, ``N x 6 x m``
     of ``dtype`` (float32 halves it; DETMAX computes in float64 on these values),
-    plus one chunk.  Time: one Jacobian evaluation of the pool and the probe's.
+    plus two chunks.  Time: one Jacobian evaluation of the pool and the probe's;
+    where :func:`wrenchcal.design.pass_threads` allows a second thread, each chunk's
+    QR update runs in it while the next chunk's Jacobian is evaluated (the updates
+    run in the same order: the same ``R``, bit for bit).
 
     Parameters
     ----------
@@ -247,6 +293,8 @@ def analyse_large_pool(
     ValueError
         If a configuration is not assembled at nominal, or an identifiable column is zero.
     """
+    from wrenchcal.design import pass_threads  # here: the other users of this module need no DETMAX
+
     size, params = q.shape[0], len(robot.params)
     nominal = robot.params.nominal
 
@@ -264,14 +312,19 @@ def analyse_large_pool(
 
     triangular = _TriangularFactor(params)
     squares = np.zeros(params)
-    blocks = np.empty((size, 6, guess.shape[0]), dtype=dtype)
-    for start, jac in chunks():
+
+    def accumulate(jac: Array) -> None:
         flat = jac.reshape(-1, params)
         triangular.add(jac)
-        squares += np.einsum("ij,ij->j", flat, flat)
-        blocks[start : start + chunk] = jac[:, :, guess]
-        if progress is not None:
-            progress(min(start + chunk, size), size)
+        squares[:] += np.einsum("ij,ij->j", flat, flat)
+
+    blocks = np.empty((size, 6, guess.shape[0]), dtype=dtype)
+    with _Background(pass_threads(None, size) > 1) as background:
+        for start, jac in chunks():
+            background.run(accumulate, jac)  # the QR update of chunk k runs while chunk k + 1 is evaluated
+            blocks[start : start + chunk] = jac[:, :, guess]
+            if progress is not None:
+                progress(min(start + chunk, size), size)
     ident = robot_identifiability(robot, triangular.factor(), robot.params.names)
     free = np.asarray(ident.identifiable, dtype=np.intp)
     scale = np.sqrt(squares[free] / size)  # scaling.pool_block_scale of the free columns
