@@ -128,6 +128,22 @@ Candidates are confirmed exactly (``eigvalsh`` of the ``m x m`` matrix
 ``screen_growth``, until the best exact value reaches the largest bound not
 yet evaluated: the choice is the brute-force argmax.
 
+Informative rows
+----------------
+A gravity wrench has :math:`F \cdot T = 0` whatever the parameters (the torque
+of the weight about the sensor is perpendicular to it), so :math:`[T; F]^T J_i
+= 0`: every block has rank 5 of 6.  Before anything else, each float64 block
+is replaced by its 5 informative rows, :math:`H_i J_i` without its last row,
+where the Householder reflection :math:`H_i` maps the block's left null vector
+(one step of inverse iteration on :math:`J_i J_i^T`) onto the last row.
+:math:`H_i` is orthogonal, so :math:`J_i^T J_i`, every index, bound and choice
+are those of the full blocks, to rounding, with a sixth less arithmetic (the
+O1 selection on the MedRUE's 40,000-pose pool: about 1.3x faster).  The
+reduction is used only where every block's dropped row is below
+:data:`NULL_ROW_TOLERANCE` of its norm; other blocks (a sensor-bias column,
+random test blocks, a float32 pool whose rounding leaves about 10⁻⁷ in the
+sixth direction) are used as they are.
+
 Scaling of the blocks
 ---------------------
 O1 is invariant to a fixed column scaling of all blocks
@@ -495,6 +511,12 @@ the chunk's products, about ``4096 r m`` floats, stay in the processor's cache."
 FLOAT32_UNIT: Final[float] = 2.0**-24
 """Unit roundoff of float32, for the error bounds of the float32 screening."""
 
+SHRINK_MARGIN: Final[float] = 1e-6
+"""Relative margin on the shrink factor ``lambda_min(start^-1 end)`` of an accepted excursion
+(:meth:`_GainBounds.commit`): the eigenvalue's rounding error is about ``m u kappa(start)``,
+below 10⁻⁸ for a condition number up to 10⁶, and a start worse than that loses only this bound's
+tightness, never its validity, while the factor stays above zero."""
+
 LOG_BOUND_SAFETY: Final[float] = 1e-9
 """Added to every stored log bound of the O1 screening: a margin for rounding
 (the bounds are products of exact values and shrink factors)."""
@@ -751,6 +773,32 @@ class _GainBounds:
             for where, keys in reversed(self.saved):
                 self.key[where] = keys
         self.saved, self.level = None, level
+
+    def commit(self, level: float, start: NDArray[np.float64], end: NDArray[np.float64]) -> None:
+        """An accepted excursion took ``M`` from ``start`` (level ``level``) to ``end``: raise the level if that is tighter.
+
+        The level :meth:`removed` kept during the excursion multiplies the shrink
+        factors of its removals and ignores its additions.  The excursion as a
+        whole gives ``end ⪰ c start`` with ``c = lambda_min(start^-1 end)``, the
+        smallest generalised eigenvalue, which after an exchange of similar
+        points is close to 1.  So every key set before the excursion is valid
+        with the level ``level + log c``; a key set during it keeps its bound
+        exactly (it is raised by as much as the level).  ``c`` is used with a
+        relative margin :data:`SHRINK_MARGIN`, wide beside the rounding of the
+        ``m x m`` eigenvalue problem for any regular ``start``.
+        """
+        touched = np.zeros(self.pool.size, dtype=bool)
+        for where, _ in self.saved or ():
+            touched[where] = True
+        self.saved = None
+        whitener = np.linalg.inv(np.linalg.cholesky(start))
+        shrink = float(np.linalg.eigvalsh(whitener @ end @ whitener.T)[0]) * (1.0 - SHRINK_MARGIN)
+        if not shrink > 0.0:
+            return
+        raised = level + math.log(shrink)
+        if raised > self.level:
+            self.key[touched] += raised - self.level
+            self.level = raised
 
 
 class _Packed:
@@ -1011,6 +1059,10 @@ class _DOptimal:
         self.info, self.updates = saved.info, saved.updates
         cast(_GainBounds, self.bounds).restore(saved.level)
 
+    def commit(self, saved: _Saved) -> None:
+        """The excursion from ``saved`` was accepted: tighten the bounds' level by its net change of ``M``."""
+        cast(_GainBounds, self.bounds).commit(saved.level, saved.info, self.info)
+
     def _whitener(self) -> NDArray[np.float64]:
         return cast(NDArray[np.float64], np.linalg.inv(np.linalg.cholesky(self.info)))
 
@@ -1116,6 +1168,9 @@ class _Spectral:
 
     def restore(self, saved: _Saved) -> None:
         self.info, self.updates = saved.info, saved.updates
+
+    def commit(self, saved: _Saved) -> None:
+        """The excursion from ``saved`` was accepted (nothing to keep)."""
 
     def update(self, candidate: int, sign: float) -> None:
         block = self.pool.gather(np.array([candidate]))[0]
@@ -1256,6 +1311,9 @@ class _TaskOptimal:
         self.info, self.updates = saved.info, saved.updates
         self.cov = saved.task_state[0]
         self._cached = None
+
+    def commit(self, saved: _Saved) -> None:
+        """The excursion from ``saved`` was accepted (nothing to keep)."""
 
     def _factors(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
         """``L`` (``C = L L^T``), ``H = L U B^½`` (``C A C = H H^T``), the directions ``W = L U``, the ``beta_k`` (descending) and ``lambda_max(C)``.
@@ -1458,6 +1516,93 @@ def _check_blocks(blocks: ArrayLike, chunk_size: int) -> NDArray[np.floating]:
     return arr
 
 
+NULL_ROW_TOLERANCE: Final[float] = 1e-8
+"""A block's left null vector ``u`` counts as one where ``||u^T J_i|| <= NULL_ROW_TOLERANCE ||J_i||_F``
+(:func:`_without_null_row`): dropping that row changes ``J_i^T J_i`` by at most 10⁻¹⁶ of its
+size, the rounding of float64."""
+
+NULL_ROW_PROBE: Final[int] = 64
+"""Blocks checked for a left null vector before the whole pool is (most pools either all have one or do not)."""
+
+_NULL_START: Final = np.array([0.9, -0.6, 0.7, 0.4, -0.8, 0.5])
+"""The start vector of the inverse iteration (any fixed vector with no special direction)."""
+
+
+def _solve_positive_definite(matrices: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x_c = A_c^-1 b`` for many small positive definite ``A_c`` (``matrices[:, :, c]``, shape ``(r, r, c)``): ``(r, c)``.
+
+    Cholesky factorisation and the two triangular solves, vectorised over the
+    ``c`` matrices (for ``r = 6``, about ten times faster than
+    :func:`numpy.linalg.solve`, which calls LAPACK once per matrix).
+    """
+    rows, count = matrices.shape[0], matrices.shape[2]
+    lower = np.zeros((rows, rows, count))
+    for j in range(rows):
+        lower[j, j] = np.sqrt(matrices[j, j] - np.einsum("kc,kc->c", lower[j, :j], lower[j, :j]))
+        for i in range(j + 1, rows):
+            lower[i, j] = (matrices[i, j] - np.einsum("kc,kc->c", lower[i, :j], lower[j, :j])) / lower[j, j]
+    forward = np.empty((rows, count))
+    for i in range(rows):
+        forward[i] = (rhs[i] - np.einsum("kc,kc->c", lower[i, :i], forward[:i])) / lower[i, i]
+    solution = np.empty((rows, count))
+    for i in reversed(range(rows)):
+        solution[i] = (forward[i] - np.einsum("kc,kc->c", lower[i + 1 :, i], solution[i + 1 :])) / lower[i, i]
+    return solution
+
+
+def _reflect_null_row(blocks: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
+    """Write the informative rows of ``blocks`` ``(c, r, m)`` to ``out`` ``(c, r - 1, m)``; whether every block has a null vector.
+
+    The null vector ``u_i`` of ``J_i J_i^T`` (``r x r``) by one step of inverse
+    iteration with the shift ``1e-15 tr(J_i J_i^T)`` (the other eigenvalues of a
+    gravity-wrench block are above 10⁻² of the largest, so the step leaves about
+    10⁻¹³ of them: measured on the MedRUE's pool, ``||u^T J_i||`` at most 10⁻¹² of
+    ``||J_i||_F``); the Householder reflection ``H_i`` that maps ``u_i`` to
+    ``-+e_r`` is orthogonal, so ``(H_i J_i)^T (H_i J_i) = J_i^T J_i``, and its last row
+    ``u_i^T J_i`` is checked against :data:`NULL_ROW_TOLERANCE`.
+    """
+    rows = blocks.shape[1]
+    gram = np.ascontiguousarray(np.matmul(blocks, blocks.transpose(0, 2, 1)).transpose(1, 2, 0))  # (r, r, c)
+    trace = np.einsum("iic->c", gram)
+    shift = np.where(trace > 0.0, 1e-15 * trace, 1.0)  # a zero block: any u
+    for i in range(rows):
+        gram[i, i] += shift
+    u = _solve_positive_definite(gram, np.resize(_NULL_START, rows)).T
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    u[:, -1] += np.where(u[:, -1] >= 0.0, 1.0, -1.0)  # v: H = I - 2 v v^T / v^T v maps u to -+e_r
+    scaled = u * (2.0 / np.einsum("na,na->n", u, u))[:, None]
+    projection = np.matmul(u[:, None, :], blocks)  # (c, 1, m): v^T J_i
+    np.subtract(blocks[:, :-1], scaled[:, :-1, None] * projection, out=out)
+    last = blocks[:, -1] - scaled[:, -1:] * projection[:, 0]
+    return bool(np.all(np.einsum("nk,nk->n", last, last) <= NULL_ROW_TOLERANCE**2 * np.einsum("nak,nak->n", blocks, blocks)))
+
+
+def _without_null_row(blocks: NDArray[np.floating], chunk_size: int) -> NDArray[np.floating]:
+    """Float64 blocks ``(N, r, m)`` with one row fewer when every block has a left null vector; else ``blocks``.
+
+    A gravity wrench has ``F . T = 0`` (the torque of the weight about the sensor
+    is perpendicular to it) whatever the parameters, so ``[T; F]^T J_i = 0`` for
+    every block of its Jacobian: each block has rank 5 of 6.  Its ``r - 1``
+    informative rows (:func:`_reflect_null_row`) have the same ``J_i^T J_i``, so every
+    index, bound and choice is that of the full blocks, to rounding, with a sixth
+    less arithmetic (about 1.3x faster on the MedRUE's pool).  Blocks without one
+    (a sensor-bias column, or a float32 pool, whose rounding leaves about 10⁻⁷ in
+    the sixth direction) are used as they are.
+    """
+    size, rows, params = blocks.shape
+    if blocks.dtype != np.float64 or rows < 2:
+        return blocks
+    with np.errstate(all="ignore"):  # an overflow (entries near 1e154) gives NaN: a failed check, the full rows
+        probe = np.asarray(blocks[:NULL_ROW_PROBE], dtype=np.float64)
+        if not _reflect_null_row(probe, np.empty((probe.shape[0], rows - 1, params))):
+            return blocks
+        out = np.empty((size, rows - 1, params))
+        for start in range(0, size, chunk_size):
+            if not _reflect_null_row(np.asarray(blocks[start : start + chunk_size], dtype=np.float64), out[start : start + chunk_size]):
+                return blocks
+    return out
+
+
 def _check_n(n: object, shape: tuple[int, ...]) -> int:
     """``n`` as an int in ``[ceil(m / r), N]`` for blocks of ``shape`` ``(N, r, m)``."""
     size, rows, params = shape
@@ -1510,7 +1655,8 @@ def greedy_order(blocks: ArrayLike, n: int, settings: DetmaxSettings = DetmaxSet
         pool has an all-zero parameter column.
     """
     arr = _check_blocks(blocks, settings.chunk_size)
-    order, _, _ = _greedy_start(_Pool(arr, settings.chunk_size), _check_n(n, arr.shape), settings)
+    n = _check_n(n, arr.shape)
+    order, _, _ = _greedy_start(_Pool(_without_null_row(arr, settings.chunk_size), settings.chunk_size), n, settings)
     return order
 
 
@@ -1591,7 +1737,7 @@ def select_configurations(
     if index in TASK_INDEX_NAMES:
         task = _check_task(target, prior, arr, settings)
 
-    pool = _Pool(arr, settings.chunk_size)
+    pool = _Pool(_without_null_row(arr, settings.chunk_size), settings.chunk_size)
     bounds: _GainBounds | None = None
     if start_indices is not None:
         start, start_evaluations = _check_start(start_indices, n, size), 0
@@ -1678,6 +1824,7 @@ def select_configurations(
             if improved and trial is not None:  # a blocked excursion scores -inf: never an improvement
                 design, best_score = trial, score
                 first_moves.clear()
+                engine.commit(saved)
             else:
                 engine.restore(saved)
                 in_design[:] = False
