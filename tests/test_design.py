@@ -107,6 +107,38 @@ def test_gain_bounds_stay_upper_bounds_through_additions_and_removals(dtype) -> 
     np.testing.assert_allclose(engine.info, engine.pool.information(np.array(current)), rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_an_accepted_excursion_raises_the_level_and_every_bound_still_holds(seed: int) -> None:
+    """commit(): keys set before the excursion are valid at the raised level lambda_min(M_start^-1 M_end);
+    keys set during it keep their bound; no bound falls below an exact gain."""
+    blocks = toy_blocks(300, 6, 9, seed=20 + seed)
+    engine = design._DOptimal(design._Pool(blocks, chunk_size=64), DetmaxSettings(screen_batch=4))
+    rng = np.random.default_rng(seed)
+    current = list(rng.choice(300, size=14, replace=False))
+    engine.load(np.array(current))
+    bounds = engine.bounds
+    raised = 0
+    for _ in range(12):
+        saved = engine.snapshot()
+        for sign in (1.0, -1.0, 1.0, -1.0):  # an exchange of two points, with screened additions
+            excluded = np.isin(np.arange(300), current)
+            chosen = engine.best_addition(excluded) if sign > 0 else int(current[int(rng.integers(len(current)))])
+            current.append(chosen) if sign > 0 else current.remove(chosen)
+            engine.update(chosen, sign)
+        during = {int(i) for where, _ in bounds.saved for i in np.arange(300)[where]}
+        before = (bounds.key - bounds.level).copy()
+        level = bounds.level
+        engine.commit(saved)
+        raised += bounds.level > level
+        after = bounds.key - bounds.level
+        moved = np.array(sorted(during), dtype=int)
+        np.testing.assert_allclose(after[moved], before[moved], rtol=0, atol=1e-12)  # a key set during it: the same bound
+        assert np.all(after <= before + 1e-12)  # never looser
+        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(300), whitener_of(engine.info))
+        assert np.all(exact <= np.exp(after))
+    assert raised > 0
+
+
 def test_each_o1_addition_is_the_brute_force_argmax() -> None:
     blocks = toy_blocks(2000, 6, 10, seed=13)
     engine = design._DOptimal(design._Pool(blocks, chunk_size=512), DetmaxSettings(screen_batch=2))
