@@ -1521,6 +1521,9 @@ NULL_ROW_TOLERANCE: Final[float] = 1e-8
 (:func:`_without_null_row`): dropping that row changes ``J_i^T J_i`` by at most 10⁻¹⁶ of its
 size, the rounding of float64."""
 
+NULL_ROW_CHUNK: Final[int] = 2048
+"""Blocks reduced together by :func:`_without_null_row` (at most ``chunk_size``): their temporaries stay in cache."""
+
 NULL_ROW_PROBE: Final[int] = 64
 """Blocks checked for a left null vector before the whole pool is (most pools either all have one or do not)."""
 
@@ -1597,8 +1600,9 @@ def _without_null_row(blocks: NDArray[np.floating], chunk_size: int) -> NDArray[
         if not _reflect_null_row(probe, np.empty((probe.shape[0], rows - 1, params))):
             return blocks
         out = np.empty((size, rows - 1, params))
-        for start in range(0, size, chunk_size):
-            if not _reflect_null_row(np.asarray(blocks[start : start + chunk_size], dtype=np.float64), out[start : start + chunk_size]):
+        step = min(chunk_size, NULL_ROW_CHUNK)
+        for start in range(0, size, step):
+            if not _reflect_null_row(np.asarray(blocks[start : start + step], dtype=np.float64), out[start : start + step]):
                 return blocks
     return out
 
