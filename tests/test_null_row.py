@@ -48,6 +48,8 @@ def test_robot_pool_blocks_lose_one_row_and_keep_every_information_matrix(name: 
 
 
 def test_blocks_of_full_rank_float32_blocks_and_single_rows_are_used_as_they_are() -> None:
+    """A float32 pool is not reduced: its rounding leaves about 1e-7 in the null direction, and a reduced
+    copy would add five sixths of the pool's memory to a 10^6 pool's (issue 12: at most 1.5 GB)."""
     rng = np.random.default_rng(0)
     full_rank = rng.standard_normal((300, 6, 10))
     assert design._without_null_row(full_rank, 128) is full_rank

@@ -141,8 +141,8 @@ are those of the full blocks, to rounding, with a sixth less arithmetic (the
 O1 selection on the MedRUE's 40,000-pose pool: about 1.3x faster).  The
 reduction is used only where every block's dropped row is below
 :data:`NULL_ROW_TOLERANCE` of its norm; other blocks (a sensor-bias column,
-random test blocks, a float32 pool whose rounding leaves about 10⁻⁷ in the
-sixth direction) are used as they are.
+random test blocks) are used as they are, and so is a float32 pool (a large
+one: a reduced copy would add five sixths of its memory).
 
 Scaling of the blocks
 ---------------------
@@ -1589,8 +1589,11 @@ def _without_null_row(blocks: NDArray[np.floating], chunk_size: int) -> NDArray[
     informative rows (:func:`_reflect_null_row`) have the same ``J_i^T J_i``, so every
     index, bound and choice is that of the full blocks, to rounding, with a sixth
     less arithmetic (about 1.3x faster on the MedRUE's pool).  Blocks without one
-    (a sensor-bias column, or a float32 pool, whose rounding leaves about 10⁻⁷ in
-    the sixth direction) are used as they are.
+    (a sensor-bias column, random blocks) are used as they are, and so is a
+    float32 pool: its rounding leaves about 10⁻⁷ in the sixth direction, and a
+    reduced copy would add five sixths of its memory to a pool kept in float32
+    because it is large (measured on 10⁶ MedRUE poses: 1.45 GB peak instead of
+    0.95 GB, for about 3.5 s of 30).
     """
     size, rows, params = blocks.shape
     if blocks.dtype != np.float64 or rows < 2:
