@@ -37,3 +37,21 @@ def test_the_console_script_sets_the_default_before_numpy_and_runs_the_cli() -> 
     assert "numpy loaded by the import: False" in out
     assert "wrenchcal, version" in out
     assert "numpy loaded after the default: 1" in out
+
+
+def test_ctrl_c_while_the_command_line_loads_is_one_line_and_status_130() -> None:
+    """A KeyboardInterrupt raised by the import of wrenchcal.cli (as a Ctrl-C while numpy loads would be)."""
+    script = (
+        "import sys\n"
+        "class Interrupt:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'wrenchcal.cli':\n"
+        "            raise KeyboardInterrupt\n"
+        "sys.meta_path.insert(0, Interrupt())\n"
+        "from wrenchcal.console import main\n"
+        "sys.exit(main())\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 130
+    assert done.stderr == "wrenchcal: interrupted\n"
+    assert done.stdout == ""

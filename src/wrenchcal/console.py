@@ -20,6 +20,7 @@ threaded BLAS sets e.g. ``OPENBLAS_NUM_THREADS=4`` and gets it.  The Python API
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import MutableMapping
 from typing import Any
 
@@ -43,8 +44,18 @@ def single_thread_default(environ: MutableMapping[str, str] = os.environ) -> boo
 
 
 def main() -> Any:
-    """The console script: the thread default (before numpy loads), then the command line."""
-    single_thread_default()
-    from wrenchcal.cli import main as cli_main
+    """The console script: the thread default (before numpy loads), then the command line.
 
+    A Ctrl-C while the command line's modules load (numpy, scipy and click take
+    a few tenths of a second) ends as one inside a command does: ``wrenchcal:
+    interrupted`` on stderr and exit status 130, without a traceback.
+    """
+    single_thread_default()
+    try:
+        from wrenchcal.cli import main as cli_main
+    except KeyboardInterrupt:
+        from wrenchcal.errors import EXIT_INTERRUPTED
+
+        sys.stderr.write("wrenchcal: interrupted\n")
+        return EXIT_INTERRUPTED
     return cli_main()
