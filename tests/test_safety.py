@@ -409,6 +409,45 @@ def test_output_transaction_commits_only_on_success(tmp_path) -> None:
     assert (tmp_path / "a.txt").read_text() == "a"
 
 
+def test_success_lines_are_printed_after_the_commit_and_never_for_outputs_that_did_not_appear(tmp_path, capsys, monkeypatch) -> None:
+    import wrenchcal.io as io
+
+    with output_transaction():
+        with atomic_write(tmp_path / "a.txt") as stream:
+            stream.write("a")
+        io.report_written(f"wrote {tmp_path / 'a.txt'}")
+        assert capsys.readouterr().err == ""  # held: the file is not in place yet
+    assert capsys.readouterr().err == f"wrote {tmp_path / 'a.txt'}\n"
+    assert (tmp_path / "a.txt").exists()
+
+    def refuse(tmp: str, target: str) -> None:
+        raise PermissionError(13, "Permission denied", target)
+
+    monkeypatch.setattr(io, "_put_in_place", refuse)
+    with pytest.raises(InputError, match="cannot put the outputs in place"):
+        with output_transaction():
+            with atomic_write(tmp_path / "b.txt") as stream:
+                stream.write("b")
+            io.report_written(f"wrote {tmp_path / 'b.txt'}")
+    assert capsys.readouterr().err == ""
+    assert not (tmp_path / "b.txt").exists()
+    io.report_written("outside a transaction: at once")
+    assert capsys.readouterr().err == "outside a transaction: at once\n"
+
+
+def test_a_verdict_prints_its_success_line_before_the_verdict(tmp_path, capsys) -> None:
+    import wrenchcal.io as io
+
+    with pytest.raises(VerdictError):
+        with output_transaction():
+            with atomic_write(tmp_path / "c.txt") as stream:
+                stream.write("c")
+            io.report_written("wrote c.txt")
+            raise VerdictError("inconsistent: (files written, marked)")
+    assert capsys.readouterr().err == "wrote c.txt\n"
+    assert (tmp_path / "c.txt").exists()
+
+
 def test_non_regular_and_oversized_inputs_are_refused(work, monkeypatch) -> None:
     assert_refused(work, ["forward", "--joints", "/dev/zero", "--out", "o.csv"], "not a regular file")
     import wrenchcal.io as io

@@ -42,6 +42,7 @@ from wrenchcal.io import (
     read_parameters,
     read_sensor_bias,
     read_start_bias,
+    report_written,
     staged_folder,
     write_json,
     write_table,
@@ -289,7 +290,7 @@ def forward(joints_path: str, params_path: str | None, out_path: str, robot_name
         columns[c] = _cells(result.wrench[:, k], result.assembled)
     columns["valid"] = result.valid
     write_table(out_path, columns)
-    click.echo(f"wrote {out_path}: {len(q)} configurations, {int(result.valid.sum())} valid", err=True)
+    report_written(f"wrote {out_path}: {len(q)} configurations, {int(result.valid.sum())} valid")
 
 
 def _cells(values: np.ndarray, defined: np.ndarray) -> list[object]:
@@ -571,7 +572,7 @@ def select(
         prediction = {} if criterion is None else {"prediction": criterion.as_dict(value)}
         refined = {} if refinement is None else {"refine": refinement.as_dict(robot.joints.columns, to_file)}
         write_json(json_path, document | selection | prediction | refined | {"identifiability": _identifiability_document(robot, ident, len(whole))})
-    click.echo(f"{result.message}; wrote {out_path}", err=True)
+    report_written(f"{result.message}; wrote {out_path}")
 
 
 
@@ -663,11 +664,11 @@ def plan(
         columns = {"config_id": [f"h{k + 1:03d}" for k in range(len(held))]} | {c: held[:, k] / robot.joints.to_si[k] for k, c in enumerate(robot.joints.columns)}
         holdout_path = plan_holdout_path(out_path)
         write_table(holdout_path, columns, comments=[f"robot: {robot.name}", f"{holdout} held-out configurations for {Path(out_path).name}: disjoint from it, far from it (farthest-point)"])
-        click.echo(f"wrote {holdout_path}: {holdout} held-out configurations", err=True)
+        report_written(f"wrote {holdout_path}: {holdout} held-out configurations")
     if isinstance(robot, GravityRobot):
         speeds = robot.joint_speeds / robot.joints.to_si
         click.echo("move times use the joint speeds " + ", ".join(f"{c.rsplit('_', 1)[0]} {v:g} {c.rsplit('_', 1)[-1]}/s" for c, v in zip(robot.joints.columns, speeds)), err=True)
-    click.echo(f"wrote {out_path}: {result.message}", err=True)
+    report_written(f"wrote {out_path}: {result.message}")
 
 
 def parse_target_accuracy(text: str) -> tuple[float, str]:
@@ -726,7 +727,7 @@ def _size_plan(
     write_table(sides["sizing_csv"], sizing.columns(), comments=[f"robot: {robot.name}", *sizing.table_lines()[:1], f"floor: {sizing.floor!r} {sizing.unit}", f"target: {target!r} {sizing.unit}"])
     with atomic_write(sides["sizing_png"], "wb") as stream:
         stream.write(sizing_png(sizing))
-    click.echo(f"wrote {sides['sizing_csv']} and {sides['sizing_png'].name}", err=True)
+    report_written(f"wrote {sides['sizing_csv']} and {sides['sizing_png'].name}")
     if sizing.choice is None:
         raise VerdictError(
             f"gravity alone cannot reach {target:g} {sizing.unit} RMS {quantity}: the floor is {sizing.floor:.3g} {sizing.unit}, "
@@ -804,7 +805,7 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     if truth_path is not None:
         write_json(truth_path, sim.truth_document(robot, description=f"simulated robot behind {Path(out_path).name} (seed {seed})"))
     write_recording(out_path, sim.recording, robot, comments=[f"robot: {robot.name}", f"simulated recording of {plan_path} (seed {seed})"])
-    click.echo(f"wrote {out_path}: {len(q)} configurations x {samples} samples", err=True)
+    report_written(f"wrote {out_path}: {len(q)} configurations x {samples} samples")
 
 
 def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
@@ -919,7 +920,7 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
         stream.write(document.to_html())
     if no_figures:
         _remove_stale_figures(out_path, list(figure_paths.values()))
-    click.echo(f"calibrated: {result.message}; wrote {out_path}", err=True)
+    report_written(f"calibrated: {result.message}; wrote {out_path}")
     verdict = result.verdict
     if verdict.fails or (strict and verdict.verdict == "inconclusive"):
         raise VerdictError(f"{verdict.verdict}: {verdict.reason} (files written, marked)")
@@ -1004,7 +1005,7 @@ def bag2csv(
     )
     recording = bag_to_recording(bag_path, robot, joint_topic=joint_topic, wrench_topic=wrench_topic, joint_names=names, settings=settings)
     write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from ROS bag {Path(bag_path).name}: {joint_topic}, {wrench_topic}"])
-    click.echo(f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples", err=True)
+    report_written(f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples")
 
 
 class _StillnessOptions(TypedDict, total=False):
@@ -1074,10 +1075,9 @@ def still(
     recording = logs_to_recording(joints_path, wrench_path, robot, joint_columns=columns, settings=settings)
     write_recording(out_path, recording, robot, comments=[f"robot: {robot.name}", f"from logs {Path(joints_path).name}, {Path(wrench_path).name}"])
     left_out = sum(c.startswith("left out: still window") for c in recording.comments)
-    click.echo(
+    report_written(
         f"wrote {out_path}: {len(recording.config_ids)} still windows, {len(recording.sample_config)} wrench samples"
         + (f" ({left_out} window(s) with fewer than {settings.min_samples} wrench samples left out)" if left_out else ""),
-        err=True,
     )
 
 
@@ -1186,7 +1186,7 @@ def reproduce(
     click.echo("stage times (s):", err=True)
     for name, seconds in study.times.seconds.items():
         click.echo(f"    {name:28s} {seconds:8.2f}", err=True)
-    click.echo(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}", err=True)
+    report_written(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}")
 
 
 def _print_arm_indices(by_index: dict) -> None:
@@ -1293,7 +1293,7 @@ def _reproduce_arm(
     click.echo("stage times (s):", err=True)
     for name, seconds in study.times.seconds.items():
         click.echo(f"    {name:28s} {seconds:8.2f}", err=True)
-    click.echo(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}", err=True)
+    report_written(f"total {time.perf_counter() - start:.1f} s; report in {Path(out_dir) / 'report.html'}")
 
 
 def _split_list(option: str, text: str) -> list[str]:
@@ -1375,4 +1375,4 @@ def sweep(
     result = run_sweep(robot, grid, workers=workers, scheduler=scheduler, log=lambda line: click.echo(line, err=True), on_progress=_Progress())
     with staged_folder(out_dir, "sweep") as staging:  # a complete sweep replaces the folder at the end, or nothing does
         write_sweep(result, staging)
-    click.echo(f"{result.message}; {time.perf_counter() - start:.1f} s; wrote {Path(out_dir) / 'sweep.csv'} and sweep.png", err=True)
+    report_written(f"{result.message}; {time.perf_counter() - start:.1f} s; wrote {Path(out_dir) / 'sweep.csv'} and sweep.png")

@@ -49,6 +49,7 @@ import os
 import re
 import shutil
 import stat
+import sys
 import tempfile
 from pathlib import Path
 from typing import IO, Any, Iterator, Mapping, NamedTuple, Sequence, overload
@@ -90,6 +91,7 @@ class OutputTransaction:
         self.files: list[tuple[str, str]] = []  # (temporary, target)
         self.folders: list[tuple[str, str, str]] = []  # (temporary folder, target folder, command that wrote it)
         self.made: list[str] = []  # parent folders created for outputs, outermost first
+        self.messages: list[str] = []  # success lines, printed once the outputs are in place (:func:`report_written`)
 
     def commit(self) -> None:
         """Put every output in place; Ctrl-C and SIGTERM wait until it is done (no half-committed outputs)."""
@@ -114,6 +116,14 @@ class OutputTransaction:
         self.files.clear()
         self.folders.clear()
         self.made.clear()
+        self.messages.clear()
+
+    def announce(self) -> None:
+        """Print the success lines held for after the commit, on stderr, in the order given."""
+        for message in self.messages:
+            sys.stderr.write(message + "\n")
+        sys.stderr.flush()
+        self.messages.clear()
 
 
 _TRANSACTION: contextvars.ContextVar[OutputTransaction | None] = contextvars.ContextVar("wrenchcal_output_transaction", default=None)
@@ -144,6 +154,7 @@ def output_transaction() -> Iterator[OutputTransaction]:
             except OSError:
                 transaction.rollback()
                 raise exc from None
+            transaction.announce()
         else:
             transaction.rollback()
         raise
@@ -153,8 +164,24 @@ def output_transaction() -> Iterator[OutputTransaction]:
         except OSError as exc:
             transaction.rollback()
             raise InputError(f"cannot put the outputs in place: {_os_reason(exc)}") from None
+        transaction.announce()
     finally:
         _TRANSACTION.reset(token)
+
+
+def report_written(message: str) -> None:
+    """Print ``message`` (a success line: what was written) on stderr once the outputs are in place.
+
+    Inside an :func:`output_transaction` it is held until the commit and
+    dropped on a rollback, so that no "wrote FILE" is printed for a file that
+    never appeared; outside one it is printed now.
+    """
+    current = _TRANSACTION.get()
+    if current is None:
+        sys.stderr.write(message + "\n")
+        sys.stderr.flush()
+    else:
+        current.messages.append(message)
 
 
 def _os_reason(exc: OSError) -> str:
