@@ -139,6 +139,34 @@ def test_an_accepted_excursion_raises_the_level_and_every_bound_still_holds(seed
     assert raised > 0
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_an_excursion_that_grows_m_in_every_direction_leaves_the_bounds_valid(seed: int) -> None:
+    """r >= m: two additions and one removal can leave M_end > M_start in every direction (c > 1);
+    the level must not rise above the excursion's start then (helper-29's counter-example)."""
+    blocks = toy_blocks(200, 6, 4, seed=40 + seed)
+    engine = design._DOptimal(design._Pool(blocks, chunk_size=64), DetmaxSettings(screen_batch=1))
+    rng = np.random.default_rng(seed)
+    current = list(rng.choice(200, size=3, replace=False))
+    engine.load(np.array(current))
+    bounds = engine.bounds
+    grew = 0
+    for _ in range(10):
+        saved = engine.snapshot()
+        start_info = engine.info.copy()
+        for sign in (1.0, 1.0, -1.0):
+            excluded = np.isin(np.arange(200), current)
+            chosen = engine.best_addition(excluded) if sign > 0 else int(current[int(rng.integers(len(current)))])
+            current.append(chosen) if sign > 0 else current.remove(chosen)
+            engine.update(chosen, sign)
+        white = np.linalg.inv(np.linalg.cholesky(start_info))
+        grew += np.linalg.eigvalsh(white @ engine.info @ white.T)[0] > 1.0
+        engine.commit(saved)
+        assert bounds.level <= saved.level + 1e-12
+        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(200), whitener_of(engine.info))
+        assert np.all(exact <= np.exp(bounds.key - bounds.level) * (1 + 1e-9))
+    assert grew > 0  # the case is exercised
+
+
 def test_each_o1_addition_is_the_brute_force_argmax() -> None:
     blocks = toy_blocks(2000, 6, 10, seed=13)
     engine = design._DOptimal(design._Pool(blocks, chunk_size=512), DetmaxSettings(screen_batch=2))

@@ -781,7 +781,9 @@ class _GainBounds:
         factors of its removals and ignores its additions.  The excursion as a
         whole gives ``end ⪰ c start`` with ``c = lambda_min(start^-1 end)``, the
         smallest generalised eigenvalue, which after an exchange of similar
-        points is close to 1.  So every key set before the excursion is valid
+        points is close to 1; ``c`` is capped at 1 (where ``end`` is larger than
+        ``start`` in every direction, the gains only fell, and the stored bounds
+        stay as they are: ``log(1 + s x) <= s log(1 + x)`` needs ``s >= 1``).  So every key set before the excursion is valid
         with the level ``level + log c``; a key set during it keeps its bound
         exactly (it is raised by as much as the level).  ``c`` is used with a
         relative margin :data:`SHRINK_MARGIN`, wide beside the rounding of the
@@ -792,7 +794,9 @@ class _GainBounds:
             touched[where] = True
         self.saved = None
         whitener = np.linalg.inv(np.linalg.cholesky(start))
-        shrink = float(np.linalg.eigvalsh(whitener @ end @ whitener.T)[0]) * (1.0 - SHRINK_MARGIN)
+        # at most 1: the bound s b_i needs s >= 1 (log(1 + s x) <= s log(1 + x) fails below), and an M
+        # grown in every direction (c > 1) leaves every gain at most its old bound, no lower
+        shrink = min(1.0, float(np.linalg.eigvalsh(whitener @ end @ whitener.T)[0]) * (1.0 - SHRINK_MARGIN))
         if not shrink > 0.0:
             return
         raised = level + math.log(shrink)
