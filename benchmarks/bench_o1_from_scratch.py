@@ -61,7 +61,7 @@ def main() -> None:
 
     settings = design.DetmaxSettings()
     start = time.perf_counter()
-    rows = design._without_null_row(blocks, settings.chunk_size)
+    rows = design.informative_rows(blocks, settings.chunk_size)
     reduced = time.perf_counter()
     order, _, _ = design._greedy_start(design._Pool(rows, settings.chunk_size), options.n, settings)
     middle = time.perf_counter()

@@ -1,4 +1,4 @@
-"""DETMAX on each block's informative rows (design._without_null_row): a gravity-wrench block has rank 5 of 6,
+"""DETMAX on each block's informative rows (design.informative_rows): a gravity-wrench block has rank 5 of 6,
 and dropping its left null direction changes no information matrix, no index and no choice."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def planted_null_blocks(size: int, params: int, seed: int, rows: int = 6) -> np.
 
 
 def without_reduction(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(design, "_without_null_row", lambda blocks, chunk_size: blocks)
+    monkeypatch.setattr(design, "informative_rows", lambda blocks, chunk_size=0: blocks)
 
 
 @pytest.mark.parametrize("name", ["medrue", "ur5e", "panda"])
@@ -38,7 +38,7 @@ def test_robot_pool_blocks_lose_one_row_and_keep_every_information_matrix(name: 
     robot = get_robot(name)
     whole, _ = make_pools(robot, 1500, pool_generator(0))
     blocks = analyse_pool(robot, whole)[1].blocks
-    reduced = design._without_null_row(blocks, chunk_size=400)  # several chunks
+    reduced = design.informative_rows(blocks, chunk_size=400)  # several chunks
     assert reduced.shape == (blocks.shape[0], 5, blocks.shape[2])
     full = np.einsum("nak,nal->nkl", blocks, blocks)
     kept = np.einsum("nak,nal->nkl", reduced, reduced)
@@ -52,19 +52,19 @@ def test_blocks_of_full_rank_float32_blocks_and_single_rows_are_used_as_they_are
     copy would add five sixths of the pool's memory to a 10^6 pool's (issue 12: at most 1.5 GB)."""
     rng = np.random.default_rng(0)
     full_rank = rng.standard_normal((300, 6, 10))
-    assert design._without_null_row(full_rank, 128) is full_rank
+    assert design.informative_rows(full_rank, 128) is full_rank
     planted = planted_null_blocks(300, 10, 1)
     single = planted.astype(np.float32)
-    assert design._without_null_row(single, 128) is single
+    assert design.informative_rows(single, 128) is single
     one_row = planted[:, :1].copy()
-    assert design._without_null_row(one_row, 128) is one_row
+    assert design.informative_rows(one_row, 128) is one_row
 
 
 def test_one_block_without_a_null_vector_after_the_probe_keeps_every_row() -> None:
     blocks = planted_null_blocks(500, 12, 2)
-    assert design._without_null_row(blocks, 100).shape[1] == 5
+    assert design.informative_rows(blocks, 100).shape[1] == 5
     blocks[design.NULL_ROW_PROBE + 300] = np.random.default_rng(3).standard_normal((6, 12))
-    assert design._without_null_row(blocks, 100) is blocks
+    assert design.informative_rows(blocks, 100) is blocks
 
 
 def test_a_zero_block_and_huge_entries_are_handled_without_warnings() -> None:
@@ -72,11 +72,11 @@ def test_a_zero_block_and_huge_entries_are_handled_without_warnings() -> None:
     blocks[7] = 0.0
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        reduced = design._without_null_row(blocks, 64)
+        reduced = design.informative_rows(blocks, 64)
         assert reduced.shape[1] == 5
         np.testing.assert_array_equal(reduced[7], 0.0)
         huge = blocks * 1e200  # J J^T overflows: the reduction is skipped, not a NaN pool
-        assert design._without_null_row(huge, 64) is huge
+        assert design.informative_rows(huge, 64) is huge
 
 
 def test_solve_of_many_small_positive_definite_systems_equals_numpy() -> None:
@@ -91,7 +91,7 @@ def test_solve_of_many_small_positive_definite_systems_equals_numpy() -> None:
 @pytest.mark.parametrize("index", ["O1", "O2", "O3", "O4", "O5", "I"])
 def test_every_index_chooses_the_design_of_the_full_blocks(index: str, monkeypatch: pytest.MonkeyPatch) -> None:
     blocks = planted_null_blocks(400, 14, 6)
-    assert design._without_null_row(blocks, 16384).shape[1] == 5
+    assert design.informative_rows(blocks, 16384).shape[1] == 5
     target = None
     if index == "I":
         weight = np.random.default_rng(7).standard_normal((3, 14))

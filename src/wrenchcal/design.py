@@ -182,6 +182,7 @@ __all__ = [
     "DetmaxSettings",
     "SelectionResult",
     "greedy_order",
+    "informative_rows",
     "select_configurations",
 ]
 
@@ -1522,11 +1523,11 @@ def _check_blocks(blocks: ArrayLike, chunk_size: int) -> NDArray[np.floating]:
 
 NULL_ROW_TOLERANCE: Final[float] = 1e-8
 """A block's left null vector ``u`` counts as one where ``||u^T J_i|| <= NULL_ROW_TOLERANCE ||J_i||_F``
-(:func:`_without_null_row`): dropping that row changes ``J_i^T J_i`` by at most 10⁻¹⁶ of its
+(:func:`informative_rows`): dropping that row changes ``J_i^T J_i`` by at most 10⁻¹⁶ of its
 size, the rounding of float64."""
 
 NULL_ROW_CHUNK: Final[int] = 2048
-"""Blocks reduced together by :func:`_without_null_row` (at most ``chunk_size``): their temporaries stay in cache."""
+"""Blocks reduced together by :func:`informative_rows` (at most ``chunk_size``): their temporaries stay in cache."""
 
 NULL_ROW_PROBE: Final[int] = 64
 """Blocks checked for a left null vector before the whole pool is (most pools either all have one or do not)."""
@@ -1584,8 +1585,15 @@ def _reflect_null_row(blocks: NDArray[np.float64], out: NDArray[np.float64]) -> 
     return bool(np.all(np.einsum("nk,nk->n", last, last) <= NULL_ROW_TOLERANCE**2 * np.einsum("nak,nak->n", blocks, blocks)))
 
 
-def _without_null_row(blocks: NDArray[np.floating], chunk_size: int) -> NDArray[np.floating]:
+def informative_rows(blocks: NDArray[np.floating], chunk_size: int = DetmaxSettings().chunk_size) -> NDArray[np.floating]:
     """Float64 blocks ``(N, r, m)`` with one row fewer when every block has a left null vector; else ``blocks``.
+
+    :func:`select_configurations` and :func:`greedy_order` call it on their
+    ``blocks``; a caller that runs DETMAX many times on the same blocks (the
+    sizing curve of ``plan --target-accuracy``) passes them through it once.
+    The blocks it returns have no null vector left, so the call DETMAX makes
+    on them returns them as they are at once (it checks the first
+    :data:`NULL_ROW_PROBE` blocks).
 
     A gravity wrench has ``F . T = 0`` (the torque of the weight about the sensor
     is perpendicular to it) whatever the parameters, so ``[T; F]^T J_i = 0`` for
@@ -1667,7 +1675,7 @@ def greedy_order(blocks: ArrayLike, n: int, settings: DetmaxSettings = DetmaxSet
     """
     arr = _check_blocks(blocks, settings.chunk_size)
     n = _check_n(n, arr.shape)
-    order, _, _ = _greedy_start(_Pool(_without_null_row(arr, settings.chunk_size), settings.chunk_size), n, settings)
+    order, _, _ = _greedy_start(_Pool(informative_rows(arr, settings.chunk_size), settings.chunk_size), n, settings)
     return order
 
 
@@ -1748,7 +1756,7 @@ def select_configurations(
     if index in TASK_INDEX_NAMES:
         task = _check_task(target, prior, arr, settings)
 
-    pool = _Pool(_without_null_row(arr, settings.chunk_size), settings.chunk_size)
+    pool = _Pool(informative_rows(arr, settings.chunk_size), settings.chunk_size)
     bounds: _GainBounds | None = None
     if start_indices is not None:
         start, start_evaluations = _check_start(start_indices, n, size), 0

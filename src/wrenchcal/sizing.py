@@ -188,6 +188,7 @@ def size_recording(
     """
     from wrenchcal.cache import greedy_order
     from wrenchcal.calibrate import _prior_sigma, nominal_augmented_jacobian
+    from wrenchcal.design import informative_rows
     from wrenchcal.errors import InputError
     from wrenchcal.plan import path_length, move_times, order_configurations, run_detmax
     from wrenchcal.robots.base import GravityRobot
@@ -214,6 +215,7 @@ def size_recording(
         largest = None
         crit = tasks.get(name)
         design_blocks, target, prior = (blocks, None, None) if crit is None else (crit.blocks, crit.target, crit.prior)
+        design_blocks = informative_rows(design_blocks)  # once, not in each of the DETMAX runs below
         greedy = greedy_order(design_blocks, counts[-1]) if counts else None  # every smaller n's greedy start is its prefix
         for n in counts:
             try:
