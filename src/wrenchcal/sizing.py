@@ -214,8 +214,8 @@ def size_recording(
         rows: list[SizingRow] = []
         largest = None
         crit = tasks.get(name)
-        design_blocks, target, prior = (blocks, None, None) if crit is None else (crit.blocks, crit.target, crit.prior)
-        design_blocks = informative_rows(design_blocks)  # once, not in each of the DETMAX runs below
+        weighted, target, prior = (blocks, None, None) if crit is None else (crit.blocks, crit.target, crit.prior)
+        design_blocks = np.asarray(informative_rows(weighted), dtype=np.float64)  # once, not in each of the DETMAX runs below
         greedy = greedy_order(design_blocks, counts[-1]) if counts else None  # every smaller n's greedy start is its prefix
         for n in counts:
             try:
