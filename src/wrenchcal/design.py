@@ -1605,7 +1605,9 @@ def informative_rows(blocks: NDArray[np.floating], chunk_size: int = DetmaxSetti
     float32 pool: its rounding leaves about 10⁻⁷ in the sixth direction, and a
     reduced copy would add five sixths of its memory to a pool kept in float32
     because it is large (measured on 10⁶ MedRUE poses: 1.45 GB peak instead of
-    0.95 GB, for about 3.5 s of 30).
+    0.95 GB, for about 3.5 s of 30; on 10⁶ UR5e poses, ``wrenchcal select``
+    alternated with and without it: 30.4 and 33.7 s against 32.2 and 31.1 s, for
+    1.15 GB peak instead of 0.80 GB).
     """
     size, rows, params = blocks.shape
     if blocks.dtype != np.float64 or rows < 2:
