@@ -60,6 +60,15 @@ def test_blocks_of_full_rank_float32_blocks_and_single_rows_are_used_as_they_are
     assert design.informative_rows(one_row, 128) is one_row
 
 
+def test_the_reduction_does_not_depend_on_the_callers_memory_layout() -> None:
+    """A pool's fresh blocks are a parameter-major view, the cache's a C array: the same rows, bit for bit
+    (else a warm `select` would print an O1 that differs from the cold one in the last digits)."""
+    blocks = planted_null_blocks(3000, 11, 10)
+    strided = np.ascontiguousarray(blocks.transpose(2, 1, 0)).transpose(2, 1, 0)
+    assert not strided.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(design.informative_rows(strided, 700), design.informative_rows(blocks, 700))
+
+
 def test_one_block_without_a_null_vector_after_the_probe_keeps_every_row() -> None:
     blocks = planted_null_blocks(500, 12, 2)
     assert design.informative_rows(blocks, 100).shape[1] == 5

@@ -1613,13 +1613,15 @@ def informative_rows(blocks: NDArray[np.floating], chunk_size: int = DetmaxSetti
     if blocks.dtype != np.float64 or rows < 2:
         return blocks
     with np.errstate(all="ignore"):  # an overflow (entries near 1e154) gives NaN: a failed check, the full rows
-        probe = np.asarray(blocks[:NULL_ROW_PROBE], dtype=np.float64)
+        probe = np.ascontiguousarray(blocks[:NULL_ROW_PROBE], dtype=np.float64)
         if not _reflect_null_row(probe, np.empty((probe.shape[0], rows - 1, params))):
             return blocks
         out = np.empty((size, rows - 1, params))
         step = min(chunk_size, NULL_ROW_CHUNK)
         for start in range(0, size, step):
-            if not _reflect_null_row(np.asarray(blocks[start : start + step], dtype=np.float64), out[start : start + step]):
+            # C order whatever the caller's layout (a pool's fresh blocks are parameter-major views, the
+            # cache's are C arrays): the products then round alike, and cold and warm runs agree bit for bit
+            if not _reflect_null_row(np.ascontiguousarray(blocks[start : start + step], dtype=np.float64), out[start : start + step]):
                 return blocks
     return out
 
