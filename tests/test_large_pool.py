@@ -105,13 +105,30 @@ def test_inverse_kinematics_in_parts_and_threads_equals_one_call(monkeypatch: py
     position = np.column_stack([rng.uniform(*config["x_mm"], count), rng.uniform(*config["y_mm"], count), rng.choice(config["layers_z_mm"], count)]) * 1e-3
     angles = np.deg2rad(np.column_stack([rng.uniform(*config[key], count) for key in ("alpha_deg", "beta_deg", "gamma_deg")]))
     whole = robot.inverse(position, euler_xyz(angles[:, 0], angles[:, 1], angles[:, 2]))
-    monkeypatch.setattr(workspace, "INVERSE_PART", 700)
-    monkeypatch.setattr(workspace, "THREADED_INVERSE_FROM", 1000)
+    monkeypatch.setattr(workspace, "POSE_PART", 700)
+    monkeypatch.setattr(workspace, "THREADED_POSES_FROM", 1000)
     monkeypatch.setattr(design, "pass_threads", lambda threads, size, threaded_from=0: 3 if size > threaded_from else 1)
     q, valid = workspace._inverse(robot, position, angles)
     assert 0 < np.count_nonzero(valid) < count
     np.testing.assert_array_equal(valid, whole.valid)
     np.testing.assert_array_equal(q, whole.q)
+
+
+@pytest.mark.parametrize("name", ["ur5e", "panda"])
+def test_joint_box_pools_in_parts_and_threads_equal_one_call(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A serial arm's pools sampled with forward kinematics in parts of 500, on 3 threads, equal those of one call."""
+    import wrenchcal.design as design
+
+    robot = get_robot(name)
+    monkeypatch.setattr(workspace, "POSE_PART", 10**9)
+    whole, target = make_pools(robot, 4000, pool_generator(3))
+    monkeypatch.setattr(workspace, "POSE_PART", 500)
+    monkeypatch.setattr(workspace, "THREADED_POSES_FROM", 1000)
+    monkeypatch.setattr(design, "pass_threads", lambda threads, size, threaded_from=0: 3 if size > threaded_from else 1)
+    parts_whole, parts_target = make_pools(robot, 4000, pool_generator(3))
+    for pool, other in ((parts_whole, whole), (parts_target, target)):
+        for field in ("q", "position", "orientation", "layer"):
+            np.testing.assert_array_equal(getattr(pool, field), getattr(other, field))
 
 
 def test_frame_product_equals_numpy_einsum_bit_for_bit() -> None:

@@ -39,7 +39,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Final, Protocol
+from functools import partial
+from typing import TYPE_CHECKING, Any, Callable, Final, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,40 +119,47 @@ def _draw_orientations(section: dict, rng: np.random.Generator, count: int) -> A
     return np.column_stack([rng.uniform(low, high, count) for low, high in ranges])
 
 
-INVERSE_PART: Final[int] = 8192
-"""Poses solved together by one call of the robot's inverse kinematics: the call's arrays
-stay in the processor's cache (a third faster than one call on a 300,000-pose batch)."""
+POSE_PART: Final[int] = 8192
+"""Configurations evaluated together by one call of the robot's inverse or forward kinematics
+while a pool is sampled: the call's arrays stay in the processor's cache (a third faster than
+one call on a 300,000-pose batch)."""
 
-THREADED_INVERSE_FROM: Final[int] = 50_000
-"""Batches of more poses share their parts among threads (:func:`wrenchcal.design.pass_threads`):
-a 10⁶-configuration pool's inverse kinematics then takes about half the time on two cores."""
+THREADED_POSES_FROM: Final[int] = 50_000
+"""Batches of more configurations share their parts among threads (:func:`wrenchcal.design.pass_threads`):
+a 10⁶-configuration pool's kinematics then takes about half the time on two cores."""
+
+PartResult = TypeVar("PartResult")
+
+
+def _in_parts(count: int, solve: Callable[[slice], PartResult]) -> list[PartResult]:
+    """``solve(part)`` for the contiguous parts of :data:`POSE_PART` of ``range(count)``, in order.
+
+    In threads for a batch of more than :data:`THREADED_POSES_FROM` (numpy
+    releases the GIL in its loops).  The kinematics of one configuration does
+    not depend on the others, so the joined results are the same, bit for bit,
+    whatever the parts and threads.
+    """
+    from wrenchcal.design import pass_threads  # here: sampling a small pool needs no DETMAX
+
+    parts = [slice(start, min(start + POSE_PART, count)) for start in range(0, count, POSE_PART)]
+    threads = pass_threads(None, count, THREADED_POSES_FROM)
+    if threads == 1 or len(parts) <= 1:
+        return [solve(part) for part in parts]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads) as executor:
+        return list(executor.map(solve, parts))
 
 
 def _inverse(robot: InverseKinematics, position: Array, angles: Array) -> tuple[Array, NDArray[np.bool_]]:
-    """Joints (K, n) and validity (K,) of the poses ``position`` (K, 3), orientations ``angles`` (K, 3) rad.
-
-    The batch is solved in contiguous parts of :data:`INVERSE_PART` poses, in
-    threads for a batch of more than :data:`THREADED_INVERSE_FROM` (numpy
-    releases the GIL in its loops); each pose's solution does not depend on the
-    others, so the result is the same, bit for bit, whatever the parts and threads.
-    """
-    from wrenchcal.design import pass_threads  # here: sampling a small pool needs no DETMAX
+    """Joints (K, n) and validity (K,) of the poses ``position`` (K, 3), orientations ``angles`` (K, 3) rad, in parts (:func:`_in_parts`)."""
 
     def solve(part: slice) -> tuple[Array, NDArray[np.bool_]]:
         a = angles[part]
         result = robot.inverse(position[part], euler_xyz(a[:, 0], a[:, 1], a[:, 2]))
         return result.q, result.valid
 
-    count = position.shape[0]
-    parts = [slice(start, min(start + INVERSE_PART, count)) for start in range(0, count, INVERSE_PART)]
-    threads = pass_threads(None, count, THREADED_INVERSE_FROM)
-    if threads == 1 or len(parts) == 1:
-        solved = [solve(part) for part in parts]
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(threads) as executor:
-            solved = list(executor.map(solve, parts))
+    solved = _in_parts(position.shape[0], solve)
     if len(solved) == 1:
         return solved[0]
     return np.concatenate([q for q, _ in solved]), np.concatenate([valid for _, valid in solved])
@@ -386,8 +394,7 @@ class JointBoxWorkspace:
         while kept < count:
             batch = min(max(2 * (count - kept), 256), 100_000)
             q = rng.uniform(self.lower, self.upper, size=(batch, self.lower.size))
-            result = robot.forward(q)
-            ok = result.valid & (self._lowest_height(robot, q, result) >= self.min_height)
+            ok = np.concatenate(_in_parts(batch, partial(self._kept, robot, q)))
             parts.append(q[ok])
             kept += int(np.count_nonzero(ok))
             drawn += batch
@@ -396,11 +403,24 @@ class JointBoxWorkspace:
             if drawn >= 1000 * count and kept < count:
                 raise InputError(f"workspace: only {kept} of {drawn} joint-box draws are within the joint limits and {self.min_height * 1e3:g} mm above the mounting plane; widen [workspace] joint_ranges_deg or lower min_height_mm")
         q = np.concatenate(parts)[:count]
+        poses = _in_parts(count, partial(self._pose, robot, q))
+        position, angles = np.concatenate([p for p, _ in poses]), np.concatenate([a for _, a in poses])
+        return ConfigurationPool(name, q, position, angles, np.zeros(count, dtype=np.int_), 0)
+
+    def _kept(self, robot: ForwardModel, q: Array, part: slice) -> NDArray[np.bool_]:
+        """Which configurations ``q[part]`` (K, n) are assembled and above ``min_height`` (K,)."""
+        q = q[part]
         result = robot.forward(q)
+        return np.asarray(result.valid & (self._lowest_height(robot, q, result) >= self.min_height))
+
+    @staticmethod
+    def _pose(robot: ForwardModel, q: Array, part: slice) -> tuple[Array, Array]:
+        """The tool position (K, 3), m, and orientation ``(α, β, γ)`` (K, 3), rad, of ``q[part]`` (K, n)."""
+        result = robot.forward(q[part])
         if result.rotation is None:
             raise TypeError("workspace: joint-box sampling needs a forward model that reports the tool orientation")
         alpha, beta, gamma = euler_xyz_angles(result.rotation)
-        return ConfigurationPool(name, q, result.position, np.column_stack([alpha, beta, gamma]), np.zeros(count, dtype=np.int_), 0)
+        return result.position, np.column_stack([alpha, beta, gamma])
 
     @staticmethod
     def _lowest_height(robot: ForwardModel, q: Array, result: ForwardResult) -> Array:
