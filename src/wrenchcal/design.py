@@ -161,9 +161,9 @@ from __future__ import annotations
 import math
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Final, cast
+from typing import Final, TypeVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -209,6 +209,9 @@ STOP_MAX_EXCURSION: Final[str] = "no improvement by excursions up to the maximum
 
 STOP_MAX_ITERATIONS: Final[str] = "maximum number of iterations reached"
 """Stop reason: ``max_iterations`` excursions were tried."""
+
+Item = TypeVar("Item")
+Result = TypeVar("Result")
 
 ProgressCallback = Callable[[int, float], None]
 """``progress(iteration, value)``: called with iteration 0 (the start design) and
@@ -505,6 +508,20 @@ def pass_threads(settings_threads: int | None, size: int, threaded_from: int = T
     return max(1, min(cores, MAX_PASS_THREADS))
 
 
+def map_in_threads(function: Callable[[Item], Result], items: Sequence[Item], threads: int) -> list[Result]:
+    """``[function(item) for item in items]``, shared among ``threads`` threads (in order; a call's exception is re-raised).
+
+    Used for batched numpy work (numpy releases the GIL in its loops) whose
+    items are independent, so that the results do not depend on the thread count.
+    """
+    if threads == 1 or len(items) <= 1:
+        return [function(item) for item in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads) as executor:
+        return list(executor.map(function, items))
+
+
 PASS_CHUNK: Final[int] = 4096
 """Candidates per chunk of O1's float32 passes over the pool (at most ``chunk_size``):
 the chunk's products, about ``4096 r m`` floats, stay in the processor's cache."""
@@ -606,15 +623,7 @@ class _GainBounds:
         Each call writes only its own slice of its outputs, so the result does
         not depend on the number of threads or the order they run in.
         """
-        if self.threads == 1:
-            for a, b in self.pool.pass_bounds:
-                work(a, b)
-            return
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(self.threads) as executor:
-            for _ in executor.map(lambda bounds: work(*bounds), self.pool.pass_bounds):
-                pass  # re-raises a chunk's exception
+        map_in_threads(lambda bounds: work(*bounds), self.pool.pass_bounds, self.threads)
 
     def _set(self, where: NDArray[np.intp] | slice, keys: NDArray[np.float64]) -> None:
         if self.saved is not None:
@@ -838,26 +847,37 @@ class _Packed:
         return out
 
     def logdet(self, packed: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Log-determinants of packed matrices ``(p, c)``; ``-inf`` where not positive definite.
-
-        Cholesky factorisation, vectorised over the ``c`` matrices.
-        """
-        count = packed.shape[1]
-        lower = np.zeros((self.r, self.r, count))
-        out = np.zeros(count)
-        positive = np.ones(count, dtype=bool)
-        for j in range(self.r):
-            pivot = packed[self.position[j, j]] - np.einsum("kc,kc->c", lower[j, :j], lower[j, :j])
-            positive &= pivot > 0.0
-            pivot = np.where(positive, pivot, 1.0)
-            out += np.log(pivot)
-            root = np.sqrt(pivot)
-            lower[j, j] = root
-            for i in range(j + 1, self.r):
-                dot = np.einsum("kc,kc->c", lower[i, :j], lower[j, :j])
-                lower[i, j] = (packed[self.position[i, j]] - dot) / root
+        """Log-determinants of packed matrices ``(p, c)``; ``-inf`` where not positive definite (:func:`_cholesky_stack`)."""
+        _, pivots, positive = _cholesky_stack(lambda i, j: packed[self.position[i, j]], self.r, packed.shape[1])
+        out = np.log(pivots).sum(axis=0)
         out[~positive] = -np.inf
         return out
+
+
+def _cholesky_stack(
+    entry: Callable[[int, int], NDArray[np.float64]], rows: int, count: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Cholesky factors of ``count`` symmetric ``rows x rows`` matrices, vectorised over the matrices.
+
+    ``entry(i, j)`` (``i >= j``) is entry ``(i, j)`` of every matrix, shape
+    ``(count,)``.  Returns the factors ``L`` ``(rows, rows, count)``, the pivots
+    ``L_jj^2`` ``(rows, count)`` and whether each matrix is positive definite
+    ``(count,)``; from a matrix's first pivot that is not positive on, its pivots
+    are taken as 1 (its factor then means nothing).
+    """
+    lower = np.zeros((rows, rows, count))
+    pivots = np.empty((rows, count))
+    positive = np.ones(count, dtype=bool)
+    for j in range(rows):
+        pivot = entry(j, j) - np.einsum("kc,kc->c", lower[j, :j], lower[j, :j])
+        positive &= pivot > 0.0
+        pivots[j] = np.where(positive, pivot, 1.0)
+        root = np.sqrt(pivots[j])
+        lower[j, j] = root
+        for i in range(j + 1, rows):
+            dot = np.einsum("kc,kc->c", lower[i, :j], lower[j, :j])
+            lower[i, j] = (entry(i, j) - dot) / root
+    return lower, pivots, positive
 
 
 def _argmax_by_bounds(
@@ -1539,22 +1559,20 @@ _NULL_START: Final = np.array([0.9, -0.6, 0.7, 0.4, -0.8, 0.5])
 def _solve_positive_definite(matrices: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArray[np.float64]:
     """``x_c = A_c^-1 b`` for many small positive definite ``A_c`` (``matrices[:, :, c]``, shape ``(r, r, c)``): ``(r, c)``.
 
-    Cholesky factorisation and the two triangular solves, vectorised over the
-    ``c`` matrices (for ``r = 6``, about ten times faster than
-    :func:`numpy.linalg.solve`, which calls LAPACK once per matrix).
+    Cholesky factorisation (:func:`_cholesky_stack`) and the two triangular
+    solves, vectorised over the ``c`` matrices (for ``r = 6``, about ten times
+    faster than :func:`numpy.linalg.solve`, which calls LAPACK once per
+    matrix); NaN for a matrix that is not positive definite.
     """
     rows, count = matrices.shape[0], matrices.shape[2]
-    lower = np.zeros((rows, rows, count))
-    for j in range(rows):
-        lower[j, j] = np.sqrt(matrices[j, j] - np.einsum("kc,kc->c", lower[j, :j], lower[j, :j]))
-        for i in range(j + 1, rows):
-            lower[i, j] = (matrices[i, j] - np.einsum("kc,kc->c", lower[i, :j], lower[j, :j])) / lower[j, j]
+    lower, _, positive = _cholesky_stack(lambda i, j: matrices[i, j], rows, count)
     forward = np.empty((rows, count))
     for i in range(rows):
         forward[i] = (rhs[i] - np.einsum("kc,kc->c", lower[i, :i], forward[:i])) / lower[i, i]
     solution = np.empty((rows, count))
     for i in reversed(range(rows)):
         solution[i] = (forward[i] - np.einsum("kc,kc->c", lower[i + 1 :, i], solution[i + 1 :])) / lower[i, i]
+    solution[:, ~positive] = np.nan
     return solution
 
 

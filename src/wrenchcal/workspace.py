@@ -139,16 +139,10 @@ def _in_parts(count: int, solve: Callable[[slice], PartResult]) -> list[PartResu
     not depend on the others, so the joined results are the same, bit for bit,
     whatever the parts and threads.
     """
-    from wrenchcal.design import pass_threads  # here: sampling a small pool needs no DETMAX
+    from wrenchcal.design import map_in_threads, pass_threads  # here: sampling a small pool needs no DETMAX
 
     parts = [slice(start, min(start + POSE_PART, count)) for start in range(0, count, POSE_PART)]
-    threads = pass_threads(None, count, THREADED_POSES_FROM)
-    if threads == 1 or len(parts) <= 1:
-        return [solve(part) for part in parts]
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(threads) as executor:
-        return list(executor.map(solve, parts))
+    return map_in_threads(solve, parts, pass_threads(None, count, THREADED_POSES_FROM))
 
 
 def _inverse(robot: InverseKinematics, position: Array, angles: Array) -> tuple[Array, NDArray[np.bool_]]:
