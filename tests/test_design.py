@@ -107,6 +107,19 @@ def test_gain_bounds_stay_upper_bounds_through_additions_and_removals(dtype) -> 
     np.testing.assert_allclose(engine.info, engine.pool.information(np.array(current)), rtol=1e-10, atol=1e-10)
 
 
+def excursion(engine: design._DOptimal, current: list[int], signs: tuple[float, ...], rng: np.random.Generator) -> None:
+    """Moves on ``engine`` and ``current``: +1 adds the screened best addition, -1 removes a random design point."""
+    for sign in signs:
+        if sign > 0:
+            chosen = engine.best_addition(np.isin(np.arange(engine.pool.size), current))
+            assert chosen is not None
+            current.append(chosen)
+        else:
+            chosen = int(current[int(rng.integers(len(current)))])
+            current.remove(chosen)
+        engine.update(chosen, sign)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_an_accepted_excursion_raises_the_level_and_every_bound_still_holds(seed: int) -> None:
     """commit(): keys set before the excursion are valid at the raised level lambda_min(M_start^-1 M_end);
@@ -120,11 +133,7 @@ def test_an_accepted_excursion_raises_the_level_and_every_bound_still_holds(seed
     raised = 0
     for _ in range(12):
         saved = engine.snapshot()
-        for sign in (1.0, -1.0, 1.0, -1.0):  # an exchange of two points, with screened additions
-            excluded = np.isin(np.arange(300), current)
-            chosen = engine.best_addition(excluded) if sign > 0 else int(current[int(rng.integers(len(current)))])
-            current.append(chosen) if sign > 0 else current.remove(chosen)
-            engine.update(chosen, sign)
+        excursion(engine, current, (1.0, -1.0, 1.0, -1.0), rng)  # an exchange of two points, with screened additions
         during = {int(i) for where, _ in bounds.saved for i in np.arange(300)[where]}
         before = (bounds.key - bounds.level).copy()
         level = bounds.level
@@ -153,11 +162,7 @@ def test_an_excursion_that_grows_m_in_every_direction_leaves_the_bounds_valid(se
     for _ in range(10):
         saved = engine.snapshot()
         start_info = engine.info.copy()
-        for sign in (1.0, 1.0, -1.0):
-            excluded = np.isin(np.arange(200), current)
-            chosen = engine.best_addition(excluded) if sign > 0 else int(current[int(rng.integers(len(current)))])
-            current.append(chosen) if sign > 0 else current.remove(chosen)
-            engine.update(chosen, sign)
+        excursion(engine, current, (1.0, 1.0, -1.0), rng)
         white = np.linalg.inv(np.linalg.cholesky(start_info))
         grew += np.linalg.eigvalsh(white @ engine.info @ white.T)[0] > 1.0
         engine.commit(saved)
