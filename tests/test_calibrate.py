@@ -308,6 +308,26 @@ def test_a_robust_fit_that_does_not_converge_falls_back_to_scipy(loop_files, mon
 
 
 @pytest.mark.slow  # the loop_files fixture runs plan, simulate-recording and calibrate
+def test_no_figures_leaves_an_earlier_runs_figures_when_the_new_files_cannot_be_put_in_place(loop_files, tmp_path, monkeypatch) -> None:
+    import wrenchcal.io as io
+    from wrenchcal.cli import calibration_side_files
+
+    out = tmp_path / "cal.json"
+    sides = calibration_side_files(out)
+    sides["figure_residuals"].write_bytes(b"a figure of an earlier run")
+
+    def refuse(tmp: str, target: str) -> None:
+        raise PermissionError(13, "Permission denied", target)
+
+    monkeypatch.setattr(io, "_put_in_place", refuse)
+    result = CliRunner().invoke(main, ["calibrate", "--data", str(loop_files / "rec.csv"), "--out", str(out), "--no-figures"])
+    assert result.exit_code == 2, result.output
+    assert "cannot put the outputs in place" in result.output
+    assert "removed" not in result.output and "calibrated:" not in result.output
+    assert sides["figure_residuals"].read_bytes() == b"a figure of an earlier run"
+
+
+@pytest.mark.slow  # the loop_files fixture runs plan, simulate-recording and calibrate
 def test_no_figures_names_a_stale_figure_it_cannot_remove_and_writes_everything_else(loop_files, tmp_path, monkeypatch) -> None:
     from wrenchcal.cli import calibration_side_files
 

@@ -431,6 +431,13 @@ def test_success_lines_are_printed_after_the_commit_and_never_for_outputs_that_d
             io.report_written(f"wrote {tmp_path / 'b.txt'}")
     assert capsys.readouterr().err == ""
     assert not (tmp_path / "b.txt").exists()
+    done: list[str] = []
+    with pytest.raises(InputError, match="cannot put the outputs in place"):
+        with output_transaction():
+            with atomic_write(tmp_path / "b.txt") as stream:
+                stream.write("b")
+            io.after_commit(lambda: done.append("removed the earlier run's figures"))
+    assert done == []  # an action held for after the commit is dropped with the outputs
     io.report_written("outside a transaction: at once")
     assert capsys.readouterr().err == "outside a transaction: at once\n"
 

@@ -24,6 +24,7 @@ import signal
 import sys
 import threading
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Mapping, NoReturn, Sequence, TypedDict, TypeVar, Unpack
 
@@ -31,8 +32,9 @@ import click
 import numpy as np
 
 from wrenchcal import __version__
-from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED, InputError, Terminated, VerdictError, WrenchcalError, one_line
+from wrenchcal.errors import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED, InputError, Terminated, VerdictError, WrenchcalError, format_items, one_line
 from wrenchcal.io import (
+    after_commit,
     atomic_write,
     check_paths,
     is_special_file,
@@ -771,7 +773,6 @@ def simulate_recording_command(plan_path: str, out_path: str, truth_path: str | 
     and a few configurations offset by a constant pull (a cable).
     """
     from wrenchcal.checks import MAX_WRENCH
-    from wrenchcal.errors import format_items
     from wrenchcal.recording import write_recording
     from wrenchcal.simulate import simulate_plan
 
@@ -827,7 +828,7 @@ def calibration_side_files(out_path: str | os.PathLike[str]) -> dict[str, Path]:
 
 
 def _remove_stale_figures(out_path: str, paths: list[Path]) -> None:
-    """``calibrate --no-figures``: remove the PNGs named after OUT's stem that an earlier run left (after the new files are written).
+    """``calibrate --no-figures``: remove the PNGs named after OUT's stem that an earlier run left (run once the new files are in place).
 
     A file that cannot be removed is named on stderr and left; the run goes on (its other files are written).
     """
@@ -841,9 +842,9 @@ def _remove_stale_figures(out_path: str, paths: list[Path]) -> None:
         except OSError as exc:
             kept.append(f"{path.name} ({exc.strerror or exc})")
     if removed:
-        click.echo(f"removed {len(removed)} figure(s) named after {Path(out_path).name}'s stem, left by an earlier run (--no-figures): {', '.join(removed)}", err=True)
+        click.echo(f"removed {len(removed)} figure(s) named after {Path(out_path).name}'s stem, left by an earlier run (--no-figures): {format_items(removed)}", err=True)
     if kept:
-        click.echo(f"could not remove {len(kept)} figure(s) of an earlier run, which do not match the new files: {', '.join(kept)}", err=True)
+        click.echo(f"could not remove {len(kept)} figure(s) of an earlier run, which do not match the new files: {format_items(kept)}", err=True)
 
 
 @main.command()
@@ -864,7 +865,7 @@ def _remove_stale_figures(out_path: str, paths: list[Path]) -> None:
 @click.option(
     "--no-figures", "no_figures", is_flag=True,
     help="Write the report without its five PNGs (they take about two thirds of the command's time); PNGs named after OUT's stem that an earlier run left "
-    "are removed once the new files are written, so that none is left that does not match them.",
+    "are removed once the new files are in place (not at all when they cannot be), so that none is left that does not match them.",
 )
 @robot_option
 @no_cache_option
@@ -918,8 +919,8 @@ def calibrate(data_path: str, out_path: str, params_path: str | None, keep_outli
         stream.write(document.to_markdown())
     with atomic_write(sides["report_html"]) as stream:
         stream.write(document.to_html())
-    if no_figures:
-        _remove_stale_figures(out_path, list(figure_paths.values()))
+    if no_figures:  # once the new files are in place: a failed commit leaves the earlier run whole, figures included
+        after_commit(partial(_remove_stale_figures, out_path, list(figure_paths.values())))
     report_written(f"calibrated: {result.message}; wrote {out_path}")
     verdict = result.verdict
     if verdict.fails or (strict and verdict.verdict == "inconclusive"):

@@ -52,7 +52,7 @@ import stat
 import sys
 import tempfile
 from pathlib import Path
-from typing import IO, Any, Iterator, Mapping, NamedTuple, Sequence, overload
+from typing import IO, Any, Callable, Iterator, Mapping, NamedTuple, Sequence, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -91,7 +91,7 @@ class OutputTransaction:
         self.files: list[tuple[str, str]] = []  # (temporary, target)
         self.folders: list[tuple[str, str, str]] = []  # (temporary folder, target folder, command that wrote it)
         self.made: list[str] = []  # parent folders created for outputs, outermost first
-        self.messages: list[str] = []  # success lines, printed once the outputs are in place (:func:`report_written`)
+        self.after: list[Callable[[], None]] = []  # run once the outputs are in place (:func:`after_commit`)
 
     def commit(self) -> None:
         """Put every output in place; Ctrl-C and SIGTERM wait until it is done (no half-committed outputs)."""
@@ -116,14 +116,13 @@ class OutputTransaction:
         self.files.clear()
         self.folders.clear()
         self.made.clear()
-        self.messages.clear()
+        self.after.clear()
 
-    def announce(self) -> None:
-        """Print the success lines held for after the commit, on stderr, in the order given."""
-        for message in self.messages:
-            sys.stderr.write(message + "\n")
-        sys.stderr.flush()
-        self.messages.clear()
+    def finish(self) -> None:
+        """Run the actions held for after the commit (:func:`after_commit`), in the order given."""
+        actions, self.after = self.after, []
+        for action in actions:
+            action()
 
 
 _TRANSACTION: contextvars.ContextVar[OutputTransaction | None] = contextvars.ContextVar("wrenchcal_output_transaction", default=None)
@@ -154,7 +153,7 @@ def output_transaction() -> Iterator[OutputTransaction]:
             except OSError:
                 transaction.rollback()
                 raise exc from None
-            transaction.announce()
+            transaction.finish()
         else:
             transaction.rollback()
         raise
@@ -164,24 +163,33 @@ def output_transaction() -> Iterator[OutputTransaction]:
         except OSError as exc:
             transaction.rollback()
             raise InputError(f"cannot put the outputs in place: {_os_reason(exc)}") from None
-        transaction.announce()
+        transaction.finish()
     finally:
         _TRANSACTION.reset(token)
 
 
-def report_written(message: str) -> None:
-    """Print ``message`` (a success line: what was written) on stderr once the outputs are in place.
+def after_commit(action: Callable[[], None]) -> None:
+    """Run ``action`` once the outputs are in place: at the end of the current :func:`output_transaction`, or now outside one.
 
-    Inside an :func:`output_transaction` it is held until the commit and
-    dropped on a rollback, so that no "wrote FILE" is printed for a file that
-    never appeared; outside one it is printed now.
+    Held actions are dropped on a rollback: nothing that should follow the
+    outputs (a success line, removing the files an earlier run left beside
+    them) happens when they did not appear.
     """
     current = _TRANSACTION.get()
     if current is None:
+        action()
+    else:
+        current.after.append(action)
+
+
+def report_written(message: str) -> None:
+    """Print ``message`` (a success line: what was written) on stderr once the outputs are in place (:func:`after_commit`)."""
+
+    def write() -> None:
         sys.stderr.write(message + "\n")
         sys.stderr.flush()
-    else:
-        current.messages.append(message)
+
+    after_commit(write)
 
 
 def _os_reason(exc: OSError) -> str:
