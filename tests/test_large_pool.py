@@ -56,6 +56,27 @@ def test_a_probe_that_misses_the_identifiable_set_costs_a_second_pass_not_a_wron
     assert calls == [(150, 400), (300, 400), (400, 400)]  # a probe that hits: one pass
 
 
+def test_a_probe_that_removed_the_other_of_two_nearly_equivalent_columns_costs_no_second_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A probe of 10 configurations keeps gammaS where the pool keeps dalpha6: the pass kept both, one pass suffices."""
+    import wrenchcal.jacobian as jacobian
+
+    robot = get_robot("ur5e")
+    whole, _ = make_pools(robot, 600, np.random.default_rng(1))
+    ident, blocks = analyse_pool(robot, whole)
+    monkeypatch.setattr(jacobian, "PROBE_CONFIGURATIONS", 10)
+    probes: list[tuple[str, ...]] = []
+    original = jacobian.robot_identifiability
+    monkeypatch.setattr(jacobian, "robot_identifiability", lambda *args: probes.append(original(*args).identifiable_names) or original(*args))
+    calls: list[tuple[int, int]] = []
+    big_ident, big_blocks = analyse_large_pool(robot, whole.q, chunk=250, progress=lambda done, total: calls.append((done, total)))
+    assert "dalpha6" in ident.identifiable_names and "dalpha6" not in probes[0]  # the probe's guess differs from the pool's set
+    assert calls == [(250, 600), (500, 600), (600, 600)]  # one pass
+    assert big_ident.identifiable_names == ident.identifiable_names
+    np.testing.assert_array_equal(big_blocks.free, blocks.free)
+    np.testing.assert_allclose(big_blocks.blocks, blocks.blocks, rtol=2e-6, atol=2e-6 * np.abs(blocks.blocks).max())
+    assert big_blocks.blocks.flags.c_contiguous and big_blocks.blocks.base.size == big_blocks.blocks.size  # the kept extra columns given back
+
+
 def test_qr_updates_in_a_second_thread_give_the_inline_analysis_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
     """Each chunk's QR update overlapping the next chunk's Jacobian changes nothing: the same R, scales and blocks."""
     import wrenchcal.design as design

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Callable, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from wrenchcal.identifiability import IdentifiabilityResult, identifiable_parameters
+from wrenchcal.identifiability import REASON_REDUNDANT, IdentifiabilityResult, identifiable_parameters
 from wrenchcal.identify import Prediction
 from wrenchcal.robots.base import Robot
 from wrenchcal.scaling import column_norms, pool_block_scale
@@ -266,12 +266,18 @@ def analyse_large_pool(
     unscaled in ``dtype`` and scales them at the end (in float64, rounded to
     ``dtype`` again: at most one more rounding than scaling first).  The probe is
     every ``N // PROBE_CONFIGURATIONS``-th configuration, so that a pool given in
-    some order is sampled over its whole range.  Where the
-    pool's identifiable set differs from the probe's (a parameter at the rank
-    threshold), a second pass computes the Jacobian again for the right columns.
-    The analysis is the pool's in either case.  Memory: the blocks, ``N x 6 x m``
-    of ``dtype`` (float32 halves it; DETMAX computes in float64 on these values),
-    plus two chunks.  Time: one Jacobian evaluation of the pool and the probe's;
+    some order is sampled over its whole range.  The pass also keeps the columns
+    the probe eliminated as redundant (:func:`_columns_to_keep`): which of two
+    nearly equivalent columns is removed can differ between the probe and the
+    pool (the UR5e's ``dalpha6`` and ``gammaS`` on a pool of 10⁶), and the pool's
+    set is then still among the kept columns, which are compacted in place at the
+    end.  Only where the pool keeps a column the probe saw as having no effect (a
+    parameter at the rank threshold), or one the pass did not keep, does a second
+    pass compute the Jacobian again for the right columns.
+    The analysis is the pool's in either case.  Memory: the blocks, ``N x 6 x k``
+    of ``dtype`` for the ``k <= 1.5 m`` kept columns while the pass runs and
+    ``N x 6 x m`` after it (float32 halves it; DETMAX computes in float64 on these
+    values), plus two chunks.  Time: one Jacobian evaluation of the pool and the probe's;
     where :func:`wrenchcal.design.pass_threads` allows a second thread, each chunk's
     QR update runs in it while the next chunk's Jacobian is evaluated (the updates
     run in the same order: the same ``R``, bit for bit).
@@ -308,7 +314,7 @@ def analyse_large_pool(
     probe = _TriangularFactor(params)
     for _, jac in chunks(q[:: max(1, size // PROBE_CONFIGURATIONS)][:PROBE_CONFIGURATIONS]):  # spread over a pool given in order too
         probe.add(jac)
-    guess = np.asarray(robot_identifiability(robot, probe.factor(), robot.params.names).identifiable, dtype=np.intp)
+    kept = _columns_to_keep(robot_identifiability(robot, probe.factor(), robot.params.names))
 
     triangular = _TriangularFactor(params)
     squares = np.zeros(params)
@@ -318,23 +324,29 @@ def analyse_large_pool(
         triangular.add(jac)
         squares[:] += np.einsum("ij,ij->j", flat, flat)
 
-    blocks = np.empty((size, 6, guess.shape[0]), dtype=dtype)
+    buffer = np.empty(size * 6 * kept.shape[0], dtype=dtype)
+    blocks = buffer.reshape(size, 6, kept.shape[0])
     with _Background(pass_threads(None, size) > 1) as background:
         for start, jac in chunks():
             background.run(accumulate, jac)  # the QR update of chunk k runs while chunk k + 1 is evaluated
-            blocks[start : start + chunk] = jac[:, :, guess]
+            blocks[start : start + chunk] = jac[:, :, kept]
             if progress is not None:
                 progress(min(start + chunk, size), size)
+    del blocks
     ident = robot_identifiability(robot, triangular.factor(), robot.params.names)
     free = np.asarray(ident.identifiable, dtype=np.intp)
     scale = np.sqrt(squares[free] / size)  # scaling.pool_block_scale of the free columns
     if np.any(scale <= 0.0):
         raise ValueError("an identifiable parameter has a zero column over the pool")
-    if np.array_equal(free, guess):
-        for start in range(0, size, chunk):
-            blocks[start : start + chunk] = blocks[start : start + chunk].astype(np.float64) / scale
-        return ident, ScaledBlocks(blocks, free, scale)
-    del blocks  # the probe missed: the pool's own columns, from a second pass
+    if np.all(np.isin(free, kept)):
+        _compact_and_scale(buffer, size, np.searchsorted(kept, free), scale, chunk)
+        if free.shape[0] < kept.shape[0]:
+            try:
+                buffer.resize(size * 6 * free.shape[0])  # gives the tail back (realloc); refused where a debugger holds a reference
+            except ValueError:
+                pass
+        return ident, ScaledBlocks(buffer[: size * 6 * free.shape[0]].reshape(size, 6, free.shape[0]), free, scale)
+    del buffer  # the probe missed: the pool's own columns, from a second pass
     blocks = np.empty((size, 6, free.shape[0]), dtype=dtype)
     for start, jac in chunks():
         blocks[start : start + chunk] = jac[:, :, free] / scale
@@ -421,6 +433,49 @@ def wrench_predictor(robot: Robot, q: Array) -> Callable[[Array], Prediction]:
         return Prediction(result.forward.wrench.reshape(-1), result.d_wrench.reshape(-1, len(robot.params)), valid)
 
     return predict
+
+
+def _columns_to_keep(probe: IdentifiabilityResult) -> NDArray[np.intp]:
+    """The columns :func:`analyse_large_pool`'s pass keeps: the probe's identifiable ones and those it removed as redundant.
+
+    A column the probe removed as redundant may be the one the pool keeps (two
+    nearly equivalent removals, decided by a condition number that moves with
+    the sample); a column it found zero almost never is.  The redundant ones are
+    kept up to half as many again as the identifiable ones (the blocks' memory
+    grows by at most half during the pass), the last removed first: the later a
+    removal, the closer its call.
+    """
+    identifiable = list(probe.identifiable)
+    redundant = [e.index for e in reversed(probe.eliminated) if e.reason == REASON_REDUNDANT]
+    return np.asarray(sorted(identifiable + redundant[: len(identifiable) // 2]), dtype=np.intp)
+
+
+def _compact_and_scale(buffer: NDArray[np.floating], size: int, position: NDArray[np.intp], scale: Array, chunk: int) -> None:
+    """Overwrite ``buffer``'s first ``size * 6 * m`` values with the blocks of columns ``position``, divided by ``scale``.
+
+    Parameters
+    ----------
+    buffer : ndarray, shape (size * 6 * k,)
+        The pass's unscaled blocks ``(size, 6, k)``, C order; on return it starts
+        with the ``(size, 6, m)`` scaled blocks, C order.
+    size : int
+        Configurations.
+    position : ndarray of int, shape (m,)
+        Of the ``k`` kept columns, those to keep, increasing.
+    scale : ndarray, shape (m,)
+        Their ``D_j / sqrt(N)``.
+    chunk : int
+        Configurations at a time.
+
+    Each chunk of the ``(size, 6, m)`` result is written at or before the start of
+    the ``k`` columns it is read from (``m <= k``), so never over a chunk not yet
+    read; each value is divided in float64 and rounded to ``buffer``'s type again.
+    """
+    columns, kept = position.shape[0], buffer.shape[0] // (6 * max(size, 1))
+    for start in range(0, size, chunk):
+        stop = min(start + chunk, size)
+        values = buffer[start * 6 * kept : stop * 6 * kept].reshape(-1, 6, kept)[:, :, position].astype(np.float64) / scale
+        buffer[start * 6 * columns : stop * 6 * columns] = values.reshape(-1)
 
 
 def tie_groups(robot: Robot, names: tuple[str, ...]) -> tuple[str, ...] | None:
