@@ -107,6 +107,26 @@ def test_gain_bounds_stay_upper_bounds_through_additions_and_removals(dtype) -> 
     np.testing.assert_allclose(engine.info, engine.pool.information(np.array(current)), rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("scale", [1e-6, 1e-2, 1.0, 30.0, 1e4])
+def test_float32_hadamard_bounds_are_upper_bounds_and_tight(scale: float) -> None:
+    """The float32 Hadamard bound of every block is >= sum_a log(1 + (Q_i)_aa) computed in float64, and within
+    its margins of it, from gains of 1e-11 to 1e9 (a zero block: 0 <= bound <= 1e-29)."""
+    rng = np.random.default_rng(int(scale * 1e6) % 1000)
+    rows, params, count = 6, 9, 3000
+    blocks = (rng.standard_normal((count, rows, params)) * rng.lognormal(0.0, 1.0, (count, 1, 1))).astype(np.float32)
+    blocks[7] = 0.0
+    info = np.cov(rng.standard_normal((params, 400))) * 100.0
+    whitener = np.linalg.inv(np.linalg.cholesky(info)) * scale
+    flat = blocks.reshape(-1, params).astype(np.float64)
+    norms = (np.sqrt(np.einsum("ij,ij->i", flat, flat)) * (1.0 + 1e-6)).astype(np.float32).reshape(count, rows)
+    bound = design._float32_hadamard_bounds(blocks.reshape(-1, params), norms, whitener, rows)
+    diagonal = np.einsum("ij,ij->i", flat @ whitener.T, flat @ whitener.T).reshape(count, rows)
+    exact = np.log1p(diagonal).sum(axis=1)
+    assert np.all(bound >= exact)
+    assert np.all(bound <= exact * (1.0 + 1e-3) + 1e-5)
+    assert 0.0 < bound[7] <= 1e-29
+
+
 def excursion(engine: design._DOptimal, current: list[int], signs: tuple[float, ...], rng: np.random.Generator) -> None:
     """Moves on ``engine`` and ``current``: +1 adds the screened best addition, -1 removes a random design point."""
     for sign in signs:

@@ -522,9 +522,11 @@ def map_in_threads(function: Callable[[Item], Result], items: Sequence[Item], th
         return list(executor.map(function, items))
 
 
-PASS_CHUNK: Final[int] = 4096
+PASS_CHUNK: Final[int] = 8192
 """Candidates per chunk of O1's float32 passes over the pool (at most ``chunk_size``):
-the chunk's products, about ``4096 r m`` floats, stay in the processor's cache."""
+the chunk's products, about ``8192 r m`` floats (3.5 MB for the UR5e), stay in the
+processor's last-level cache, and two threads share a pass with little overhead
+(a Hadamard pass over 10⁶ UR5e blocks on two cores: 0.10 s, 0.12-0.14 s with 4096)."""
 
 FLOAT32_UNIT: Final[float] = 2.0**-24
 """Unit roundoff of float32, for the error bounds of the float32 screening."""
@@ -551,29 +553,67 @@ def _float32_gemm_error(matrix: NDArray[np.float64], params: int) -> float:
     return terms / (1.0 - terms) * float(np.linalg.norm(matrix)) * (1.0 + 1e-6)
 
 
-def _float32_row_norm_bounds(
+HADAMARD_RELATIVE_MARGIN: Final[float] = 2.0**-16
+"""Relative margin of the float32 Hadamard bounds (:func:`_float32_hadamard_bounds`): 256 float32
+unit roundoffs, wide beside the dozen roundings of each row's value."""
+
+HADAMARD_ABSOLUTE_MARGIN: Final[float] = 64 * FLOAT32_UNIT
+"""Absolute margin of the log form of the float32 Hadamard bounds: the rows' relative
+roundings, at most ``9 u`` each, add at most ``6 log(1 + 9 u) < 54 u`` to the sum of logs."""
+
+
+def _float32_hadamard_bounds(
     rows32: NDArray[np.float32],
     norms: NDArray[np.float32],
     matrix: NDArray[np.float64],
     rows: int,
     out: NDArray[np.float32] | None = None,
 ) -> NDArray[np.float64]:
-    """Upper bounds of ``||matrix J_ia^T||`` of every row, from one float32 product; shape ``(c, r)``.
+    """Upper bounds of Hadamard's bound ``sum_a log(1 + ||matrix J_ia^T||^2)`` of every block, from one float32 product.
 
-    ``rows32`` are the candidates' rows ``(c r, m)``, ``norms`` their row norms
-    ``(c, r)`` (rounded up), ``matrix`` is ``(p, m)``.  With ``x = matrix J_ia^T``
-    and its float32 value ``x'``, ``||x - x'|| <= e = gamma ||matrix||_F ||J_ia||``
-    (:func:`_float32_gemm_error`), so ``||x|| <= ||x'|| + e``; the float32 sum of
-    squares adds its own relative error ``gamma_p``.  ``out``, a C-contiguous
-    float32 array of at least ``c r p`` entries, receives the product (no new
-    array for it).
+    Parameters
+    ----------
+    rows32 : ndarray of float32, shape (c r, m)
+        The candidates' rows.
+    norms : ndarray of float32, shape (c, r)
+        Their row norms (rounded up).
+    matrix : ndarray, shape (p, m)
+        The whitener ``W`` (``M^-1 = W^T W``).
+    rows : int
+        ``r``, rows per block.
+    out : ndarray of float32, optional
+        C-contiguous, at least ``c r p`` entries: receives the product (no new array for it).
+
+    Returns
+    -------
+    ndarray, shape (c,)
+
+    With ``x = matrix J_ia^T`` and its float32 value ``x'``, ``||x - x'|| <= e =
+    gamma ||matrix||_F ||J_ia||`` (:func:`_float32_gemm_error`), so ``y_a =
+    ||x||^2 <= (||x'|| (1 + t) + e)^2``, ``t`` the float32 sum of squares' own
+    relative error.  That value is computed in float32 (a few roundings, all of
+    positive terms: ``y_a <= y'_a (1 + 9 u)``), and the sum of logs is bounded
+    without a logarithm per row, by the smaller of ``sum_a y_a`` (``log(1 + y) <=
+    y``: tight for small ``y``) and ``log prod_a (1 + y_a)`` in float64 (one
+    logarithm per block), with the margins :data:`HADAMARD_RELATIVE_MARGIN` and
+    :data:`HADAMARD_ABSOLUTE_MARGIN`; ``1e-30`` more keeps the bound of a block whose
+    float32 values underflow above zero.
     """
     count = rows32.shape[0]
-    target = None if out is None else out.reshape(-1)[: count * matrix.shape[0]].reshape(count, matrix.shape[0])
-    proj = np.matmul(rows32, matrix.T.astype(np.float32), out=target)
-    squares = np.einsum("ij,ij->i", proj, proj).reshape(-1, rows).astype(np.float64)
+    target = None if out is None else out.reshape(-1)[: count * matrix.shape[0]].reshape(matrix.shape[0], count)
+    proj_t = np.matmul(matrix.astype(np.float32), rows32.T, out=target)  # x'^T of every row, (p, c r)
     terms = max(matrix.shape[0], 1) * FLOAT32_UNIT
-    return np.sqrt(squares * (1.0 + terms / (1.0 - terms))) + norms * _float32_gemm_error(matrix, matrix.shape[1])
+    root = np.sqrt(np.add.reduce(np.square(proj_t, out=proj_t), axis=0)).reshape(-1, rows)  # a row at a time: error gamma_p
+    root *= np.float32(1.0 + terms / (1.0 - terms))
+    root += norms * np.float32(_float32_gemm_error(matrix, matrix.shape[1]))
+    squares = np.square(root, out=root).T.astype(np.float64)  # (r, c)
+    total, product = squares[0].copy(), squares[0] + 1.0
+    for a in range(1, rows):
+        total += squares[a]
+        product *= squares[a] + 1.0
+    with np.errstate(over="ignore"):
+        by_logs = np.log(product) * (1.0 + HADAMARD_RELATIVE_MARGIN) + HADAMARD_ABSOLUTE_MARGIN
+    return np.minimum(total * (1.0 + HADAMARD_RELATIVE_MARGIN), by_logs) + 1e-30
 
 
 class _GainBounds:
@@ -644,16 +684,11 @@ class _GainBounds:
         return _float32_gemm_error(whitener, self.pool.params)
 
     def _hadamard(self, rows32: NDArray[np.float32], norms: NDArray[np.float32], whitener: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Upper bounds of Hadamard's bound ``sum_a log(1 + (Q_i)_aa)``, computed in float32.
+        """Upper bounds of Hadamard's bound ``sum_a log(1 + (Q_i)_aa)``, from float32 (:func:`_float32_hadamard_bounds`).
 
-        ``rows32`` are the candidates' rows ``(c r, m)``, ``norms`` their row norms
-        ``(c, r)``.  With ``x = whitener J_ia^T`` and its float32 value ``x'``,
-        ``||x - x'|| <= e = gamma ||whitener||_F ||J_ia||``, so
-        ``(Q_i)_aa = ||x||^2 <= (||x'|| + e)^2``; the float32 sum of squares adds its own
-        relative error ``gamma_m``.
+        ``rows32`` are the candidates' rows ``(c r, m)``, ``norms`` their row norms ``(c, r)``.
         """
-        root = _float32_row_norm_bounds(rows32, norms, whitener, self.pool.rows, out=self._product32())
-        return np.log1p(root * root).sum(axis=1)
+        return _float32_hadamard_bounds(rows32, norms, whitener, self.pool.rows, out=self._product32())
 
     def full_pass(self, whitener: NDArray[np.float64]) -> None:
         """Hadamard's bound of every candidate at ``M^-1 = whitener^T whitener`` (one float32 pass, ``O(N r m^2)``)."""
@@ -1819,25 +1854,26 @@ def select_configurations(
     if progress is not None:
         progress(0, history[0])
 
-    # The first move of an excursion depends on the current design only (a rejected
-    # excursion restores the engine's state): computed once per design and direction,
-    # reused by the longer excursions tried from the same design.
-    first_moves: dict[bool, int | None] = {}
+    # The moves of an excursion's first phase (its k additions, or its k removals) depend
+    # on the current design only (a rejected excursion restores the engine's state): each
+    # is computed once per design and direction, and reused by the longer excursions
+    # tried from the same design (the excursion of length k + 1 starts with those of k).
+    first_phase: dict[bool, list[int | None]] = {True: [], False: []}
 
     def excursion(length: int, add_first: bool) -> NDArray[np.intp] | None:
         """Run one excursion on ``engine``/``in_design``; the new design or None if blocked."""
         current: list[int] = np.flatnonzero(in_design).tolist()
         for adding in (add_first, not add_first):
+            known = first_phase[add_first] if adding == add_first else []
             for step in range(length):
-                first = adding == add_first and step == 0
-                if first and adding in first_moves:
-                    chosen = first_moves[adding]
+                if step < len(known):
+                    chosen = known[step]
                 elif adding:
                     chosen = engine.best_addition(in_design)
                 else:
                     chosen = engine.best_removal(np.array(current, dtype=np.intp))
-                if first:
-                    first_moves[adding] = chosen
+                if adding == add_first and step == len(known):
+                    known.append(chosen)
                 if chosen is None:
                     return None
                 if adding:
@@ -1864,7 +1900,8 @@ def select_configurations(
             improved = score > best_score + tolerance
             if improved and trial is not None:  # a blocked excursion scores -inf: never an improvement
                 design, best_score = trial, score
-                first_moves.clear()
+                first_phase[True].clear()
+                first_phase[False].clear()
                 engine.commit(saved)
             else:
                 engine.restore(saved)
