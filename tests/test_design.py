@@ -301,6 +301,38 @@ def test_lazy_greedy_start_equals_plain_greedy() -> None:
     assert evaluations < 12 * 250
 
 
+def test_a_large_pools_greedy_start_takes_its_first_steps_over_the_sample_then_over_the_pool(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Above GREEDY_SAMPLE_FROM: the first k > 1 steps (the ridge-dominated ones) are plain greedy over every
+    stride-th candidate, the rest plain greedy over the whole pool (MedRUE blocks: a ridge phase of several steps)."""
+    from wrenchcal.jacobian import analyse_pool
+    from wrenchcal.robots import get_robot
+    from wrenchcal.workspace import make_pools
+
+    monkeypatch.setattr(design, "GREEDY_SAMPLE_FROM", 1000)
+    monkeypatch.setattr(design, "GREEDY_SAMPLE", 750)
+    size, n, stride = 3000, 20, 4
+    robot = get_robot("medrue")
+    whole, _ = make_pools(robot, size, np.random.default_rng(3))
+    blocks = analyse_pool(robot, whole)[1].blocks
+    opts = DetmaxSettings()
+    order, _, _ = design._greedy_start(design._Pool(blocks, 512), n, opts)
+    info = np.diag(opts.ridge * np.sum(blocks**2, axis=(0, 1)) / size)
+    over_sample, over_pool = [], []
+    for step in range(n):
+        gains = np.linalg.slogdet(info + np.einsum("nri,nrj->nij", blocks, blocks))[1]
+        gains[order[:step]] = -np.inf
+        over_pool.append(int(np.argmax(gains)) == order[step])
+        over_sample.append(int(np.argmax(gains[::stride])) * stride == order[step])
+        info += blocks[order[step]].T @ blocks[order[step]]
+    sampled = over_sample.index(False)  # the sample's phase: its first steps
+    assert sampled > 1 and all(over_pool[sampled:])
+    assert not all(over_pool[:sampled])  # the sample's choice differs from the pool's at some step: the phase is real
+    assert np.unique(order).shape == (n,)
+    monkeypatch.setattr(design, "GREEDY_SAMPLE_FROM", size)  # not above it: plain greedy over the pool throughout
+    plain, _, _ = design._greedy_start(design._Pool(blocks, 512), n, opts)
+    assert plain.tolist() != order.tolist() and plain[0] != order[0]
+
+
 @pytest.mark.parametrize("index", INDEX_NAMES)
 @pytest.mark.parametrize("start", ["greedy", "random"])
 def test_history_never_decreases_and_the_design_has_n_distinct_points(index: str, start: str) -> None:

@@ -998,6 +998,13 @@ def _whitened_forms(
     return packed.gram_rows(np.ascontiguousarray(white_t.transpose(2, 0, 1)))
 
 
+GREEDY_SAMPLE_FROM: Final[int] = 200_000
+"""Pools of more than this many candidates run the greedy start's first steps on a sample (:func:`_greedy_start`)."""
+
+GREEDY_SAMPLE: Final[int] = 100_000
+"""About this many candidates, every ``ceil(N / GREEDY_SAMPLE)``-th of the pool, make that sample."""
+
+
 def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArray[np.intp], int, _GainBounds]:
     """Lazy greedy forward selection maximising ``log det(R + M)``, ``R = ridge * diag(M_pool) / N``.
 
@@ -1005,6 +1012,17 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
     by :class:`_GainBounds` (``M`` only grows: the gains of earlier steps bound
     the current ones; Hadamard's bound from a pass over the pool where too many
     are stale).
+
+    On a pool of more than :data:`GREEDY_SAMPLE_FROM` candidates, the first
+    steps take the exact argmax over a sample, every ``ceil(N / GREEDY_SAMPLE)``-th
+    candidate, for as long as the ridge dominates ``R + M`` in some direction:
+    while it does, Hadamard's bound is loose and each step needs a log-det pass
+    (the costliest pass, about 0.6 s per 10⁶ MedRUE candidates on two cores,
+    twelve of them); the first step whose pass finds Hadamard's bound tight
+    again ends the sample's phase, and the later steps are exact over the whole
+    pool.  The start is then no longer plain greedy's; the DETMAX excursions
+    that follow run over the whole pool (``docs/design_selection.md`` has the
+    measured effect on the final index).
 
     Parameters
     ----------
@@ -1031,11 +1049,29 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
         zero = np.flatnonzero(ridge <= 0.0).tolist()
         raise ValueError(f"blocks have all-zero parameter columns {zero} over the pool: the pool has rank < m")
     info = np.diag(ridge)
-    bounds = _GainBounds(pool, _Packed(pool.rows), settings)
-    bounds.hadamard_is_tight = False  # at the ridge, every Q_i is large: the first step is a log-det pass
-    chosen = np.zeros(size, dtype=bool)
     order: list[int] = []
-    for _ in range(n):
+    sample_evaluations = 0
+    if size > GREEDY_SAMPLE_FROM:
+        stride = -(-size // GREEDY_SAMPLE)
+        sample = _GainBounds(_Pool(np.ascontiguousarray(pool.blocks[::stride]), settings.chunk_size), _Packed(pool.rows), settings)
+        sample.hadamard_is_tight = False  # at the ridge, every Q_i is large: the first step is a log-det pass
+        in_sample = np.zeros(sample.pool.size, dtype=bool)
+        while len(order) < n and not sample.hadamard_is_tight:  # tight again: the ridge no longer dominates
+            whitener = np.linalg.inv(np.linalg.cholesky(info))
+            best = sample.best_addition(whitener, in_sample)
+            if best is None:
+                break
+            in_sample[best] = True
+            order.append(best * stride)
+            block = pool.gather(np.array([best * stride]))[0]
+            info += block.T @ block
+        sample_evaluations = sample.evaluations
+    bounds = _GainBounds(pool, _Packed(pool.rows), settings)
+    # at the bare ridge every Q_i is large: the first step is a log-det pass; after the sample's steps, a Hadamard pass
+    bounds.hadamard_is_tight = bool(order)
+    chosen = np.zeros(size, dtype=bool)
+    chosen[order] = True
+    for _ in range(len(order), n):
         whitener = np.linalg.inv(np.linalg.cholesky(info))
         best = bounds.best_addition(whitener, chosen)
         if best is None:  # n <= N leaves a candidate at every step
@@ -1047,7 +1083,7 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
     # M = (R + M) - R with R ⪯ rho (R + M): the bounds hold for M after the "removal" of the ridge
     scaled_ridge = np.linalg.solve(np.linalg.cholesky(info), np.diag(np.sqrt(ridge)))
     bounds.removed(float(np.linalg.eigvalsh(scaled_ridge @ scaled_ridge.T)[-1]))
-    return np.array(order, dtype=np.intp), bounds.evaluations, bounds
+    return np.array(order, dtype=np.intp), sample_evaluations + bounds.evaluations, bounds
 
 
 # ------------------------------------------------------------------ criteria
