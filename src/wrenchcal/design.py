@@ -998,7 +998,7 @@ def _whitened_forms(
     return packed.gram_rows(np.ascontiguousarray(white_t.transpose(2, 0, 1)))
 
 
-GREEDY_SAMPLE_FROM: Final[int] = 200_000
+GREEDY_SAMPLE_FROM: Final[int] = 500_000
 """Pools of more than this many candidates run the greedy start's first steps on a sample (:func:`_greedy_start`)."""
 
 GREEDY_SAMPLE: Final[int] = 100_000
