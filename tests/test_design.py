@@ -111,7 +111,7 @@ def test_gain_bounds_stay_upper_bounds_through_additions_and_removals(dtype) -> 
 def test_float32_hadamard_bounds_are_upper_bounds_and_tight(scale: float) -> None:
     """The float32 Hadamard bound of every block is >= sum_a log(1 + (Q_i)_aa) computed in float64, and within
     its margins of it, from gains of 1e-11 to 1e9 (a zero block: 0 <= bound <= 1e-29)."""
-    rng = np.random.default_rng(int(scale * 1e6) % 1000)
+    rng = np.random.default_rng(int(round(np.log10(scale))) + 10)
     rows, params, count = 6, 9, 3000
     blocks = (rng.standard_normal((count, rows, params)) * rng.lognormal(0.0, 1.0, (count, 1, 1))).astype(np.float32)
     blocks[7] = 0.0
@@ -125,6 +125,24 @@ def test_float32_hadamard_bounds_are_upper_bounds_and_tight(scale: float) -> Non
     assert np.all(bound >= exact)
     assert np.all(bound <= exact * (1.0 + 1e-3) + 1e-5)
     assert 0.0 < bound[7] <= 1e-29
+
+
+@pytest.mark.parametrize("condition", [1e8, 1e12, 1e14])
+def test_float32_hadamard_bounds_stay_upper_bounds_where_the_float32_product_cancels(condition: float) -> None:
+    """Rows close to the stiffest direction of an ill-conditioned M: the float32 products lose most of their digits,
+    and the bound must still be >= the float64 value (it fails without the product's error term)."""
+    rng = np.random.default_rng(int(np.log10(condition)))
+    rows, params, count = 6, 9, 3000
+    basis, _ = np.linalg.qr(rng.standard_normal((params, params)))
+    info = basis @ np.diag(np.logspace(0.0, np.log10(condition), params)) @ basis.T
+    whitener = np.linalg.inv(np.linalg.cholesky(info))
+    blocks = (rng.standard_normal((count, rows, params)) * 1e-4 + rng.standard_normal((count, rows, 1)) * basis[:, -1]).astype(np.float32)
+    flat = blocks.reshape(-1, params).astype(np.float64)
+    norms = (np.sqrt(np.einsum("ij,ij->i", flat, flat)) * (1.0 + 1e-6)).astype(np.float32).reshape(count, rows)
+    bound = design._float32_hadamard_bounds(blocks.reshape(-1, params), norms, whitener, rows)
+    white = flat @ whitener.T
+    exact = np.log1p(np.einsum("ij,ij->i", white, white).reshape(count, rows)).sum(axis=1)
+    assert np.all(np.isfinite(bound)) and np.all(bound >= exact)
 
 
 def excursion(engine: design._DOptimal, current: list[int], signs: tuple[float, ...], rng: np.random.Generator) -> None:
@@ -328,6 +346,8 @@ def test_a_large_pools_greedy_start_takes_its_first_steps_over_the_sample_then_o
     assert sampled > 1 and all(over_pool[sampled:])
     assert not all(over_pool[:sampled])  # the sample's choice differs from the pool's at some step: the phase is real
     assert np.unique(order).shape == (n,)
+    for flush_fraction in (0.9, 1.0):  # the phase does not follow the speed setting (1.0: no pass would run by itself)
+        assert design._greedy_start(design._Pool(blocks, 512), n, replace(opts, flush_fraction=flush_fraction))[0].tolist() == order.tolist()
     monkeypatch.setattr(design, "GREEDY_SAMPLE_FROM", size)  # not above it: plain greedy over the pool throughout
     plain, _, _ = design._greedy_start(design._Pool(blocks, 512), n, opts)
     assert plain.tolist() != order.tolist() and plain[0] != order[0]

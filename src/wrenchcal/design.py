@@ -162,7 +162,7 @@ import math
 import os
 import threading
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Final, TypeVar, cast
 
 import numpy as np
@@ -555,11 +555,14 @@ def _float32_gemm_error(matrix: NDArray[np.float64], params: int) -> float:
 
 HADAMARD_RELATIVE_MARGIN: Final[float] = 2.0**-16
 """Relative margin of the float32 Hadamard bounds (:func:`_float32_hadamard_bounds`): 256 float32
-unit roundoffs, wide beside the dozen roundings of each row's value."""
+unit roundoffs, wide beside the float32 roundings of each row's value ``y`` (about ``13 u``
+relative in all); a relative error ``d`` of every ``y`` moves ``sum_a log(1 + y_a)`` by at most
+``d`` relative (``log(1 + y (1 + d)) - log(1 + y) <= d y / (1 + y) <= d log(1 + y)``)."""
 
 HADAMARD_ABSOLUTE_MARGIN: Final[float] = 64 * FLOAT32_UNIT
-"""Absolute margin of the log form of the float32 Hadamard bounds: the rows' relative
-roundings, at most ``9 u`` each, add at most ``6 log(1 + 9 u) < 54 u`` to the sum of logs."""
+"""Absolute margin of the log form of the float32 Hadamard bounds: the float64 product of the
+``r`` factors ``1 + y_a`` and its logarithm are off by a few ``2^-53`` relative of the product,
+a few ``10^-16`` in the log, where the sum of logs of tiny ``y`` may itself be that small."""
 
 
 def _float32_hadamard_bounds(
@@ -592,7 +595,7 @@ def _float32_hadamard_bounds(
     gamma ||matrix||_F ||J_ia||`` (:func:`_float32_gemm_error`), so ``y_a =
     ||x||^2 <= (||x'|| (1 + t) + e)^2``, ``t`` the float32 sum of squares' own
     relative error.  That value is computed in float32 (a few roundings, all of
-    positive terms: ``y_a <= y'_a (1 + 9 u)``), and the sum of logs is bounded
+    positive terms: ``y_a <= y'_a (1 + 13 u)``), and the sum of logs is bounded
     without a logarithm per row, by the smaller of ``sum_a y_a`` (``log(1 + y) <=
     y``: tight for small ``y``) and ``log prod_a (1 + y_a)`` in float64 (one
     logarithm per block), with the margins :data:`HADAMARD_RELATIVE_MARGIN` and
@@ -1018,9 +1021,11 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
     candidate, for as long as the ridge dominates ``R + M`` in some direction:
     while it does, Hadamard's bound is loose and each step needs a log-det pass
     (the costliest pass, about 0.6 s per 10⁶ MedRUE candidates on two cores,
-    twelve of them); the first step whose pass finds Hadamard's bound tight
-    again ends the sample's phase, and the later steps are exact over the whole
-    pool.  The start is then no longer plain greedy's; the DETMAX excursions
+    twelve of them).  Each step of the sample's phase makes a log-det pass over
+    the sample, and the first step whose pass finds Hadamard's bound tight
+    (:meth:`_GainBounds.logdet_pass`, with the default ``flush_fraction``, so
+    that the phase depends on the blocks and the ridge only) is its last; the
+    later steps are exact over the whole pool.  The start is then no longer plain greedy's; the DETMAX excursions
     that follow run over the whole pool (``docs/design_selection.md`` has the
     measured effect on the final index).
 
@@ -1053,11 +1058,13 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
     sample_evaluations = 0
     if size > GREEDY_SAMPLE_FROM:
         stride = -(-size // GREEDY_SAMPLE)
-        sample = _GainBounds(_Pool(np.ascontiguousarray(pool.blocks[::stride]), settings.chunk_size), _Packed(pool.rows), settings)
-        sample.hadamard_is_tight = False  # at the ridge, every Q_i is large: the first step is a log-det pass
+        # the sample's passes decide with the default flush_fraction: the phase, like the choices, depends on the blocks and the ridge only
+        sample_settings = replace(settings, flush_fraction=DetmaxSettings.flush_fraction)
+        sample = _GainBounds(_Pool(np.ascontiguousarray(pool.blocks[::stride]), settings.chunk_size), _Packed(pool.rows), sample_settings)
         in_sample = np.zeros(sample.pool.size, dtype=bool)
-        while len(order) < n and not sample.hadamard_is_tight:  # tight again: the ridge no longer dominates
+        while len(order) < n:
             whitener = np.linalg.inv(np.linalg.cholesky(info))
+            sample.logdet_pass(whitener, in_sample)  # at every step, so that each step's tightness is known
             best = sample.best_addition(whitener, in_sample)
             if best is None:
                 break
@@ -1065,6 +1072,8 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
             order.append(best * stride)
             block = pool.gather(np.array([best * stride]))[0]
             info += block.T @ block
+            if sample.hadamard_is_tight:  # this step's Hadamard bound was tight: the ridge no longer dominates
+                break
         sample_evaluations = sample.evaluations
     bounds = _GainBounds(pool, _Packed(pool.rows), settings)
     # at the bare ridge every Q_i is large: the first step is a log-det pass; after the sample's steps, a Hadamard pass

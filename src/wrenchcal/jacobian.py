@@ -341,10 +341,7 @@ def analyse_large_pool(
     if np.all(np.isin(free, kept)):
         _compact_and_scale(buffer, size, np.searchsorted(kept, free), scale, chunk)
         if free.shape[0] < kept.shape[0]:
-            try:
-                buffer.resize(size * 6 * free.shape[0])  # gives the tail back (realloc); refused where a debugger holds a reference
-            except ValueError:
-                pass
+            buffer.resize(size * 6 * free.shape[0], refcheck=False)  # gives the tail back (realloc): no view of it is left
         return ident, ScaledBlocks(buffer[: size * 6 * free.shape[0]].reshape(size, 6, free.shape[0]), free, scale)
     del buffer  # the probe missed: the pool's own columns, from a second pass
     blocks = np.empty((size, 6, free.shape[0]), dtype=dtype)
