@@ -77,6 +77,54 @@ def test_a_probe_that_removed_the_other_of_two_nearly_equivalent_columns_costs_n
     assert big_blocks.blocks.flags.c_contiguous and big_blocks.blocks.base.size == big_blocks.blocks.size  # the kept extra columns given back
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_chunked_recording_blocks_equal_the_whole_pool_ones(dtype: type) -> None:
+    """chunked_scaled_blocks of the (p, bias) Jacobian, 250 poses at a time (a chunk not dividing 600), equals
+    scaled_blocks of the whole Jacobian: float64 to rounding, float32 within two roundings; a zero column is refused."""
+    from wrenchcal.calibrate import CalibrateSettings, nominal_augmented_jacobian, select_parameters
+    from wrenchcal.jacobian import chunked_scaled_blocks, scaled_blocks
+
+    robot = get_robot("ur5e")
+    whole, _ = make_pools(robot, 600, np.random.default_rng(4))
+    free = select_parameters(robot, CalibrateSettings(seed=0), "all", explain=False).free
+    reference = scaled_blocks(nominal_augmented_jacobian(robot, whole.q), free)
+    chunked = chunked_scaled_blocks(lambda part: nominal_augmented_jacobian(robot, part), whole.q, free, chunk=250, dtype=dtype)
+    assert chunked.blocks.dtype == dtype and chunked.blocks.shape == reference.blocks.shape
+    np.testing.assert_array_equal(chunked.free, reference.free)
+    np.testing.assert_allclose(chunked.scale, reference.scale, rtol=1e-12)
+    tolerance = 1e-12 if dtype == np.float64 else 2.5e-7
+    np.testing.assert_allclose(chunked.blocks, reference.blocks, rtol=tolerance, atol=tolerance * np.abs(reference.blocks).max())
+    with pytest.raises(ValueError, match="zero column"):
+        chunked_scaled_blocks(lambda part: np.zeros((len(part), 6, 3)), whole.q, np.array([0, 2]), chunk=250)
+
+
+def test_a_large_pools_recording_blocks_are_float32_and_chunked(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Above LARGE_POOL, cache.recording_scaled_blocks gives float32 blocks equal to the float64 ones, with no
+    whole-pool Jacobian (every call of the Jacobian sees at most a chunk)."""
+    import wrenchcal.calibrate as calibrate
+    import wrenchcal.jacobian as jacobian
+    from wrenchcal import cache
+    from wrenchcal.calibrate import CalibrateSettings, select_parameters
+
+    robot = get_robot("ur5e")
+    whole, _ = make_pools(robot, 25_000, np.random.default_rng(5))
+    free = select_parameters(robot, CalibrateSettings(seed=0), "all", explain=False).free
+    cache.set_enabled(False)
+    try:
+        small = cache.recording_scaled_blocks(robot, whole.q, free)
+        sizes: list[int] = []
+        original = calibrate.nominal_augmented_jacobian
+        monkeypatch.setattr(calibrate, "nominal_augmented_jacobian", lambda robot, q: sizes.append(len(q)) or original(robot, q))
+        monkeypatch.setattr(jacobian, "LARGE_POOL", 20_000)
+        large = cache.recording_scaled_blocks(robot, whole.q, free)
+    finally:
+        cache.set_enabled(None)
+    assert small.blocks.dtype == np.float64 and large.blocks.dtype == np.float32
+    assert sizes == [10_000, 10_000, 5_000]
+    np.testing.assert_allclose(large.scale, small.scale, rtol=1e-12)
+    np.testing.assert_allclose(large.blocks, small.blocks, rtol=2.5e-7, atol=2.5e-7 * np.abs(small.blocks).max())
+
+
 def test_qr_updates_in_a_second_thread_give_the_inline_analysis_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
     """Each chunk's QR update overlapping the next chunk's Jacobian changes nothing: the same R, scales and blocks."""
     import wrenchcal.design as design

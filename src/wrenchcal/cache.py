@@ -534,14 +534,22 @@ def recording_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> Array:
 
 
 def recording_scaled_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> ScaledBlocks:
-    """:func:`recording_blocks` with their ``free`` and column scale (index I's weight needs the scale), cached."""
+    """:func:`recording_blocks` with their ``free`` and column scale (index I's weight needs the scale), cached.
+
+    A pool of more than :data:`wrenchcal.jacobian.LARGE_POOL` configurations gets float32
+    blocks, computed a chunk at a time (:func:`wrenchcal.jacobian.chunked_scaled_blocks`),
+    as :func:`analyse_pool`'s are.
+    """
     from wrenchcal.jacobian import ScaledBlocks
 
     def compute() -> Arrays:
         from wrenchcal.calibrate import nominal_augmented_jacobian
-        from wrenchcal.jacobian import scaled_blocks
+        from wrenchcal.jacobian import LARGE_POOL, chunked_scaled_blocks, scaled_blocks
 
-        scaled = scaled_blocks(nominal_augmented_jacobian(robot, q), free)
+        if len(q) > LARGE_POOL:  # float32 blocks, a chunk at a time: a float64 Jacobian of 10⁶ UR5e poses alone is 2.2 GB
+            scaled = chunked_scaled_blocks(lambda part: nominal_augmented_jacobian(robot, part), q, free)
+        else:
+            scaled = scaled_blocks(nominal_augmented_jacobian(robot, q), free)
         return {"blocks": scaled.blocks, "scale": scaled.scale}
 
     free_ints = np.asarray(free, dtype=np.int64)

@@ -87,6 +87,54 @@ def scaled_blocks(jacobian: Array, free: NDArray[np.intp]) -> ScaledBlocks:
     return ScaledBlocks(sub / scale, np.asarray(free, dtype=np.intp), scale)
 
 
+def chunked_scaled_blocks(
+    jacobian_of: Callable[[Array], Array], q: Array, free: NDArray[np.intp], chunk: int = 10_000, dtype: type[np.floating] = np.float32
+) -> ScaledBlocks:
+    """:func:`scaled_blocks` of ``jacobian_of(q)`` in bounded memory: the Jacobian a chunk of configurations at a time.
+
+    Parameters
+    ----------
+    jacobian_of : callable
+        ``jacobian_of(q_part)`` is the Jacobian of configurations ``q_part`` ``(c, n_joints)``,
+        shape ``(c, 6, P)``, each configuration's block independent of the others'.
+    q : ndarray, shape (N, n_joints)
+        The pool, SI.
+    free : ndarray of int, shape (m,)
+        The columns to keep.
+    chunk : int, optional
+        Configurations at a time (the temporary memory is about ``chunk * 6 * P`` float64).
+    dtype : numpy floating type, optional
+        Of the blocks (float32 halves their memory; DETMAX computes in float64 on their values).
+
+    Returns
+    -------
+    ScaledBlocks
+        Blocks ``(N, 6, m)`` of ``dtype``: the unscaled columns are kept in ``dtype`` during
+        the pass and divided by the pool's scale at its end (in float64, rounded to
+        ``dtype`` again), as :func:`analyse_large_pool` does; ``scale`` ``(m,)`` is
+        :func:`wrenchcal.scaling.pool_block_scale` of the float64 columns.
+
+    Raises
+    ------
+    ValueError
+        If a kept column is zero over the pool.
+    """
+    size, columns = q.shape[0], np.asarray(free, dtype=np.intp)
+    blocks = np.empty((size, 6, columns.shape[0]), dtype=dtype)
+    squares = np.zeros(columns.shape[0])
+    for start in range(0, size, chunk):
+        part = jacobian_of(q[start : start + chunk])[:, :, columns]
+        flat = part.reshape(-1, columns.shape[0])
+        squares += np.einsum("ij,ij->j", flat, flat)
+        blocks[start : start + chunk] = part
+    scale = np.sqrt(squares / size)
+    if np.any(scale <= 0.0):
+        raise ValueError("an identifiable parameter has a zero column over the pool")
+    for start in range(0, size, chunk):
+        blocks[start : start + chunk] = blocks[start : start + chunk].astype(np.float64) / scale
+    return ScaledBlocks(blocks, columns, scale)
+
+
 def noise_weighted_blocks(blocks: ScaledBlocks, sigma: Array) -> ScaledBlocks:
     """The blocks on noise-weighted rows: each wrench row divided by its axis' noise, then the columns rescaled.
 

@@ -231,7 +231,7 @@ class PlanResult:
 
 
 def run_detmax(
-    blocks: Array, n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None, prior: Array | None = None,
+    blocks: NDArray[np.floating], n: int, index: str, seed: int, progress: Progress | None = None, target: Array | None = None, prior: Array | None = None,
     greedy: NDArray[np.intp] | None = None,
 ) -> SelectionResult:
     """DETMAX (:func:`wrenchcal.design.select_configurations`) with a usable message when ``n`` is too small.

@@ -215,7 +215,7 @@ def size_recording(
         largest = None
         crit = tasks.get(name)
         weighted, target, prior = (blocks, None, None) if crit is None else (crit.blocks, crit.target, crit.prior)
-        design_blocks = np.asarray(informative_rows(weighted), dtype=np.float64)  # once, not in each of the DETMAX runs below
+        design_blocks = informative_rows(weighted)  # once, not in each of the DETMAX runs below (a large pool's float32 blocks stay float32)
         greedy = greedy_order(design_blocks, counts[-1]) if counts else None  # every smaller n's greedy start is its prefix
         for n in counts:
             try:
