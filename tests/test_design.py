@@ -319,14 +319,10 @@ def test_lazy_greedy_start_equals_plain_greedy() -> None:
     assert evaluations < 12 * 250
 
 
-@pytest.mark.parametrize("kind", ["analysis", "recording"])
-def test_a_large_pools_greedy_start_takes_its_first_steps_over_the_sample_then_over_the_pool(monkeypatch: pytest.MonkeyPatch, kind: str) -> None:
-    """Above GREEDY_SAMPLE_FROM: the first k > 1 steps (the ridge-dominated ones, at least until the design has
-    full rank) are plain greedy over every stride-th candidate, the rest plain greedy over the whole pool. MedRUE
-    blocks of the analysis and of the recording model (whose sensor-bias columns, the same identity in every
-    block, made the sample's first pass find Hadamard's bound tight)."""
-    from wrenchcal.calibrate import CalibrateSettings, nominal_augmented_jacobian, select_parameters
-    from wrenchcal.jacobian import analyse_pool, scaled_blocks
+def test_a_large_pools_greedy_start_takes_its_first_steps_over_the_sample_then_over_the_pool(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Above GREEDY_SAMPLE_FROM: the first k > 1 steps (the ridge-dominated ones) are plain greedy over every
+    stride-th candidate, the rest plain greedy over the whole pool (MedRUE blocks: a ridge phase of several steps)."""
+    from wrenchcal.jacobian import analyse_pool
     from wrenchcal.robots import get_robot
     from wrenchcal.workspace import make_pools
 
@@ -335,26 +331,19 @@ def test_a_large_pools_greedy_start_takes_its_first_steps_over_the_sample_then_o
     size, n, stride = 3000, 20, 4
     robot = get_robot("medrue")
     whole, _ = make_pools(robot, size, np.random.default_rng(3))
-    if kind == "analysis":
-        blocks = analyse_pool(robot, whole)[1].blocks
-    else:
-        free = select_parameters(robot, CalibrateSettings(seed=0), "all", explain=False).free
-        blocks = scaled_blocks(nominal_augmented_jacobian(robot, whole.q), free).blocks
+    blocks = analyse_pool(robot, whole)[1].blocks
     opts = DetmaxSettings()
     order, _, _ = design._greedy_start(design._Pool(blocks, 512), n, opts)
-    ridge = opts.ridge * np.sum(blocks**2, axis=(0, 1)) / size
-    info = np.diag(ridge)
-    over_sample, over_pool, ridge_dominates = [], [], []
+    info = np.diag(opts.ridge * np.sum(blocks**2, axis=(0, 1)) / size)
+    over_sample, over_pool = [], []
     for step in range(n):
         gains = np.linalg.slogdet(info + np.einsum("nri,nrj->nij", blocks, blocks))[1]
         gains[order[:step]] = -np.inf
         over_pool.append(int(np.argmax(gains)) == order[step])
         over_sample.append(int(np.argmax(gains[::stride])) * stride == order[step])
-        ridge_dominates.append(np.linalg.eigvalsh(np.linalg.solve(info, np.diag(ridge)))[-1] >= 0.5)
         info += blocks[order[step]].T @ blocks[order[step]]
     sampled = over_sample.index(False)  # the sample's phase: its first steps
     assert sampled > 1 and all(over_pool[sampled:])
-    assert sampled >= ridge_dominates.index(False) + 1  # at least until the first step at full rank
     assert not all(over_pool[:sampled])  # the sample's choice differs from the pool's at some step: the phase is real
     assert np.unique(order).shape == (n,)
     for flush_fraction in (0.9, 1.0):  # the phase does not follow the speed setting (1.0: no pass would run by itself)

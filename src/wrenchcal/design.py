@@ -1021,12 +1021,11 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
     candidate, for as long as the ridge dominates ``R + M`` in some direction:
     while it does, Hadamard's bound is loose and each step needs a log-det pass
     (the costliest pass, about 0.6 s per 10⁶ MedRUE candidates on two cores,
-    twelve of them).  The sample's phase lasts at least until the design's own
-    information exceeds the ridge's in every direction (:func:`_ridge_share` below
-    1/2); from then on each of its steps makes a log-det pass over the sample, and
-    the first whose pass finds Hadamard's bound tight (:meth:`_GainBounds.logdet_pass`,
-    with the default ``flush_fraction``, so that the phase depends on the blocks and
-    the ridge only) is its last.  The later steps are exact over the whole pool.  The start is then no longer plain greedy's; the DETMAX excursions
+    twelve of them).  Each step of the sample's phase makes a log-det pass over
+    the sample, and the first step whose pass finds Hadamard's bound tight
+    (:meth:`_GainBounds.logdet_pass`, with the default ``flush_fraction``, so
+    that the phase depends on the blocks and the ridge only) is its last; the
+    later steps are exact over the whole pool.  The start is then no longer plain greedy's; the DETMAX excursions
     that follow run over the whole pool (``docs/design_selection.md`` has the
     measured effect on the final index).
 
@@ -1065,9 +1064,7 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
         in_sample = np.zeros(sample.pool.size, dtype=bool)
         while len(order) < n:
             whitener = np.linalg.inv(np.linalg.cholesky(info))
-            full_rank = _ridge_share(info, ridge) < 0.5  # the design's own information exceeds the ridge's in every direction
-            if full_rank:
-                sample.logdet_pass(whitener, in_sample)  # this step's tightness, whatever the settings
+            sample.logdet_pass(whitener, in_sample)  # at every step, so that each step's tightness is known
             best = sample.best_addition(whitener, in_sample)
             if best is None:
                 break
@@ -1075,7 +1072,7 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
             order.append(best * stride)
             block = pool.gather(np.array([best * stride]))[0]
             info += block.T @ block
-            if full_rank and sample.hadamard_is_tight:  # Hadamard's bound is tight again: the later steps need no log-det pass
+            if sample.hadamard_is_tight:  # this step's Hadamard bound was tight: the ridge no longer dominates
                 break
         sample_evaluations = sample.evaluations
     bounds = _GainBounds(pool, _Packed(pool.rows), settings)
@@ -1093,14 +1090,9 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
         block = pool.gather(np.array([best]))[0]
         info += block.T @ block
     # M = (R + M) - R with R ⪯ rho (R + M): the bounds hold for M after the "removal" of the ridge
-    bounds.removed(_ridge_share(info, ridge))
-    return np.array(order, dtype=np.intp), sample_evaluations + bounds.evaluations, bounds
-
-
-def _ridge_share(info: NDArray[np.float64], ridge: NDArray[np.float64]) -> float:
-    """``rho = lambda_max((R + M)^-1 R)`` for ``info = R + M`` ``(m, m)`` and ``R = diag(ridge)``: the ridge's largest share of ``info`` in any direction (``R ⪯ rho info``)."""
     scaled_ridge = np.linalg.solve(np.linalg.cholesky(info), np.diag(np.sqrt(ridge)))
-    return float(np.linalg.eigvalsh(scaled_ridge @ scaled_ridge.T)[-1])
+    bounds.removed(float(np.linalg.eigvalsh(scaled_ridge @ scaled_ridge.T)[-1]))
+    return np.array(order, dtype=np.intp), sample_evaluations + bounds.evaluations, bounds
 
 
 # ------------------------------------------------------------------ criteria
