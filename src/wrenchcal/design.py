@@ -1025,9 +1025,11 @@ def _greedy_start(pool: _Pool, n: int, settings: DetmaxSettings) -> tuple[NDArra
     the sample, and the first step whose pass finds Hadamard's bound tight
     (:meth:`_GainBounds.logdet_pass`, with the default ``flush_fraction``, so
     that the phase depends on the blocks and the ridge only) is its last; the
-    later steps are exact over the whole pool.  The start is then no longer plain greedy's; the DETMAX excursions
-    that follow run over the whole pool (``docs/design_selection.md`` has the
-    measured effect on the final index).
+    later steps are exact over the whole pool.  The start is then no longer plain
+    greedy's; the DETMAX excursions that follow run over the whole pool
+    (``docs/design_selection.md`` has the measured effect on the final index).  On
+    blocks with sensor-bias columns (``plan``'s), the first pass already finds the
+    bound tight, and the phase is one step.
 
     Parameters
     ----------
