@@ -528,7 +528,9 @@ def recording_blocks(robot: Robot, q: Array, free: NDArray[np.intp]) -> Array:
     ndarray, shape (N, 6, k)
         :func:`wrenchcal.jacobian.scaled_blocks` of
         :func:`wrenchcal.calibrate.augmented_predictor`'s Jacobian
-        (:func:`wrenchcal.calibrate.nominal_augmented_jacobian`).
+        (:func:`wrenchcal.calibrate.nominal_augmented_jacobian`); float32 from
+        :func:`wrenchcal.jacobian.chunked_scaled_blocks` for a pool of more than
+        :data:`wrenchcal.jacobian.LARGE_POOL` configurations.
     """
     return recording_scaled_blocks(robot, q, free).blocks
 

@@ -462,7 +462,7 @@ def plan_from_blocks(
     robot: Robot,
     whole_q: Array,
     free: NDArray[np.intp],
-    blocks: Array,
+    blocks: NDArray[np.floating],
     n: int,
     index: str = "O1",
     seed: int = 0,
