@@ -61,6 +61,19 @@ def whitener_of(info: np.ndarray) -> np.ndarray:
     return np.linalg.inv(np.linalg.cholesky(info))
 
 
+def engine_on_random_design(blocks: np.ndarray, chunk_size: int, screen_batch: int, rng: np.random.Generator, count: int) -> tuple[design._DOptimal, list[int]]:
+    """An O1 engine on ``blocks`` loaded with ``count`` distinct candidates drawn with ``rng``, and that design."""
+    engine = design._DOptimal(design._Pool(blocks, chunk_size=chunk_size), DetmaxSettings(screen_batch=screen_batch))
+    current = list(rng.choice(blocks.shape[0], size=count, replace=False))
+    engine.load(np.array(current))
+    return engine, current
+
+
+def exact_gains(engine: design._DOptimal, whitener: np.ndarray) -> np.ndarray:
+    """The exact gain of every candidate at ``M^-1 = whitener^T whitener``, from fresh bounds (the engine's keys untouched)."""
+    return design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(engine.pool.size), whitener)
+
+
 def test_determinant_lemma_gains_equal_log_det_differences() -> None:
     blocks = toy_blocks(80, 3, 7, seed=1)
     engine = design._DOptimal(design._Pool(blocks, chunk_size=32), DetmaxSettings())
@@ -81,11 +94,8 @@ def test_determinant_lemma_gains_equal_log_det_differences() -> None:
 def test_gain_bounds_stay_upper_bounds_through_additions_and_removals(dtype) -> None:
     """Every stored bound, from exact gains, float32 Hadamard passes or float32 log-det passes,
     bounds the exact gain at every later design (the level accounts for the removals)."""
-    blocks = toy_blocks(300, 6, 9, seed=2).astype(dtype)
-    engine = design._DOptimal(design._Pool(blocks, chunk_size=64), DetmaxSettings(screen_batch=4))
     rng = np.random.default_rng(3)
-    current = list(rng.choice(300, size=12, replace=False))
-    engine.load(np.array(current))
+    engine, current = engine_on_random_design(toy_blocks(300, 6, 9, seed=2).astype(dtype), 64, 4, rng, 12)
     bounds = engine.bounds
     for step in range(40):
         whitener = whitener_of(engine.info)
@@ -95,7 +105,7 @@ def test_gain_bounds_stay_upper_bounds_through_additions_and_removals(dtype) -> 
             bounds.logdet_pass(whitener, np.zeros(300, dtype=bool))
         elif step % 5 == 4:
             bounds.tighten(rng.choice(300, size=50, replace=False), whitener)
-        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(300), whitener)
+        exact = exact_gains(engine, whitener)
         assert np.all(exact <= np.exp(bounds.key - bounds.level)), step
         if rng.uniform() < 0.5 and len(current) > 6:
             out = current.pop(int(rng.integers(len(current))))
@@ -162,11 +172,8 @@ def excursion(engine: design._DOptimal, current: list[int], signs: tuple[float, 
 def test_an_accepted_excursion_raises_the_level_and_every_bound_still_holds(seed: int) -> None:
     """commit(): keys set before the excursion are valid at the raised level lambda_min(M_start^-1 M_end);
     keys set during it keep their bound; no bound falls below an exact gain."""
-    blocks = toy_blocks(300, 6, 9, seed=20 + seed)
-    engine = design._DOptimal(design._Pool(blocks, chunk_size=64), DetmaxSettings(screen_batch=4))
     rng = np.random.default_rng(seed)
-    current = list(rng.choice(300, size=14, replace=False))
-    engine.load(np.array(current))
+    engine, current = engine_on_random_design(toy_blocks(300, 6, 9, seed=20 + seed), 64, 4, rng, 14)
     bounds = engine.bounds
     raised = 0
     for _ in range(12):
@@ -181,7 +188,7 @@ def test_an_accepted_excursion_raises_the_level_and_every_bound_still_holds(seed
         moved = np.array(sorted(during), dtype=int)
         np.testing.assert_allclose(after[moved], before[moved], rtol=0, atol=1e-12)  # a key set during it: the same bound
         assert np.all(after <= before + 1e-12)  # never looser
-        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(300), whitener_of(engine.info))
+        exact = exact_gains(engine, whitener_of(engine.info))
         assert np.all(exact <= np.exp(after))
     assert raised > 0
 
@@ -190,11 +197,8 @@ def test_an_accepted_excursion_raises_the_level_and_every_bound_still_holds(seed
 def test_an_excursion_that_grows_m_in_every_direction_leaves_the_bounds_valid(seed: int) -> None:
     """r >= m: two additions and one removal can leave M_end > M_start in every direction (c > 1);
     the level must not rise above the excursion's start then (helper-29's counter-example)."""
-    blocks = toy_blocks(200, 6, 4, seed=40 + seed)
-    engine = design._DOptimal(design._Pool(blocks, chunk_size=64), DetmaxSettings(screen_batch=1))
     rng = np.random.default_rng(seed)
-    current = list(rng.choice(200, size=3, replace=False))
-    engine.load(np.array(current))
+    engine, current = engine_on_random_design(toy_blocks(200, 6, 4, seed=40 + seed), 64, 1, rng, 3)
     bounds = engine.bounds
     grew = 0
     for _ in range(10):
@@ -205,21 +209,18 @@ def test_an_excursion_that_grows_m_in_every_direction_leaves_the_bounds_valid(se
         grew += np.linalg.eigvalsh(white @ engine.info @ white.T)[0] > 1.0
         engine.commit(saved)
         assert bounds.level <= saved.level + 1e-12
-        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(200), whitener_of(engine.info))
+        exact = exact_gains(engine, whitener_of(engine.info))
         assert np.all(exact <= np.exp(bounds.key - bounds.level) * (1 + 1e-9))
     assert grew > 0  # the case is exercised
 
 
 def test_each_o1_addition_is_the_brute_force_argmax() -> None:
-    blocks = toy_blocks(2000, 6, 10, seed=13)
-    engine = design._DOptimal(design._Pool(blocks, chunk_size=512), DetmaxSettings(screen_batch=2))
     rng = np.random.default_rng(14)
-    current = list(rng.choice(2000, size=15, replace=False))
-    engine.load(np.array(current))
+    engine, current = engine_on_random_design(toy_blocks(2000, 6, 10, seed=13), 512, 2, rng, 15)
     for _ in range(12):
         excluded = np.zeros(2000, dtype=bool)
         excluded[current] = True
-        exact = design._GainBounds(engine.pool, engine.packed, engine.settings).exact(np.arange(2000), whitener_of(engine.info))
+        exact = exact_gains(engine, whitener_of(engine.info))
         exact[excluded] = -np.inf
         chosen = engine.best_addition(excluded)
         assert chosen == int(np.argmax(exact))
